@@ -1,0 +1,92 @@
+cmake_minimum_required(VERSION 3.18)
+project(eto VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# The CLI lands at build/eto, the tests at build/eto_tests.
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+option(ETO_BUILD_TESTS "Build the test binary" ON)
+
+find_package(Torch REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# ---------------------------------------------------------------------------------------
+# The library. Translation units that include torch are listed apart: they share one
+# precompiled header, and the rest of the code base compiles without torch.
+set(ETO_TORCH_SOURCES
+  src/eto/util/runtime.cc
+)
+set(ETO_SOURCES
+  src/eto/util/fs.cc
+  src/eto/util/progress.cc
+  src/eto/image/image.cc
+  src/eto/geometry/homography.cc
+  src/eto/geometry/pose.cc
+  src/eto/core/matcher.cc
+  src/eto/features/classical_matcher.cc
+  src/eto/matchers/factory.cc
+  src/eto/io/image_io.cc
+  src/eto/io/matches_io.cc
+  src/eto/io/visualize.cc
+  src/eto/eval/metrics.cc
+  src/eto/eval/pairs.cc
+  src/eto/eval/homography_eval.cc
+  src/eto/eval/pose_eval.cc
+)
+
+add_library(eto_lib STATIC ${ETO_SOURCES} ${ETO_TORCH_SOURCES})
+set_target_properties(eto_lib PROPERTIES OUTPUT_NAME eto POSITION_INDEPENDENT_CODE ON)
+target_include_directories(eto_lib PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
+target_link_libraries(eto_lib PUBLIC
+  ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_options(eto_lib PRIVATE -Wall -Wextra)
+set_source_files_properties(${ETO_TORCH_SOURCES} PROPERTIES COMPILE_OPTIONS "${TORCH_CXX_FLAGS}")
+
+# ---------------------------------------------------------------------------------------
+# The command-line tool.
+add_executable(eto
+  src/eto/cli/main.cc
+  src/eto/cli/common.cc
+  src/eto/cli/match_command.cc
+  src/eto/cli/eval_command.cc
+)
+target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
+target_compile_options(eto PRIVATE -Wall -Wextra)
+
+# ---------------------------------------------------------------------------------------
+# One test binary (each libtorch process spends ~0.6 s starting).
+if(ETO_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_executable(eto_tests
+    src/eto/testing/test_main.cc
+    src/eto/testing/synthetic.cc
+    src/eto/util/fs_test.cc
+    src/eto/image/image_test.cc
+    src/eto/io/image_io_test.cc
+    src/eto/geometry/homography_test.cc
+    src/eto/geometry/pose_test.cc
+    src/eto/features/classical_matcher_test.cc
+    src/eto/eval/metrics_test.cc
+    src/eto/eval/pairs_test.cc
+    src/eto/eval/eval_test.cc
+    src/eto/cli/cli_test.cc
+  )
+  target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)
+  target_compile_definitions(eto_tests PRIVATE
+    ETO_CLI_PATH="$<TARGET_FILE:eto>"
+    ETO_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")
+  add_dependencies(eto_tests eto)
+  add_test(NAME eto_tests COMMAND eto_tests)
+endif()

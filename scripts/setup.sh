@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Installs every Debian package eto needs to build, test and run. Idempotent; run as root
+# (or with sudo) on Debian 12. Does nothing when everything is already installed.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config git
+  libtorch-dev libopenblas0-openmp
+  libopencv-dev opencv-doc
+  libeigen3-dev
+  libgtest-dev libgmock-dev
+  libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
+  libsqlite3-dev
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else
+    echo "setup: these packages are missing and installing them needs root: ${missing[*]}" >&2
+    exit 1
+  fi
+fi
+
+echo "setup: installing ${missing[*]}" >&2
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+# OpenMP OpenBLAS: the reference BLAS is ~30x slower and pthread OpenBLAS fights torch's
+# OpenMP threads (docs: DESIGN.md section 6).
+if command -v update-alternatives >/dev/null 2>&1; then
+  lib=$(update-alternatives --list libblas.so.3-x86_64-linux-gnu 2>/dev/null | grep openblas-openmp | head -n1 || true)
+  if [ -n "$lib" ]; then $SUDO update-alternatives --set libblas.so.3-x86_64-linux-gnu "$lib" >/dev/null; fi
+  lib=$(update-alternatives --list liblapack.so.3-x86_64-linux-gnu 2>/dev/null | grep openblas-openmp | head -n1 || true)
+  if [ -n "$lib" ]; then $SUDO update-alternatives --set liblapack.so.3-x86_64-linux-gnu "$lib" >/dev/null; fi
+fi

@@ -1,0 +1,121 @@
+// End-to-end runs of the `eto` binary on generated images.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+
+#include "eto/io/image_io.h"
+#include "eto/testing/synthetic.h"
+#include "eto/util/fs.h"
+
+namespace eto {
+namespace {
+
+struct CliRun {
+  int status = -1;
+  std::string output;  // stdout and stderr together
+};
+
+CliRun Eto(const std::string& args) {
+  CliRun r;
+  const std::string cmd = std::string(ETO_CLI_PATH) + " " + args + " 2>&1";
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (!pipe) return r;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.output.append(buf, n);
+  const int raw = ::pclose(pipe);
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
+  return r;
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::ScratchDir();
+    const cv::Mat a = testing::MakeTexturedImage({640, 480}, 31);
+    cv::imwrite(dir_ + "/a.png", a);
+    cv::imwrite(dir_ + "/b.png", testing::WarpImage(a, H_, {640, 480}));
+  }
+  std::string dir_;
+  const cv::Matx33d H_{0.95, -0.08, 30, 0.07, 0.97, 15, 5e-5, 0, 1};
+};
+
+TEST_F(Cli, MatchWritesJsonTextAndPicture) {
+  const CliRun r = Eto(fmt::format("match {0}/a.png {0}/b.png --out {0}/m.json --viz {0}/v.png", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/m.json", "json"));
+  EXPECT_EQ(j["method"], "sift");
+  EXPECT_GT(j["num_matches"].get<int>(), 200);
+  ASSERT_EQ(j["matches"][0].size(), 5u);
+  EXPECT_EQ(j["size0"][0], 640);
+  // Most matches agree with the true homography.
+  int good = 0;
+  for (const auto& m : j["matches"]) {
+    const cv::Vec3d q = H_ * cv::Vec3d(m[0].get<double>(), m[1].get<double>(), 1.0);
+    if (std::hypot(q[0] / q[2] - m[2].get<double>(), q[1] / q[2] - m[3].get<double>()) < 2.0) ++good;
+  }
+  EXPECT_GT(good, 0.9 * j["num_matches"].get<int>());
+  const cv::Mat viz = LoadImage(dir_ + "/v.png");
+  EXPECT_EQ(viz.size(), cv::Size(1280, 480));
+
+  const CliRun t = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --out {0}/m.txt", dir_));
+  ASSERT_EQ(t.status, 0) << t.output;
+  EXPECT_GT(std::count(ReadFile(dir_ + "/m.txt", "txt").begin(), ReadFile(dir_ + "/m.txt", "txt").end(), '\n'), 100);
+}
+
+TEST_F(Cli, BadInputsGiveClearErrorsAndExitCode2) {
+  CliRun r = Eto(fmt::format("match {0}/missing.png {0}/b.png", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("missing.png' does not exist"), std::string::npos) << r.output;
+
+  WriteFileAtomic(dir_ + "/corrupt.png", "garbage");
+  r = Eto(fmt::format("match {0}/corrupt.png {0}/b.png", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("could not be decoded"), std::string::npos) << r.output;
+
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method nope", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("unknown matching method 'nope'"), std::string::npos) << r.output;
+
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --out /nonexistent_dir/m.json", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("does not exist"), std::string::npos) << r.output;
+
+  r = Eto("match");
+  EXPECT_EQ(r.status, 2);
+  r = Eto("--help");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.output.find("match"), std::string::npos);
+}
+
+TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
+  std::string line = "a.png b.png";
+  for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
+  WriteFileAtomic(dir_ + "/pairs.txt", line + " synth\n");
+  CliRun r = Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method sift,orb --json {0}/r.json -q",
+                          dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("ALL"), std::string::npos) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/r.json", "json"));
+  ASSERT_TRUE(j.is_array());
+  EXPECT_EQ(j[0]["method"], "sift");
+  EXPECT_EQ(j[1]["method"], "orb");
+  EXPECT_DOUBLE_EQ(j[0]["corner_acc"]["3"].get<double>(), 100.0);
+
+  WriteFileAtomic(dir_ + "/bad.txt", line + " synth\na.png b.png 1 2\n");
+  r = Eto(fmt::format("eval homography --pairs {0}/bad.txt", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("bad.txt:2:"), std::string::npos) << r.output;
+
+  r = Eto(fmt::format("eval pose --pairs {0}/pairs.txt", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("expected 38 tokens"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace eto

@@ -1,0 +1,29 @@
+// The subcommands of the `eto` program. Each Add*Command registers its options on the
+// CLI11 app and a callback that runs it; the callback throws eto::InvalidInput on bad input.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <string>
+
+#include "eto/core/matcher.h"
+
+namespace eto::cli {
+
+// Flags shared by every command that creates a matcher (--method, --max-features, ...).
+// `resize` is the text of --resize, parsed by MatcherFromFlags.
+struct MatcherFlags {
+  MatcherOptions options;
+  std::string resize;
+};
+
+// Adds the matcher flags to `cmd`; `methods_help` explains what --method accepts there.
+void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help);
+// The options the flags describe, checked (throws InvalidInput).
+MatcherOptions MatcherFromFlags(const MatcherFlags& flags);
+
+void AddMatchCommand(CLI::App& app);
+void AddEvalCommand(CLI::App& app);
+void AddMethodsCommand(CLI::App& app);
+
+}  // namespace eto::cli

@@ -1,0 +1,38 @@
+#include <fmt/ranges.h>
+
+#include "eto/cli/commands.h"
+#include "eto/matchers/factory.h"
+
+namespace eto::cli {
+
+void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help) {
+  cmd->add_option("--method,-m", flags.options.method,
+                  fmt::format("{} ({})", methods_help, fmt::join(MatcherNames(), ", ")))
+      ->capture_default_str();
+  cmd->add_option("--max-features", flags.options.max_features,
+                  "classical methods: features per image")
+      ->capture_default_str();
+  cmd->add_option("--ratio", flags.options.ratio, "SIFT/AKAZE ratio test threshold")
+      ->capture_default_str();
+  cmd->add_option("--orb-ratio", flags.options.orb_ratio, "ORB ratio test threshold")
+      ->capture_default_str();
+  cmd->add_flag("!--no-cross-check", flags.options.cross_check,
+                "keep matches that are not mutual nearest neighbours");
+}
+
+MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
+  MatcherOptions o = flags.options;
+  if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
+  o.Check();
+  return o;
+}
+
+void AddMethodsCommand(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand("methods", "List the matching methods");
+  cmd->callback([] {
+    for (const auto& name : MatcherNames())
+      fmt::print("{:<10} {}\n", name, MatcherDescription(name));
+  });
+}
+
+}  // namespace eto::cli

@@ -1,0 +1,33 @@
+// eto: fast two-view local feature matching. One binary, many subcommands.
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <exception>
+
+#include "eto/cli/commands.h"
+#include "eto/util/check.h"
+#include "eto/util/runtime.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"eto: fast, accurate two-view local feature matching"};
+  app.require_subcommand(1);
+  int threads = 0;
+  app.add_option("--threads", threads, "CPU threads (0: one per core)")->check(CLI::Range(0, 1024));
+  app.parse_complete_callback([&] { eto::InitRuntime(threads); });
+  eto::cli::AddMatchCommand(app);
+  eto::cli::AddEvalCommand(app);
+  eto::cli::AddMethodsCommand(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : 2;
+  } catch (const eto::InvalidInput& e) {
+    std::fprintf(stderr, "eto: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "eto: internal error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

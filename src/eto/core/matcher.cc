@@ -1,0 +1,39 @@
+#include "eto/core/matcher.h"
+
+#include "eto/util/check.h"
+
+namespace eto {
+
+namespace {
+
+void MapToOriginal(std::vector<cv::Point2f>& points, const ImageTransform& t) {
+  if (t.IsIdentity()) return;
+  for (auto& p : points) {
+    const cv::Point2d q = t.ToOriginal(cv::Point2d(p.x, p.y));
+    p = cv::Point2f(static_cast<float>(q.x), static_cast<float>(q.y));
+  }
+}
+
+}  // namespace
+
+void MatcherOptions::Check() const {
+  resize.Check();
+  ETO_REQUIRE(max_features >= 8 && max_features <= 1000000,
+              "max_features must be between 8 and 1000000, got {}", max_features);
+  ETO_REQUIRE(ratio > 0.f && ratio <= 1.f, "ratio must be in (0, 1], got {}", ratio);
+  ETO_REQUIRE(orb_ratio > 0.f && orb_ratio <= 1.f, "orb_ratio must be in (0, 1], got {}",
+              orb_ratio);
+}
+
+Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
+  ETO_REQUIRE(!image0.empty(), "image 0 is empty");
+  ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
+  const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
+  Matches m = MatchResized(r0.image, r1.image);
+  MapToOriginal(m.keypoints0, r0.transform);
+  MapToOriginal(m.keypoints1, r1.transform);
+  return m;
+}
+
+}  // namespace eto

@@ -1,0 +1,20 @@
+// Summary statistics of evaluation protocols.
+#pragma once
+
+#include <vector>
+
+namespace eto {
+
+// Area under the cumulative error curve up to `threshold`, normalised to [0, 1]: the
+// SuperGlue / LoFTR pose AUC. Errors may be +inf (failed pairs count as never recalled).
+// With the errors sorted, recall(e_k) = k / n is a step curve traced linearly from (0, 0)
+// through each (e_k, k / n) and held flat from the last error below the threshold to it.
+double CumulativeAuc(std::vector<double> errors, double threshold);
+
+// Fraction of values strictly below `threshold` (0 for an empty list).
+double FractionBelow(const std::vector<double>& values, double threshold);
+
+// Median of values (0 for an empty list).
+double Median(std::vector<double> values);
+
+}  // namespace eto

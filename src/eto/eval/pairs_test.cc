@@ -1,0 +1,88 @@
+#include "eto/eval/pairs.h"
+
+#include <gtest/gtest.h>
+
+#include "eto/testing/synthetic.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto {
+namespace {
+
+const char* kPoseLine =
+    "a.jpg b.jpg 0 1 500 0 320 0 500 240 0 0 1 510 0 321 0 511 241 0 0 1 "
+    "1 0 0 0.5 0 1 0 0.1 0 0 1 -0.2 0 0 0 1\n";
+
+std::string Write(const std::string& name, const std::string& text) {
+  const std::string path = testing::ScratchDir() + "/" + name;
+  WriteFileAtomic(path, text);
+  return path;
+}
+
+void ExpectParseError(const std::string& text, bool pose, const std::string& fragment) {
+  const std::string path = Write("bad.txt", text);
+  try {
+    if (pose)
+      ReadPosePairs(path);
+    else
+      ReadHomographyPairs(path);
+    FAIL() << "expected an error for: " << text;
+  } catch (const InvalidInput& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find(fragment), std::string::npos) << msg;
+  }
+}
+
+TEST(Pairs, ReadsHomographyPairsWithCommentsAndGroups) {
+  const std::string path = Write("h.txt",
+                                 "# header comment\n\n"
+                                 "x/img1.ppm x/img2.ppm 1 0 5 0 1 -3 0 0 0.5 mygroup\n"
+                                 "  /abs/a.png y/b.png 2 0 0 0 2 0 0 0 1\n");
+  const auto pairs = ReadHomographyPairs(path);
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[0].group, "mygroup");
+  EXPECT_EQ(pairs[0].name0, "x/img1.ppm");
+  EXPECT_EQ(pairs[0].image0, path.substr(0, path.rfind('/')) + "/x/img1.ppm");
+  EXPECT_DOUBLE_EQ(pairs[0].H(0, 2), 5.0);
+  EXPECT_DOUBLE_EQ(pairs[0].H(2, 2), 0.5);  // stored as read
+  EXPECT_EQ(pairs[1].image0, "/abs/a.png");
+  EXPECT_EQ(pairs[1].group, "all");  // no group token and an absolute path
+  const auto derived = ReadHomographyPairs(Write("d.txt", "x/a.png x/b.png 1 0 0 0 1 0 0 0 1\n"));
+  EXPECT_EQ(derived[0].group, "x");  // no group token: the first folder
+  const auto rooted = ReadHomographyPairs(path, "/data");
+  EXPECT_EQ(rooted[0].image1, "/data/x/img2.ppm");
+}
+
+TEST(Pairs, ReadsPosePairs) {
+  const auto pairs = ReadPosePairs(Write("p.txt", kPoseLine));
+  ASSERT_EQ(pairs.size(), 1u);
+  const PosePair& p = pairs[0];
+  EXPECT_EQ(p.rot0, 0);
+  EXPECT_EQ(p.rot1, 1);
+  EXPECT_DOUBLE_EQ(p.K0(0, 2), 320);
+  EXPECT_DOUBLE_EQ(p.K1(1, 1), 511);
+  EXPECT_DOUBLE_EQ(p.t[0], 0.5);
+  EXPECT_DOUBLE_EQ(p.t[2], -0.2);
+  EXPECT_DOUBLE_EQ(p.R(1, 1), 1.0);
+}
+
+TEST(Pairs, MalformedLinesNameFileAndLine) {
+  ExpectParseError("a b 1 0 0 0 1 0 0 0\n", false, ":1: expected");
+  ExpectParseError("# c\na b 1 0 0 0 1 0 0 0 1 g\na b 1 0 zero 0 1 0 0 0 1 g\n", false,
+                   ":3: token 5 ('zero') is not a finite number");
+  ExpectParseError("a b 1 0 0 0 1 0 0 0 nan g\n", false, "not a finite number");
+  ExpectParseError("a b 1 1 1 1 1 1 1 1 1 g\n", false, "singular");
+  ExpectParseError("# only comments\n\n", false, "lists no pairs");
+  ExpectParseError(std::string(kPoseLine) + "a b 0 0 1 2 3\n", true, ":2: expected 38 tokens");
+  std::string rot = kPoseLine;
+  rot.replace(rot.find(" 0 1 500"), 8, " 7 1 500");
+  ExpectParseError(rot, true, "rotation");
+  std::string notR = kPoseLine;
+  notR.replace(notR.find("1 0 0 0.5"), 9, "2 0 0 0.5");
+  ExpectParseError(notR, true, "not a rotation");
+  EXPECT_THROW(ReadPosePairs("/nonexistent/pairs.txt"), InvalidInput);
+}
+
+}  // namespace
+}  // namespace eto

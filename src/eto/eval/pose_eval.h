@@ -1,0 +1,58 @@
+// The relative-pose protocol (LoFTR / SuperGlue, DESIGN.md section 4).
+//
+// For each pair: resize both images (default: 640x480), scale the intrinsics with the same
+// transform, match, fit the essential matrix (pixel threshold / mean focal) and recover the
+// pose; pose error = max(rotation error, translation angle error folded for the sign).
+// A failed fit counts as an infinite error. Summary: AUC of the cumulative error curve at
+// 5 / 10 / 20 degrees (in %) and the median match time.
+#pragma once
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "eto/core/matcher.h"
+#include "eto/eval/pairs.h"
+#include "eto/geometry/pose.h"
+#include "eto/image/image.h"
+
+namespace eto {
+
+struct PoseEvalOptions {
+  ResizeOptions resize = ResizeOptions::Parse("640x480");
+  PoseOptions pose;
+  std::vector<double> auc_thresholds = {5.0, 10.0, 20.0};
+  int warmup = 1;
+
+  void Check() const;
+};
+
+struct PosePairResult {
+  std::string name0, name1;
+  int num_matches = 0;
+  int num_inliers = 0;
+  double rotation_error = 0.0;     // degrees; +inf when no pose was found
+  double translation_error = 0.0;  // degrees; +inf when no pose was found
+  double pose_error = 0.0;         // max of the two
+  double match_ms = 0.0;
+};
+
+struct PoseEvalReport {
+  std::string method;
+  PoseEvalOptions options;
+  std::vector<PosePairResult> per_pair;
+  std::map<double, double> auc;  // threshold (deg) -> AUC in %
+  double median_ms = 0.0;
+  double mean_matches = 0.0;
+};
+
+PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs,
+                            const PoseEvalOptions& options, bool show_progress = true);
+
+// The JSON of `eto eval pose --json` (AUC in percent).
+nlohmann::json ToJson(const PoseEvalReport& report);
+std::string FormatTable(const PoseEvalReport& report);
+
+}  // namespace eto

@@ -1,0 +1,75 @@
+#include "eto/geometry/pose.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/calib3d.hpp>
+
+#include <random>
+
+namespace eto {
+namespace {
+
+cv::Matx33d Rodrigues(const cv::Vec3d& r) {
+  cv::Matx33d R;
+  cv::Rodrigues(r, R);
+  return R;
+}
+
+// Random 3D points in front of camera 0, seen by two cameras with X1 = R X0 + t.
+struct Scene {
+  cv::Matx33d K{500, 0, 320, 0, 500, 240, 0, 0, 1};
+  cv::Matx33d R = Rodrigues({0.05, -0.2, 0.03});
+  cv::Vec3d t{0.8, 0.1, 0.15};
+  std::vector<cv::Point2f> p0, p1;
+
+  Scene(int n, float noise_px, double outlier_fraction, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(-1, 1), depth(3, 8);
+    std::normal_distribution<float> noise(0, noise_px);
+    while (static_cast<int>(p0.size()) < n) {
+      const cv::Vec3d X0(u(rng) * 3, u(rng) * 2, depth(rng));
+      const cv::Vec3d X1 = R * X0 + t;
+      const cv::Vec3d a = K * X0, b = K * X1;
+      if (X1[2] <= 0) continue;
+      p0.emplace_back(a[0] / a[2] + noise(rng), a[1] / a[2] + noise(rng));
+      if (u(rng) * 0.5 + 0.5 < outlier_fraction)
+        p1.emplace_back(320 + 300 * u(rng), 240 + 220 * u(rng));
+      else
+        p1.emplace_back(b[0] / b[2] + noise(rng), b[1] / b[2] + noise(rng));
+    }
+  }
+};
+
+TEST(EstimateRelativePose, RecoversSyntheticSceneWithNoiseAndOutliers) {
+  const Scene s(400, 0.3f, 0.25, 7);
+  for (RobustEstimator e : {RobustEstimator::kRansac, RobustEstimator::kMagsac}) {
+    PoseOptions o;
+    o.estimator = e;
+    o.threshold_px = 1.0;
+    const auto pose = EstimateRelativePose(s.p0, s.p1, s.K, s.K, o);
+    ASSERT_TRUE(pose.has_value()) << ToString(e);
+    EXPECT_LT(RotationErrorDeg(s.R, pose->R), 0.5) << ToString(e);
+    EXPECT_LT(TranslationErrorDeg(s.t, pose->t), 2.0) << ToString(e);
+    EXPECT_NEAR(cv::norm(pose->t), 1.0, 1e-6);
+    EXPECT_GT(pose->num_inliers, 250) << ToString(e);
+  }
+}
+
+TEST(EstimateRelativePose, TooFewPointsGiveNoPose) {
+  const Scene s(4, 0.f, 0.0, 1);
+  EXPECT_FALSE(EstimateRelativePose(s.p0, s.p1, s.K, s.K, PoseOptions{}).has_value());
+}
+
+TEST(PoseErrors, HandComputedValues) {
+  const cv::Matx33d I = cv::Matx33d::eye();
+  EXPECT_NEAR(RotationErrorDeg(I, Rodrigues({0, 0, 10 * M_PI / 180})), 10.0, 1e-9);
+  EXPECT_NEAR(TranslationErrorDeg({1, 0, 0}, {1, 1, 0}), 45.0, 1e-9);
+  // The sign of t is ambiguous: opposite directions are a perfect estimate.
+  EXPECT_NEAR(TranslationErrorDeg({1, 0, 0}, {-2, 0, 0}), 0.0, 1e-6);
+  EXPECT_NEAR(TranslationErrorDeg({1, 0, 0}, {-1, 1, 0}), 45.0, 1e-9);
+  EXPECT_NEAR(TranslationErrorDeg({0, 0, 0}, {1, 0, 0}), 0.0, 1e-12);
+  EXPECT_NEAR(PoseErrorDeg(I, {1, 0, 0}, Rodrigues({0, 0.05, 0}), {1, 1, 0}), 45.0, 1e-9);
+}
+
+}  // namespace
+}  // namespace eto

@@ -1,0 +1,76 @@
+#include "eto/io/image_io.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <cstring>
+#include <filesystem>
+
+#include "eto/image/image.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto {
+
+namespace {
+
+// True when the encoded bytes may carry an alpha channel that a colour decode would drop.
+bool MayHaveAlpha(const std::string& bytes) {
+  static const char kPng[] = "\x89PNG\r\n\x1a\n";
+  if (bytes.size() >= 26 && std::memcmp(bytes.data(), kPng, 8) == 0) {
+    const unsigned char colour_type = static_cast<unsigned char>(bytes[25]);
+    return colour_type == 4 || colour_type == 6;  // grey+alpha, RGBA
+  }
+  const bool tiff = bytes.size() >= 4 && (bytes.compare(0, 4, "II*\0", 4) == 0 ||
+                                          bytes.compare(0, 4, "MM\0*", 4) == 0);
+  const bool webp = bytes.size() >= 12 && bytes.compare(8, 4, "WEBP") == 0;
+  return tiff || webp;
+}
+
+}  // namespace
+
+cv::Mat LoadImage(const std::string& path, int64_t max_pixels) {
+  const std::string bytes = ReadFile(path, "image");
+  ETO_REQUIRE(!bytes.empty(), "image '{}' is an empty file (0 bytes)", path);
+  const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,
+                       const_cast<char*>(bytes.data()));
+  cv::Mat image;
+  try {
+    // Any depth and colour layout, with the EXIF orientation applied.
+    image = cv::imdecode(buffer, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+  } catch (const cv::Exception& e) {
+    throw InvalidInput(fmt::format("image '{}' could not be decoded: {}", path, e.what()));
+  }
+  ETO_REQUIRE(!image.empty(),
+              "image '{}' could not be decoded: it is corrupt or not in a format OpenCV reads",
+              path);
+  ETO_REQUIRE(static_cast<int64_t>(image.total()) <= max_pixels,
+              "image '{}' has {}x{} pixels, more than the limit of {}", path, image.cols,
+              image.rows, max_pixels);
+  if (MayHaveAlpha(bytes)) {
+    cv::Mat unchanged;
+    try {
+      unchanged = cv::imdecode(buffer, cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception&) {
+    }
+    // Only when no orientation change happened (alpha-capable formats rarely carry EXIF).
+    if (unchanged.channels() == 4 && unchanged.size() == image.size()) image = unchanged;
+  }
+  return ToUint8(image);
+}
+
+void SaveImage(const std::string& path, const cv::Mat& image) {
+  ETO_REQUIRE(!image.empty(), "refusing to write an empty image to '{}'", path);
+  const std::string ext = std::filesystem::path(path).extension().string();
+  ETO_REQUIRE(!ext.empty(), "output image '{}' needs an extension such as .png or .jpg", path);
+  std::vector<uchar> encoded;
+  bool ok = false;
+  try {
+    ok = cv::imencode(ext, image, encoded);
+  } catch (const cv::Exception& e) {
+    throw InvalidInput(fmt::format("cannot encode '{}': {}", path, e.what()));
+  }
+  ETO_REQUIRE(ok, "cannot encode '{}' as {}", path, ext);
+  WriteFileAtomic(path, std::string(encoded.begin(), encoded.end()));
+}
+
+}  // namespace eto

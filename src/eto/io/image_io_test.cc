@@ -1,0 +1,115 @@
+#include "eto/io/image_io.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <fstream>
+
+#include "eto/testing/synthetic.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto {
+namespace {
+
+// Asserts that loading `path` throws InvalidInput whose message names the file.
+void ExpectLoadError(const std::string& path, const std::string& fragment) {
+  try {
+    LoadImage(path);
+    FAIL() << "expected an error for " << path;
+  } catch (const InvalidInput& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    EXPECT_NE(msg.find(fragment), std::string::npos) << msg;
+  }
+}
+
+TEST(LoadImage, MissingEmptyCorruptAndDirectoryGiveClearErrors) {
+  const std::string dir = testing::ScratchDir();
+  ExpectLoadError(dir + "/missing.png", "does not exist");
+  WriteFileAtomic(dir + "/empty.png", "");
+  ExpectLoadError(dir + "/empty.png", "empty file");
+  WriteFileAtomic(dir + "/text.jpg", "this is not an image at all");
+  ExpectLoadError(dir + "/text.jpg", "could not be decoded");
+  // A truncated PNG: the real header, then nothing.
+  std::vector<uchar> png;
+  cv::imencode(".png", testing::MakeTexturedImage({64, 48}, 1), png);
+  WriteFileAtomic(dir + "/truncated.png", std::string(png.begin(), png.begin() + 40));
+  ExpectLoadError(dir + "/truncated.png", "could not be decoded");
+  ExpectLoadError(dir, "is a directory");
+}
+
+TEST(LoadImage, ReadsGray16BitAlphaAndColour) {
+  const std::string dir = testing::ScratchDir();
+  const cv::Mat colour = testing::MakeTexturedImage({80, 60}, 2);
+  cv::imwrite(dir + "/c.png", colour);
+  const cv::Mat c = LoadImage(dir + "/c.png");
+  EXPECT_EQ(c.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(c, colour, cv::NORM_INF), 0.0);
+
+  cv::Mat g16(60, 80, CV_16U, cv::Scalar(40000));
+  cv::imwrite(dir + "/g16.png", g16);
+  const cv::Mat g = LoadImage(dir + "/g16.png");
+  EXPECT_EQ(g.type(), CV_8UC1);
+  EXPECT_EQ(g.at<uchar>(5, 5), cvRound(40000 * 255.0 / 65535.0));
+
+  cv::Mat rgba(60, 80, CV_8UC4, cv::Scalar(10, 20, 30, 255));
+  rgba(cv::Rect(0, 0, 10, 10)).setTo(cv::Scalar(10, 20, 30, 0));
+  cv::imwrite(dir + "/a.png", rgba);
+  const cv::Mat a = LoadImage(dir + "/a.png");
+  EXPECT_EQ(a.type(), CV_8UC3);
+  EXPECT_EQ(a.at<cv::Vec3b>(2, 2), cv::Vec3b(0, 0, 0));
+  EXPECT_EQ(a.at<cv::Vec3b>(30, 30), cv::Vec3b(10, 20, 30));
+
+}
+
+TEST(LoadImage, LimitsPixelCount) {
+  const std::string dir = testing::ScratchDir();
+  cv::imwrite(dir + "/big.png", cv::Mat(100, 100, CV_8U, cv::Scalar(1)));
+  EXPECT_THROW(LoadImage(dir + "/big.png", 5000), InvalidInput);
+  EXPECT_NO_THROW(LoadImage(dir + "/big.png", 10000));
+}
+
+// A JPEG with an EXIF APP1 segment whose orientation tag is 6 ("rotate 90 clockwise").
+std::string JpegWithOrientation(const cv::Mat& image, uint16_t orientation) {
+  std::vector<uchar> jpg;
+  cv::imencode(".jpg", image, jpg);
+  const unsigned char tiff[] = {'I', 'I', 42, 0, 8, 0, 0, 0,  // little-endian header, IFD at 8
+                                1, 0,                          // one entry
+                                0x12, 0x01, 3, 0, 1, 0, 0, 0,  // tag 0x0112, SHORT, count 1
+                                static_cast<unsigned char>(orientation), 0, 0, 0,
+                                0, 0, 0, 0};  // no next IFD
+  std::string app1 = std::string("Exif\0\0", 6) + std::string(reinterpret_cast<const char*>(tiff), sizeof(tiff));
+  const size_t len = app1.size() + 2;
+  std::string segment = {'\xff', '\xe1', static_cast<char>(len >> 8), static_cast<char>(len & 0xff)};
+  segment += app1;
+  std::string bytes(jpg.begin(), jpg.end());
+  bytes.insert(2, segment);  // right after SOI
+  return bytes;
+}
+
+TEST(LoadImage, AppliesExifOrientation) {
+  const std::string dir = testing::ScratchDir();
+  cv::Mat image(40, 100, CV_8UC3, cv::Scalar::all(0));
+  image(cv::Rect(0, 0, 20, 40)).setTo(cv::Scalar::all(255));  // bright left edge
+  WriteFileAtomic(dir + "/rot.jpg", JpegWithOrientation(image, 6));
+  const cv::Mat loaded = LoadImage(dir + "/rot.jpg");
+  ASSERT_EQ(loaded.size(), cv::Size(40, 100));  // rotated: width and height swap
+  // Rotating 90 degrees clockwise moves the left edge to the top.
+  EXPECT_GT(loaded.at<cv::Vec3b>(5, 20)[0], 200);
+  EXPECT_LT(loaded.at<cv::Vec3b>(95, 20)[0], 50);
+}
+
+TEST(SaveImage, WritesAtomicallyAndReportsBadPaths) {
+  const std::string dir = testing::ScratchDir();
+  const cv::Mat image = testing::MakeTexturedImage({32, 32}, 3);
+  SaveImage(dir + "/out.png", image);
+  EXPECT_EQ(cv::norm(LoadImage(dir + "/out.png"), image, cv::NORM_INF), 0.0);
+  EXPECT_THROW(SaveImage(dir + "/missing/out.png", image), InvalidInput);
+  EXPECT_THROW(SaveImage(dir + "/noext", image), InvalidInput);
+  EXPECT_THROW(SaveImage(dir + "/out.png", cv::Mat()), InvalidInput);
+}
+
+}  // namespace
+}  // namespace eto
