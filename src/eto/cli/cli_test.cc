@@ -65,7 +65,8 @@ TEST_F(Cli, MatchWritesJsonTextAndPicture) {
 
   const CliRun t = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --out {0}/m.txt", dir_));
   ASSERT_EQ(t.status, 0) << t.output;
-  EXPECT_GT(std::count(ReadFile(dir_ + "/m.txt", "txt").begin(), ReadFile(dir_ + "/m.txt", "txt").end(), '\n'), 100);
+  const std::string text = ReadFile(dir_ + "/m.txt", "txt");
+  EXPECT_GT(std::count(text.begin(), text.end(), '\n'), 100);
 }
 
 TEST_F(Cli, BadInputsGiveClearErrorsAndExitCode2) {
