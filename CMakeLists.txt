@@ -25,6 +25,19 @@ find_package(CLI11 REQUIRED)
 # precompiled header, and the rest of the code base compiles without torch.
 set(ETO_TORCH_SOURCES
   src/eto/util/runtime.cc
+  src/eto/model/config.cc
+  src/eto/model/layers.cc
+  src/eto/model/hypothesis_geometry.cc
+  src/eto/model/backbone.cc
+  src/eto/model/transformer.cc
+  src/eto/model/decoder.cc
+  src/eto/model/hypothesis_head.cc
+  src/eto/model/segmentation.cc
+  src/eto/model/refinement.cc
+  src/eto/model/network.cc
+  src/eto/model/image_tensor.cc
+  src/eto/model/weights.cc
+  src/eto/model/eto_matcher.cc
 )
 set(ETO_SOURCES
   src/eto/util/fs.cc
@@ -44,14 +57,21 @@ set(ETO_SOURCES
   src/eto/eval/pose_eval.cc
 )
 
-add_library(eto_lib STATIC ${ETO_SOURCES} ${ETO_TORCH_SOURCES})
+add_library(eto_torch_objects OBJECT ${ETO_TORCH_SOURCES})
+target_include_directories(eto_torch_objects PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(eto_torch_objects PUBLIC
+  ${TORCH_LIBRARIES} ${OpenCV_LIBS} fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_options(eto_torch_objects PRIVATE -Wall -Wextra ${TORCH_CXX_FLAGS})
+set_target_properties(eto_torch_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_precompile_headers(eto_torch_objects PRIVATE <torch/torch.h>)
+
+add_library(eto_lib STATIC ${ETO_SOURCES} $<TARGET_OBJECTS:eto_torch_objects>)
 set_target_properties(eto_lib PROPERTIES OUTPUT_NAME eto POSITION_INDEPENDENT_CODE ON)
 target_include_directories(eto_lib PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
 target_link_libraries(eto_lib PUBLIC
   ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_options(eto_lib PRIVATE -Wall -Wextra)
-set_source_files_properties(${ETO_TORCH_SOURCES} PROPERTIES COMPILE_OPTIONS "${TORCH_CXX_FLAGS}")
 
 # ---------------------------------------------------------------------------------------
 # The command-line tool.
@@ -82,8 +102,11 @@ if(ETO_BUILD_TESTS)
     src/eto/eval/pairs_test.cc
     src/eto/eval/eval_test.cc
     src/eto/cli/cli_test.cc
+    src/eto/model/hypothesis_geometry_test.cc
+    src/eto/model/network_test.cc
   )
   target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)
+  target_precompile_headers(eto_tests PRIVATE <torch/torch.h> <gtest/gtest.h>)
   target_compile_definitions(eto_tests PRIVATE
     ETO_CLI_PATH="$<TARGET_FILE:eto>"
     ETO_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")

@@ -23,6 +23,9 @@ void MatcherOptions::Check() const {
   ETO_REQUIRE(ratio > 0.f && ratio <= 1.f, "ratio must be in (0, 1], got {}", ratio);
   ETO_REQUIRE(orb_ratio > 0.f && orb_ratio <= 1.f, "orb_ratio must be in (0, 1], got {}",
               orb_ratio);
+  ETO_REQUIRE(dtype == "f32" || dtype == "bf16", "dtype must be f32 or bf16, got '{}'", dtype);
+  ETO_REQUIRE(coarse_threshold < 1.f && fine_threshold < 1.f,
+              "confidence thresholds must be below 1 (negative: the model's own)");
 }
 
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {

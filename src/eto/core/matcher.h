@@ -28,6 +28,16 @@ struct MatcherOptions {
   // Keep only mutual nearest neighbours.
   bool cross_check = true;
 
+  // eto: weights file (see eto/model/weights.h).
+  std::string model_path;
+  // eto: "cpu", "cuda" or "cuda:N".
+  std::string device = "cpu";
+  // eto: "f32" or "bf16" (bf16 autocast on the CPU).
+  std::string dtype = "f32";
+  // eto: coarse and fine confidence thresholds; negative keeps the model's own.
+  float coarse_threshold = -1.f;
+  float fine_threshold = -1.f;
+
   // Throws InvalidInput naming the bad field.
   void Check() const;
 };

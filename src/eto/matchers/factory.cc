@@ -3,6 +3,7 @@
 #include <fmt/ranges.h>
 
 #include "eto/features/classical_matcher.h"
+#include "eto/model/eto_matcher.h"
 #include "eto/util/check.h"
 
 namespace eto {
@@ -17,6 +18,7 @@ struct Method {
 
 const std::vector<Method>& Methods() {
   static const std::vector<Method> methods = {
+      {"eto", "ETO network (needs --model FILE)", &model::CreateEtoMatcher},
       {"sift", "OpenCV SIFT + Lowe ratio test + mutual check", &CreateClassicalMatcher},
       {"orb", "OpenCV ORB + Hamming ratio test + mutual check", &CreateClassicalMatcher},
       {"akaze", "OpenCV AKAZE + Hamming ratio test + mutual check", &CreateClassicalMatcher},

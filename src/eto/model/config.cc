@@ -1,0 +1,205 @@
+#include "eto/model/config.h"
+
+#include <fmt/ranges.h>
+
+#include <nlohmann/json.hpp>
+
+#include "eto/util/check.h"
+
+namespace eto::model {
+
+namespace {
+
+struct Variant {
+  const char* name;
+  CoarseKind coarse;
+  bool homography;
+  bool segmentation;
+  RefinementKind refinement;
+};
+
+// The rows of the paper's ablation (Table 5).
+constexpr Variant kVariants[] = {
+    {"full", CoarseKind::kBase32, true, true, RefinementKind::kUni},
+    {"uni-noseg", CoarseKind::kBase32, true, false, RefinementKind::kUni},
+    {"basic", CoarseKind::kBase32, true, false, RefinementKind::kBasic},
+    {"base32-h", CoarseKind::kBase32, true, false, RefinementKind::kNone},
+    {"base32-noh", CoarseKind::kBase32, false, false, RefinementKind::kNone},
+    {"base8", CoarseKind::kBase8, false, false, RefinementKind::kNone},
+    {"base8-basic", CoarseKind::kBase8, false, false, RefinementKind::kBasic},
+};
+
+const char* ToString(CoarseKind k) { return k == CoarseKind::kBase32 ? "base32" : "base8"; }
+const char* ToString(RefinementKind k) {
+  return k == RefinementKind::kNone ? "none" : k == RefinementKind::kBasic ? "basic" : "uni";
+}
+
+}  // namespace
+
+void EtoConfig::Check() const {
+  ETO_REQUIRE(in_channels == 1 || in_channels == 3, "config: in_channels must be 1 or 3, got {}",
+              in_channels);
+  ETO_REQUIRE(widths.size() == 5, "config: widths needs 5 values (stem, layer1..4), got {}",
+              widths.size());
+  ETO_REQUIRE(blocks.size() == 4, "config: blocks needs 4 values (layer1..4), got {}",
+              blocks.size());
+  for (int w : widths) ETO_REQUIRE(w >= 4 && w <= 4096, "config: width {} out of [4, 4096]", w);
+  for (int b : blocks) ETO_REQUIRE(b >= 1 && b <= 16, "config: block count {} out of [1, 16]", b);
+  ETO_REQUIRE(d_model >= 8 && heads >= 1 && d_model % heads == 0,
+              "config: d_model ({}) must be >= 8 and divisible by heads ({})", d_model, heads);
+  ETO_REQUIRE(layers >= 0 && layers <= 32, "config: layers must be in [0, 32], got {}", layers);
+  ETO_REQUIRE(m2_dim >= 4 && m3_dim >= 4 && m3_dim % fine_heads == 0,
+              "config: m2_dim/m3_dim must be >= 4 and m3_dim divisible by fine_heads");
+  ETO_REQUIRE(corr_groups >= 1 && d_model % corr_groups == 0,
+              "config: d_model ({}) must be divisible by corr_groups ({})", d_model, corr_groups);
+  ETO_REQUIRE(corr_window >= 1 && corr_window % 2 == 1, "config: corr_window must be odd");
+  ETO_REQUIRE(fine_window >= 3 && fine_window % 2 == 1, "config: fine_window must be odd, >= 3");
+  ETO_REQUIRE(basic_window >= 3 && basic_window % 2 == 1,
+              "config: basic_window must be odd, >= 3");
+  ETO_REQUIRE(head_hidden >= 8 && seg_dim >= 4, "config: head_hidden >= 8 and seg_dim >= 4");
+  ETO_REQUIRE(coarse_threshold >= 0 && coarse_threshold < 1 && fine_threshold >= 0 &&
+                  fine_threshold < 1 && base8_threshold >= 0 && base8_threshold < 1,
+              "config: thresholds must lie in [0, 1)");
+  ETO_REQUIRE(dual_softmax_temperature > 0, "config: dual_softmax_temperature must be > 0");
+  ETO_REQUIRE(coarse == CoarseKind::kBase32 || refinement != RefinementKind::kUni,
+              "config: the uni-directional refinement needs the base32 coarse stage");
+  ETO_REQUIRE(coarse == CoarseKind::kBase32 || (!homography && !segmentation),
+              "config: base8 has no homography hypotheses or segmentation");
+  ETO_REQUIRE(homography || !segmentation, "config: segmentation needs homography hypotheses");
+}
+
+EtoConfig EtoConfig::Preset(const std::string& name) {
+  EtoConfig c;
+  if (name == "paper") return c;
+  if (name == "small") {
+    c.widths = {32, 32, 64, 128, 192};
+    c.d_model = 128;
+    c.layers = 4;
+    c.m2_dim = 64;
+    c.m3_dim = 32;
+    c.corr_groups = 16;
+    c.head_hidden = 128;
+    c.seg_dim = 64;
+    return c;
+  }
+  if (name == "tiny") {
+    c.widths = {8, 8, 16, 16, 32};
+    c.blocks = {1, 1, 1, 1};
+    c.d_model = 32;
+    c.heads = 2;
+    c.layers = 1;
+    c.m2_dim = 16;
+    c.m3_dim = 8;
+    c.fine_heads = 2;
+    c.corr_groups = 8;
+    c.head_hidden = 32;
+    c.seg_dim = 16;
+    return c;
+  }
+  throw InvalidInput(fmt::format("unknown model preset '{}'; available: {}", name,
+                                 fmt::join(PresetNames(), ", ")));
+}
+
+std::vector<std::string> EtoConfig::PresetNames() { return {"paper", "small", "tiny"}; }
+
+void EtoConfig::ApplyVariant(const std::string& name) {
+  for (const Variant& v : kVariants) {
+    if (name == v.name) {
+      coarse = v.coarse;
+      homography = v.homography;
+      segmentation = v.segmentation;
+      refinement = v.refinement;
+      return;
+    }
+  }
+  throw InvalidInput(fmt::format("unknown variant '{}'; available: {}", name,
+                                 fmt::join(VariantNames(), ", ")));
+}
+
+std::vector<std::string> EtoConfig::VariantNames() {
+  std::vector<std::string> names;
+  for (const Variant& v : kVariants) names.emplace_back(v.name);
+  return names;
+}
+
+std::string EtoConfig::VariantName() const {
+  for (const Variant& v : kVariants)
+    if (coarse == v.coarse && homography == v.homography && segmentation == v.segmentation &&
+        refinement == v.refinement)
+      return v.name;
+  return "";
+}
+
+nlohmann::json ToJson(const EtoConfig& c) {
+  return {{"coarse", ToString(c.coarse)},
+          {"homography", c.homography},
+          {"segmentation", c.segmentation},
+          {"refinement", ToString(c.refinement)},
+          {"in_channels", c.in_channels},
+          {"widths", c.widths},
+          {"blocks", c.blocks},
+          {"d_model", c.d_model},
+          {"heads", c.heads},
+          {"layers", c.layers},
+          {"dual_softmax_temperature", c.dual_softmax_temperature},
+          {"base8_threshold", c.base8_threshold},
+          {"m2_dim", c.m2_dim},
+          {"m3_dim", c.m3_dim},
+          {"corr_groups", c.corr_groups},
+          {"corr_window", c.corr_window},
+          {"head_hidden", c.head_hidden},
+          {"seg_dim", c.seg_dim},
+          {"fine_window", c.fine_window},
+          {"basic_window", c.basic_window},
+          {"fine_heads", c.fine_heads},
+          {"coarse_threshold", c.coarse_threshold},
+          {"fine_threshold", c.fine_threshold}};
+}
+
+EtoConfig ConfigFromJson(const nlohmann::json& j) {
+  ETO_REQUIRE(j.is_object(), "model config must be a JSON object");
+  const nlohmann::json reference = ToJson(EtoConfig{});
+  for (const auto& [key, value] : j.items())
+    ETO_REQUIRE(reference.contains(key), "model config: unknown key '{}'", key);
+  for (const auto& [key, value] : reference.items())
+    ETO_REQUIRE(j.contains(key), "model config: missing key '{}'", key);
+  EtoConfig c;
+  try {
+    const std::string coarse = j.at("coarse");
+    ETO_REQUIRE(coarse == "base32" || coarse == "base8", "model config: coarse '{}'", coarse);
+    c.coarse = coarse == "base32" ? CoarseKind::kBase32 : CoarseKind::kBase8;
+    const std::string refinement = j.at("refinement");
+    ETO_REQUIRE(refinement == "none" || refinement == "basic" || refinement == "uni",
+                "model config: refinement '{}'", refinement);
+    c.refinement = refinement == "none"    ? RefinementKind::kNone
+                   : refinement == "basic" ? RefinementKind::kBasic
+                                           : RefinementKind::kUni;
+    j.at("homography").get_to(c.homography);
+    j.at("segmentation").get_to(c.segmentation);
+    j.at("in_channels").get_to(c.in_channels);
+    j.at("widths").get_to(c.widths);
+    j.at("blocks").get_to(c.blocks);
+    j.at("d_model").get_to(c.d_model);
+    j.at("heads").get_to(c.heads);
+    j.at("layers").get_to(c.layers);
+    j.at("dual_softmax_temperature").get_to(c.dual_softmax_temperature);
+    j.at("base8_threshold").get_to(c.base8_threshold);
+    j.at("m2_dim").get_to(c.m2_dim);
+    j.at("m3_dim").get_to(c.m3_dim);
+    j.at("corr_groups").get_to(c.corr_groups);
+    j.at("corr_window").get_to(c.corr_window);
+    j.at("head_hidden").get_to(c.head_hidden);
+    j.at("seg_dim").get_to(c.seg_dim);
+    j.at("fine_window").get_to(c.fine_window);
+    j.at("basic_window").get_to(c.basic_window);
+    j.at("fine_heads").get_to(c.fine_heads);
+    j.at("coarse_threshold").get_to(c.coarse_threshold);
+    j.at("fine_threshold").get_to(c.fine_threshold);
+  } catch (const nlohmann::json::exception& e) {
+    throw InvalidInput(fmt::format("model config: {}", e.what()));
+  }
+  c.Check();
+  return c;
+}
+
+}  // namespace eto::model

@@ -1,0 +1,33 @@
+// The U-Net-like decoder (paper Sec. 3.2, following PATS): upsamples the transformed coarse
+// features with skip connections from the backbone to M2 (1/8) and M3 (1/2).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "eto/model/backbone.h"
+#include "eto/model/config.h"
+#include "eto/model/layers.h"
+
+namespace eto::model {
+
+struct DecodedFeatures {
+  torch::Tensor m2;  // [B, m2_dim, H/8, W/8]
+  torch::Tensor m3;  // [B, m3_dim, H/2, W/2]
+};
+
+class DecoderImpl : public torch::nn::Module {
+ public:
+  // start_stride: the stride of the coarse map fed in (32 for base32, 8 for base8).
+  DecoderImpl(const EtoConfig& config, int start_stride);
+  // coarse [B, d_model, H/start, W/start]; with_m3 = false skips the 1/4 and 1/2 stages.
+  DecodedFeatures forward(const torch::Tensor& coarse, const BackboneFeatures& skips,
+                          bool with_m3 = true);
+
+ private:
+  int start_stride_;
+  ConvBn up16_{nullptr}, up8_{nullptr}, up4_{nullptr}, up2_{nullptr};
+  torch::nn::Conv2d out2_{nullptr}, out3_{nullptr};
+};
+TORCH_MODULE(Decoder);
+
+}  // namespace eto::model

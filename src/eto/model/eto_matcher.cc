@@ -1,0 +1,106 @@
+#include "eto/model/eto_matcher.h"
+
+#include <ATen/autocast_mode.h>
+
+#include "eto/model/grid.h"
+#include "eto/model/image_tensor.h"
+#include "eto/model/layers.h"
+#include "eto/model/weights.h"
+#include "eto/util/check.h"
+
+namespace eto::model {
+
+namespace {
+
+// bf16 autocast on the CPU for the duration of a scope.
+class CpuBf16Scope {
+ public:
+  explicit CpuBf16Scope(bool on) : on_(on) {
+    if (!on_) return;
+    at::autocast::set_cpu_enabled(true);
+    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  }
+  ~CpuBf16Scope() {
+    if (!on_) return;
+    at::autocast::set_cpu_enabled(false);
+    at::autocast::clear_cache();
+  }
+
+ private:
+  bool on_;
+};
+
+class EtoMatcher final : public Matcher {
+ public:
+  explicit EtoMatcher(const MatcherOptions& options)
+      : Matcher(options), device_(ParseDevice(options.device)) {
+    ETO_REQUIRE(!options.model_path.empty(),
+                "the eto method needs a model: pass --model FILE (a weights file; "
+                "`eto model init` writes a randomly initialised one)");
+    network_ = LoadWeights(options.model_path);
+    network_->SetThresholds(options.coarse_threshold, options.fine_threshold);
+    network_->eval();
+    FuseBatchNorms(*network_);
+    network_->to(device_);
+    bf16_ = options.dtype == "bf16";
+  }
+
+  std::string Name() const override { return "eto"; }
+
+ protected:
+  Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
+    return MatchWithNetwork(network_, image0, image1, device_, bf16_);
+  }
+
+ private:
+  static torch::Device ParseDevice(const std::string& name) {
+    try {
+      torch::Device d(name);
+      ETO_REQUIRE(!d.is_cuda() || torch::cuda::is_available(),
+                  "device '{}' was requested but this build or machine has no CUDA", name);
+      return d;
+    } catch (const c10::Error&) {
+      throw InvalidInput(fmt::format("unknown device '{}'; use cpu or cuda[:N]", name));
+    }
+  }
+
+  torch::Device device_;
+  EtoNetwork network_{nullptr};
+  bool bf16_ = false;
+};
+
+}  // namespace
+
+Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
+                         const torch::Device& device, bool bf16, StageTimes* times) {
+  ResizeOptions pad;
+  pad.pad_multiple = kSizeMultiple;
+  const ResizedImage p0 = ResizeImage(image0, pad), p1 = ResizeImage(image1, pad);
+  const int channels = network->config().in_channels;
+  torch::InferenceMode guard;
+  CpuBf16Scope scope(bf16 && device.is_cpu());
+  const std::array<int64_t, 2> valid0{p0.valid_size.height, p0.valid_size.width};
+  const std::array<int64_t, 2> valid1{p1.valid_size.height, p1.valid_size.width};
+  const NetworkOutput out =
+      network->forward(ImageToTensor(p0.image, channels, device),
+                       ImageToTensor(p1.image, channels, device), valid0, valid1, times);
+  const auto keep = out.keep[0].to(torch::kCPU);
+  const auto P_s = out.P_s[0].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+  const auto P_t = out.P_t[0].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+  const auto conf =
+      (out.coarse_conf[0] * out.fine_conf[0]).to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+  Matches m;
+  const int64_t n = P_s.size(0);
+  m.Reserve(n);
+  const float* s = P_s.data_ptr<float>();
+  const float* t = P_t.data_ptr<float>();
+  const float* c = conf.data_ptr<float>();
+  for (int64_t i = 0; i < n; ++i) m.Add({s[2 * i], s[2 * i + 1]}, {t[2 * i], t[2 * i + 1]}, c[i]);
+  return m;
+}
+
+std::unique_ptr<Matcher> CreateEtoMatcher(const MatcherOptions& options) {
+  return std::make_unique<EtoMatcher>(options);
+}
+
+}  // namespace eto::model

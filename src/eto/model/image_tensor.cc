@@ -1,0 +1,34 @@
+#include "eto/model/image_tensor.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include "eto/image/image.h"
+#include "eto/util/check.h"
+
+namespace eto::model {
+
+torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::Device& device) {
+  ETO_CHECK(in_channels == 1 || in_channels == 3, "in_channels {}", in_channels);
+  cv::Mat u8 = ToUint8(image);
+  cv::Mat converted;
+  if (in_channels == 3) {
+    cv::cvtColor(u8, converted, u8.channels() == 1 ? cv::COLOR_GRAY2RGB : cv::COLOR_BGR2RGB);
+  } else {
+    converted = u8.channels() == 1 ? u8 : ToGray(u8);
+  }
+  if (!converted.isContinuous()) converted = converted.clone();
+  auto t = torch::from_blob(converted.data, {converted.rows, converted.cols, in_channels},
+                            torch::kUInt8)
+               .permute({2, 0, 1})
+               .to(device, torch::kFloat)
+               .div_(255.0)
+               .unsqueeze(0);
+  if (in_channels == 3) {
+    const auto mean = torch::tensor({0.485f, 0.456f, 0.406f}, t.options()).view({1, 3, 1, 1});
+    const auto std = torch::tensor({0.229f, 0.224f, 0.225f}, t.options()).view({1, 3, 1, 1});
+    return (t - mean) / std;
+  }
+  return (t - 0.45f) / 0.225f;
+}
+
+}  // namespace eto::model

@@ -1,0 +1,13 @@
+// Images to network input tensors: the one place that defines the input normalisation.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <torch/torch.h>
+
+namespace eto::model {
+
+// 8-bit image (1 or 3 channels, BGR as OpenCV loads it) -> [1, in_channels, H, W] float:
+// RGB with ImageNet mean / std for in_channels = 3, grayscale (x / 255 - 0.45) / 0.225 for 1.
+torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::Device& device);
+
+}  // namespace eto::model

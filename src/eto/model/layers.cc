@@ -1,0 +1,138 @@
+#include "eto/model/layers.h"
+
+#include "eto/util/check.h"
+
+namespace eto::model {
+
+namespace {
+thread_local FlopCount* g_flops = nullptr;
+}  // namespace
+
+FlopCount::FlopCount() : previous_(g_flops) { g_flops = this; }
+FlopCount::~FlopCount() { g_flops = previous_; }
+void FlopCount::Add(double flops) {
+  if (g_flops) g_flops->total_ += flops;
+}
+
+ConvBnImpl::ConvBnImpl(int in, int out, int kernel, int stride, bool relu)
+    : relu_(relu), stride_(stride), padding_(kernel / 2) {
+  conv_ = register_module(
+      "conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, kernel)
+                                    .stride(stride)
+                                    .padding(kernel / 2)
+                                    .bias(false)));
+  bn_ = register_module("bn", torch::nn::BatchNorm2d(out));
+}
+
+torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) {
+  torch::Tensor y;
+  if (fused_) {
+    y = torch::conv2d(x, fused_weight_, fused_bias_, stride_, padding_);
+  } else {
+    y = bn_(conv_(x));
+  }
+  if (g_flops) {
+    const auto& w = conv_->weight;
+    FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
+  }
+  return relu_ ? torch::relu(y) : y;
+}
+
+void ConvBnImpl::Fuse() {
+  torch::NoGradGuard no_grad;
+  const auto scale = bn_->weight / torch::sqrt(bn_->running_var + bn_->options.eps());
+  fused_weight_ = (conv_->weight * scale.view({-1, 1, 1, 1})).contiguous();
+  fused_bias_ = (bn_->bias - bn_->running_mean * scale).contiguous();
+  fused_ = true;
+}
+
+void FuseBatchNorms(torch::nn::Module& module) {
+  for (auto& m : module.modules(/*include_self=*/true))
+    if (auto* c = m->as<ConvBnImpl>()) c->Fuse();
+}
+
+void UnfuseBatchNorms(torch::nn::Module& module) {
+  for (auto& m : module.modules(/*include_self=*/true))
+    if (auto* c = m->as<ConvBnImpl>()) c->Unfuse();
+}
+
+torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
+  if (g_flops) FlopCount::Add(2.0 * (x.numel() / x.size(-1)) * layer->weight.numel());
+  return layer(x);
+}
+
+MlpImpl::MlpImpl(const std::vector<int>& sizes) {
+  ETO_CHECK(sizes.size() >= 2, "an MLP needs at least an input and an output size");
+  for (size_t i = 0; i + 1 < sizes.size(); ++i)
+    layers_.push_back(register_module("fc" + std::to_string(i),
+                                      torch::nn::Linear(sizes[i], sizes[i + 1])));
+}
+
+torch::Tensor MlpImpl::forward(torch::Tensor x) {
+  for (size_t i = 0; i < layers_.size(); ++i) {
+    x = CountedLinear(layers_[i], x);
+    if (i + 1 < layers_.size()) x = torch::relu(x);
+  }
+  return x;
+}
+
+PositionEncodingImpl::PositionEncodingImpl(int dim) {
+  mlp_ = register_module("mlp", Mlp(std::vector<int>{2, dim, dim}));
+}
+
+torch::Tensor PositionEncodingImpl::forward(int64_t h, int64_t w,
+                                            const torch::TensorOptions& options) {
+  const auto ys = torch::arange(h, options).div(std::max<int64_t>(h - 1, 1));
+  const auto xs = torch::arange(w, options).div(std::max<int64_t>(w - 1, 1));
+  const auto grid = torch::stack(torch::meshgrid({ys, xs}, "ij"), -1).flip(-1);  // (x, y)
+  return mlp_(grid.reshape({h * w, 2}));
+}
+
+torch::Tensor SplitHeads(const torch::Tensor& x, int heads) {
+  return x.unflatten(-1, {heads, x.size(-1) / heads}).transpose(1, 2);
+}
+
+torch::Tensor MergeHeads(const torch::Tensor& x) { return x.transpose(1, 2).flatten(-2); }
+
+torch::Tensor SoftmaxAttention(const torch::Tensor& q, const torch::Tensor& k,
+                               const torch::Tensor& v, const torch::Tensor& key_valid) {
+  auto logits = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(q.size(-1)));
+  if (key_valid.defined())
+    logits = logits.masked_fill(~key_valid.view({key_valid.size(0), 1, 1, -1}),
+                                -std::numeric_limits<float>::infinity());
+  FlopCount::Add(4.0 * q.numel() * k.size(-2));
+  return torch::matmul(torch::softmax(logits, -1), v);
+}
+
+torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
+                              const torch::Tensor& v, const torch::Tensor& key_valid) {
+  const auto Q = torch::elu(q) + 1, K0 = torch::elu(k) + 1;
+  auto K = K0;
+  auto V = v;
+  if (key_valid.defined()) {
+    const auto m = key_valid.view({key_valid.size(0), 1, -1, 1}).to(q.scalar_type());
+    K = K * m;
+    V = V * m;
+  }
+  const auto KV = torch::matmul(K.transpose(-1, -2), V);                        // [B,H,D,D]
+  const auto Z = 1.0 / (torch::matmul(Q, K.sum(-2).unsqueeze(-1)) + 1e-6);      // [B,H,Nq,1]
+  FlopCount::Add(2.0 * k.numel() * v.size(-1) + 2.0 * q.numel() * v.size(-1));
+  return torch::matmul(Q, KV) * Z;
+}
+
+torch::Tensor SampleAtPixels(const torch::Tensor& f, const torch::Tensor& xy, int stride) {
+  // Level cell i covers pixels [stride*i, stride*(i+1)-1]; with align_corners = false,
+  // grid_sample's -1 and +1 are the outer edges of the level, i.e. pixel -0.5 and
+  // stride*w - 0.5.
+  const int64_t h = f.size(2), w = f.size(3);
+  const auto sx = (xy.select(-1, 0) + 0.5) / (stride * w) * 2.0 - 1.0;
+  const auto sy = (xy.select(-1, 1) + 0.5) / (stride * h) * 2.0 - 1.0;
+  const auto grid = torch::stack({sx, sy}, -1).unsqueeze(1).to(f.scalar_type());  // [B,1,N,2]
+  const auto out = torch::nn::functional::grid_sample(
+      f, grid,
+      torch::nn::functional::GridSampleFuncOptions().mode(torch::kBilinear).padding_mode(
+          torch::kZeros).align_corners(false));                                  // [B,C,1,N]
+  return out.squeeze(2).transpose(1, 2);
+}
+
+}  // namespace eto::model

@@ -1,0 +1,90 @@
+// Building blocks shared by the ETO network's modules.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <vector>
+
+namespace eto::model {
+
+// FLOP accounting for `eto bench`: modules add the multiply-adds (x2) of their convs,
+// linears and attention products while a FlopCount is alive on the thread.
+class FlopCount {
+ public:
+  FlopCount();
+  ~FlopCount();
+  double total() const { return total_; }
+  static void Add(double flops);
+
+ private:
+  double total_ = 0.0;
+  FlopCount* previous_;
+};
+
+// Conv2d (no bias) + BatchNorm2d (+ ReLU). Fuse() folds the BatchNorm into the conv for
+// inference (the BatchNorm then stays unused; its tensors remain for saving).
+class ConvBnImpl : public torch::nn::Module {
+ public:
+  ConvBnImpl(int in, int out, int kernel, int stride, bool relu);
+  torch::Tensor forward(const torch::Tensor& x);
+  void Fuse();
+  void Unfuse() { fused_ = false; }
+
+ private:
+  torch::nn::Conv2d conv_{nullptr};
+  torch::nn::BatchNorm2d bn_{nullptr};
+  bool relu_;
+  int64_t stride_, padding_;
+  bool fused_ = false;
+  torch::Tensor fused_weight_, fused_bias_;
+};
+TORCH_MODULE(ConvBn);
+
+// Folds every ConvBn in `module` (recursively), or undoes it.
+void FuseBatchNorms(torch::nn::Module& module);
+void UnfuseBatchNorms(torch::nn::Module& module);
+
+// A linear layer that counts its FLOPs.
+torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x);
+
+// Linear layers with ReLU in between (none after the last).
+class MlpImpl : public torch::nn::Module {
+ public:
+  explicit MlpImpl(const std::vector<int>& sizes);
+  torch::Tensor forward(torch::Tensor x);
+
+ private:
+  std::vector<torch::nn::Linear> layers_;
+};
+TORCH_MODULE(Mlp);
+
+// Learned positional encoding: an MLP on normalised (x, y) cell coordinates in [0, 1].
+class PositionEncodingImpl : public torch::nn::Module {
+ public:
+  explicit PositionEncodingImpl(int dim);
+  // Encoding of every cell of an h x w grid, row-major: [h * w, dim].
+  torch::Tensor forward(int64_t h, int64_t w, const torch::TensorOptions& options);
+
+ private:
+  Mlp mlp_{nullptr};
+};
+TORCH_MODULE(PositionEncoding);
+
+// Multi-head scaled dot-product attention. q [B, H, Nq, D], k/v [B, H, Nk, D];
+// key_valid [B, Nk] (bool, optional) hides invalid keys. -> [B, H, Nq, D].
+torch::Tensor SoftmaxAttention(const torch::Tensor& q, const torch::Tensor& k,
+                               const torch::Tensor& v, const torch::Tensor& key_valid = {});
+// LoFTR's linear attention with the elu + 1 feature map; same shapes.
+torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
+                              const torch::Tensor& v, const torch::Tensor& key_valid = {});
+
+// [B, N, H*D] <-> [B, H, N, D]
+torch::Tensor SplitHeads(const torch::Tensor& x, int heads);
+torch::Tensor MergeHeads(const torch::Tensor& x);
+
+// Samples feature maps f [B, C, h, w] of a level with `stride` at pixel positions
+// xy [B, N, 2] (pixel centres at integers, eto/image/image.h), bilinearly, zeros outside:
+// -> [B, N, C].
+torch::Tensor SampleAtPixels(const torch::Tensor& f, const torch::Tensor& xy, int stride);
+
+}  // namespace eto::model

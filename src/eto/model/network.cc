@@ -1,0 +1,179 @@
+#include "eto/model/network.h"
+
+#include <chrono>
+
+#include "eto/model/grid.h"
+#include "eto/util/check.h"
+
+namespace eto::model {
+
+namespace {
+
+// Records the time since the previous mark under a stage name (synchronising CUDA).
+class StageClock {
+ public:
+  StageClock(StageTimes* times, const torch::Device& device) : times_(times), device_(device) {
+    start_ = std::chrono::steady_clock::now();
+  }
+  void Mark(const std::string& stage) {
+    if (!times_) return;
+    if (device_.is_cuda()) torch::cuda::synchronize();
+    const auto now = std::chrono::steady_clock::now();
+    (*times_)[stage] += std::chrono::duration<double, std::milli>(now - start_).count();
+    start_ = now;
+  }
+
+ private:
+  StageTimes* times_;
+  torch::Device device_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+// Tokens [B, h*w, d] of a feature map [B, d, h, w].
+torch::Tensor Tokens(const torch::Tensor& map) { return map.flatten(2).transpose(1, 2); }
+torch::Tensor Map(const torch::Tensor& tokens, std::array<int64_t, 2> grid) {
+  return tokens.transpose(1, 2).unflatten(2, {grid[0], grid[1]});
+}
+
+// Cells of a level that cover at least one real (non-padding) pixel: [1, h * w] bool.
+torch::Tensor ValidCells(std::array<int64_t, 2> grid, std::array<int64_t, 2> valid, int stride,
+                         const torch::Device& device) {
+  const auto opts = torch::TensorOptions().dtype(torch::kLong).device(device);
+  const auto rows = torch::arange(grid[0], opts) * stride < valid[0];
+  const auto cols = torch::arange(grid[1], opts) * stride < valid[1];
+  return (rows.unsqueeze(1) & cols.unsqueeze(0)).flatten().unsqueeze(0);
+}
+
+// Points [B, N, 2] inside the real content (h, w) of an image, in pixel-centre coordinates.
+torch::Tensor Inside(const torch::Tensor& p, std::array<int64_t, 2> valid) {
+  const auto x = p.select(-1, 0), y = p.select(-1, 1);
+  return (x >= -0.5) & (x <= valid[1] - 0.5) & (y >= -0.5) & (y <= valid[0] - 0.5);
+}
+
+}  // namespace
+
+EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
+  c.Check();
+  backbone_ = register_module("backbone", Backbone(c));
+  const bool base32 = c.coarse == CoarseKind::kBase32;
+  const int coarse_in = base32 ? c.widths[4] : c.widths[2];
+  project_ = register_module("project",
+                             torch::nn::Conv2d(torch::nn::Conv2dOptions(coarse_in, c.d_model, 1)));
+  transformer_ = register_module("transformer",
+                                 CoarseTransformer(c.d_model, c.heads, c.layers, !base32));
+  if (base32) {
+    head_ = register_module("hypothesis", HypothesisHead(c));
+    segmentation_ = register_module("segmentation", Segmentation(c));
+  }
+  const bool needs_decoder = base32 || c.refinement != RefinementKind::kNone;
+  if (needs_decoder) decoder_ = register_module("decoder", Decoder(c, base32 ? 32 : 8));
+  if (c.refinement == RefinementKind::kUni) uni_ = register_module("refine_uni", UniRefinement(c));
+  if (c.refinement == RefinementKind::kBasic)
+    basic_ = register_module("refine_basic", BasicRefinement(c));
+}
+
+NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::Tensor& image1,
+                                      std::array<int64_t, 2> valid0,
+                                      std::array<int64_t, 2> valid1, StageTimes* times) {
+  const auto& c = config_;
+  const bool base32 = c.coarse == CoarseKind::kBase32;
+  const int stride = base32 ? kCoarseStride : kMiddleStride;
+  const int64_t B = image0.size(0);
+  StageClock clock(times, image0.device());
+  NetworkOutput out;
+
+  // Backbone: one batch when both images have the same size.
+  BackboneFeatures f0, f1;
+  if (image0.sizes() == image1.sizes()) {
+    const auto f = backbone_(torch::cat({image0, image1}, 0));
+    const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
+    f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
+    f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
+  } else {
+    f0 = backbone_(image0);
+    f1 = backbone_(image1);
+  }
+  clock.Mark("backbone");
+
+  // Coarse transformer on 1/32 (base32) or 1/8 (base8) tokens.
+  const torch::Tensor& c0 = base32 ? f0.f32 : f0.f8;
+  const torch::Tensor& c1 = base32 ? f1.f32 : f1.f8;
+  const std::array<int64_t, 2> grid0{c0.size(2), c0.size(3)}, grid1{c1.size(2), c1.size(3)};
+  const auto tv0 = ValidCells(grid0, valid0, stride, image0.device()).expand({B, -1});
+  const auto tv1 = ValidCells(grid1, valid1, stride, image0.device()).expand({B, -1});
+  const auto project = [&](const torch::Tensor& x) {
+    const auto y = project_(x);
+    FlopCount::Add(2.0 * y.numel() * x.size(1));
+    return Tokens(y);
+  };
+  auto [m1_0, m1_1] = transformer_(project(c0), project(c1), grid0, grid1, tv0, tv1);
+  clock.Mark("transformer");
+
+  torch::Tensor m3_0, m3_1;
+  const bool refine = c.refinement != RefinementKind::kNone;
+  if (base32) {
+    out.hypotheses = head_(m1_0, m1_1, grid0, grid1, tv1);
+    clock.Mark("hypotheses");
+    const auto d0 = decoder_(Map(m1_0, grid0), f0, refine);
+    if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, true).m3;
+    m3_0 = d0.m3;
+    clock.Mark("decoder");
+    out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses);
+    out.P_s = out.segmented.P_s;
+    out.P_t_coarse = out.segmented.P_t;
+    out.coarse_conf = out.segmented.conf;
+    clock.Mark("segmentation");
+  } else {
+    // LoFTR coarse matching: dual softmax, mutual nearest neighbours above a threshold.
+    const double scale = 1.0 / (c.d_model * c.dual_softmax_temperature);
+    auto sim = torch::matmul(m1_0, m1_1.transpose(1, 2)) * scale;   // [B, N0, N1]
+    FlopCount::Add(2.0 * sim.numel() * c.d_model);
+    const auto pair_valid = tv0.unsqueeze(2) & tv1.unsqueeze(1);
+    sim = sim.masked_fill(~pair_valid, -1e9);
+    out.base8_conf = torch::softmax(sim, 1) * torch::softmax(sim, 2);
+    const auto [best, j] = out.base8_conf.max(2);                   // [B, N0]
+    const auto col_best = std::get<0>(out.base8_conf.max(1));       // [B, N1]
+    const auto mutual = best == torch::gather(col_best, 1, j);
+    const auto centres0 = GridCentres(grid0[0], grid0[1], kMiddleStride, m1_0.options());
+    const auto centres1 = GridCentres(grid1[0], grid1[1], kMiddleStride, m1_0.options());
+    out.P_s = centres0.expand({B, -1, 2});
+    out.P_t_coarse = centres1.index_select(0, j.flatten()).view({B, -1, 2});
+    out.coarse_conf = best * (mutual & pair_valid.any(2)).to(best.scalar_type());
+    clock.Mark("hypotheses");
+    if (refine) {
+      m3_0 = decoder_(Map(m1_0, grid0), f0, true).m3;
+      m3_1 = decoder_(Map(m1_1, grid1), f1, true).m3;
+      clock.Mark("decoder");
+    }
+  }
+
+  if (refine) {
+    out.refined = uni_ ? uni_(m3_0, m3_1, out.P_s, out.P_t_coarse)
+                       : basic_(m3_0, m3_1, out.P_s, out.P_t_coarse);
+    out.P_t = out.refined.P_t;
+    out.fine_conf = out.refined.conf;
+    clock.Mark("refinement");
+  } else {
+    out.P_t = out.P_t_coarse;
+    out.fine_conf = torch::ones_like(out.coarse_conf);
+  }
+  const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
+  out.keep = Inside(out.P_s, valid0) & Inside(out.P_t, valid1) & (out.coarse_conf > coarse_thr) &
+             (out.fine_conf > c.fine_threshold);
+  return out;
+}
+
+void EtoNetworkImpl::SetThresholds(float coarse, float fine) {
+  if (coarse >= 0) (config_.coarse == CoarseKind::kBase32 ? config_.coarse_threshold
+                                                           : config_.base8_threshold) = coarse;
+  if (fine >= 0) config_.fine_threshold = fine;
+  config_.Check();
+}
+
+int64_t CountParameters(const torch::nn::Module& module) {
+  int64_t n = 0;
+  for (const auto& p : module.parameters()) n += p.numel();
+  return n;
+}
+
+}  // namespace eto::model

@@ -1,0 +1,73 @@
+// The whole ETO network (paper Fig. 2) and its ablation variants, selected by EtoConfig.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+#include <map>
+#include <string>
+
+#include "eto/model/backbone.h"
+#include "eto/model/config.h"
+#include "eto/model/decoder.h"
+#include "eto/model/hypothesis_head.h"
+#include "eto/model/refinement.h"
+#include "eto/model/segmentation.h"
+#include "eto/model/transformer.h"
+
+namespace eto::model {
+
+// Per-stage wall time in ms, keyed by stage name: backbone, transformer, hypotheses,
+// decoder, segmentation, refinement.
+using StageTimes = std::map<std::string, double>;
+
+struct NetworkOutput {
+  // base32 only.
+  Hypotheses hypotheses;
+  Segmented segmented;
+  // base8 only: dual-softmax confidence matrix [B, N0, N1].
+  torch::Tensor base8_conf;
+  // Refinement output (undefined tensors without refinement).
+  Refined refined;
+
+  // One candidate match per source unit (1/8 cell): [B, N, 2] pixels, [B, N] scores.
+  torch::Tensor P_s;          // source positions in image 0
+  torch::Tensor P_t_coarse;   // target positions before refinement
+  torch::Tensor P_t;          // final target positions
+  torch::Tensor coarse_conf;  // hypothesis / dual-softmax confidence
+  torch::Tensor fine_conf;    // fine confidence (1 without refinement)
+  torch::Tensor keep;         // [B, N] bool: inside both images and above the thresholds
+};
+
+class EtoNetworkImpl : public torch::nn::Module {
+ public:
+  explicit EtoNetworkImpl(const EtoConfig& config);
+
+  // image0 [B, C, H0, W0], image1 [B, C, H1, W1] normalised (ImagesToTensor), sides
+  // multiples of 32; valid0 / valid1 = (height, width) of the real content (the rest is
+  // padding). Stage times are recorded into `times` when given.
+  NetworkOutput forward(const torch::Tensor& image0, const torch::Tensor& image1,
+                        std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
+                        StageTimes* times = nullptr);
+
+  const EtoConfig& config() const { return config_; }
+  // Overrides the inference thresholds (a negative value keeps the current one).
+  void SetThresholds(float coarse, float fine);
+
+ private:
+  EtoConfig config_;
+  Backbone backbone_{nullptr};
+  torch::nn::Conv2d project_{nullptr};  // backbone 1/32 (or 1/8) -> d_model
+  CoarseTransformer transformer_{nullptr};
+  HypothesisHead head_{nullptr};
+  Decoder decoder_{nullptr};
+  Segmentation segmentation_{nullptr};
+  UniRefinement uni_{nullptr};
+  BasicRefinement basic_{nullptr};
+};
+TORCH_MODULE(EtoNetwork);
+
+// Number of parameters of a module.
+int64_t CountParameters(const torch::nn::Module& module);
+
+}  // namespace eto::model

@@ -1,0 +1,239 @@
+// The ETO network: every variant runs, the segmentation and refinement do what the paper
+// says when their weights are set by hand, weights round-trip, inference is deterministic
+// and keeps the pixel convention for sizes that are not multiples of 32.
+#include "eto/model/network.h"
+
+#include <gtest/gtest.h>
+
+#include "eto/model/eto_matcher.h"
+#include "eto/model/grid.h"
+#include "eto/model/image_tensor.h"
+#include "eto/model/weights.h"
+#include "eto/testing/synthetic.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::model {
+namespace {
+
+EtoConfig Tiny(const std::string& variant = "full") {
+  EtoConfig c = EtoConfig::Preset("tiny");
+  c.ApplyVariant(variant);
+  return c;
+}
+
+TEST(EtoConfig, PresetsVariantsAndJsonRoundTrip) {
+  for (const auto& preset : EtoConfig::PresetNames()) {
+    for (const auto& variant : EtoConfig::VariantNames()) {
+      EtoConfig c = EtoConfig::Preset(preset);
+      c.ApplyVariant(variant);
+      EXPECT_NO_THROW(c.Check()) << preset << " " << variant;
+      EXPECT_EQ(c.VariantName(), variant);
+      EXPECT_EQ(ToJson(ConfigFromJson(ToJson(c))), ToJson(c));
+    }
+  }
+  EXPECT_THROW(EtoConfig::Preset("huge"), InvalidInput);
+  EtoConfig c;
+  EXPECT_THROW(c.ApplyVariant("nope"), InvalidInput);
+  c.d_model = 250;  // not divisible by 4 heads
+  EXPECT_THROW(c.Check(), InvalidInput);
+  auto j = ToJson(EtoConfig{});
+  j["surprise"] = 1;
+  EXPECT_THROW(ConfigFromJson(j), InvalidInput);
+}
+
+TEST(EtoNetwork, EveryVariantRunsOnDifferentImageSizes) {
+  torch::manual_seed(0);
+  const auto a = torch::randn({1, 3, 96, 128}), b = torch::randn({1, 3, 64, 160});
+  for (const auto& variant : EtoConfig::VariantNames()) {
+    EtoNetwork net(Tiny(variant));
+    net->eval();
+    torch::NoGradGuard ng;
+    StageTimes times;
+    const NetworkOutput out = net->forward(a, b, {90, 120}, {64, 150}, &times);
+    const int64_t units = (96 / 8) * (128 / 8);
+    EXPECT_EQ(out.P_s.sizes(), (torch::IntArrayRef{1, units, 2})) << variant;
+    EXPECT_EQ(out.P_t.sizes(), (torch::IntArrayRef{1, units, 2})) << variant;
+    EXPECT_EQ(out.keep.sizes(), (torch::IntArrayRef{1, units})) << variant;
+    EXPECT_TRUE(torch::isfinite(out.P_t).all().item<bool>()) << variant;
+    EXPECT_TRUE(times.count("backbone") && times.count("transformer")) << variant;
+    // Source positions are the 1/8 unit centres: 8 c + 3.5.
+    EXPECT_FLOAT_EQ(out.P_s[0][1][0].item<float>(), 11.5f) << variant;
+    EXPECT_FLOAT_EQ(out.P_s[0][0][1].item<float>(), 3.5f) << variant;
+  }
+}
+
+TEST(Segmentation, PicksThePlantedHypothesis) {
+  EtoConfig c = Tiny("full");  // m2_dim 16, d_model 32, seg_dim 16
+  Segmentation seg(c);
+  torch::NoGradGuard ng;
+  // Identity projections and zero position embeddings: the score is the cosine between a
+  // unit's M2 feature and the first 16 channels of each candidate cell's M1 feature.
+  for (auto& p : seg->named_parameters()) p.value().zero_();
+  for (auto& p : seg->named_parameters()) {
+    if (p.key() == "unit_proj.weight") p.value().copy_(torch::eye(16));
+    if (p.key() == "cell_proj.weight") p.value().narrow(1, 0, 16).copy_(torch::eye(16));
+    if (p.key() == "log_scale") p.value().fill_(std::log(10.0));
+  }
+  // A 3x3 coarse grid (96x96 pixels); every cell has a distinct one-hot M1 feature.
+  const std::array<int64_t, 2> grid{3, 3};
+  auto m1 = torch::zeros({1, 9, 32});
+  for (int i = 0; i < 9; ++i) m1[0][i][i] = 1.0;
+  // Unit (row 5, col 6) lies in cell (1, 1) (index 4); plant cell (0, 2) (index 2), which is
+  // its candidate n = 2 (dy = -1, dx = +1).
+  auto m2 = torch::zeros({1, 16, 12, 12});
+  m2.index_put_({0, torch::indexing::Slice(), 5, 6}, m1[0][2].narrow(0, 0, 16));
+  Hypotheses hyp;
+  hyp.conf = torch::linspace(0.1, 0.9, 9).unsqueeze(0);
+  hyp.H = torch::eye(3).repeat({1, 9, 1, 1});
+  for (int i = 0; i < 9; ++i) hyp.H[0][i][0][2] = 100.0 * i;  // cell i shifts x by 100 i
+  const Segmented s = seg(m2, m1, grid, hyp);
+  const int64_t unit = 5 * 12 + 6;
+  EXPECT_EQ(s.pick[0][unit].item<int64_t>(), 2);
+  EXPECT_NEAR(s.P_t[0][unit][0].item<float>(), CellCentre(6, 8) + 200.0, 1e-4);
+  EXPECT_NEAR(s.P_t[0][unit][1].item<float>(), CellCentre(5, 8), 1e-4);
+  EXPECT_NEAR(s.conf[0][unit].item<float>(), 0.3f, 1e-6);
+  // Candidates outside the grid are never picked: a corner unit has 4 valid candidates.
+  EXPECT_EQ(s.cand_valid[0].sum().item<int64_t>(), 4);
+  EXPECT_TRUE(torch::gather(s.cand_valid.unsqueeze(0), 2, s.pick.unsqueeze(-1)).all().item<bool>());
+}
+
+TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
+  EtoConfig c = Tiny("full");  // m3_dim 8, 2 heads of 4 channels
+  UniRefinement refine(c);
+  torch::NoGradGuard ng;
+  for (auto& p : refine->named_parameters()) p.value().zero_();
+  for (auto& p : refine->named_parameters())
+    if (p.key() == "q.weight" || p.key() == "kv.weight") p.value().copy_(torch::eye(8));
+  // Target features k(x, y) = [x, y, x^2 + y^2, 1] per head; a query [a, b, -1/2, 0] / s^2
+  // (times sqrt(4) for the attention's scaling) gives logits -|p - (a, b)|^2 / (2 s^2) + const:
+  // a Gaussian around the true target, whose soft-argmax is (a, b).
+  const int64_t h = 24, w = 24;  // M3 of a 48 x 48 image
+  const auto centres = GridCentres(h, w, kFineStride, torch::TensorOptions());  // [h*w, 2]
+  const auto x = centres.select(1, 0), y = centres.select(1, 1);
+  const auto k4 = torch::stack({x, y, x * x + y * y, torch::ones_like(x)}, 0);  // [4, h*w]
+  const auto m3_1 = torch::cat({k4, k4}, 0).view({1, 8, h, w});
+  const double a = 23.3, b = 20.8, sigma = 2.0;
+  const auto q4 = torch::tensor({a, b, -0.5, 0.0}, torch::kFloat) * (2.0 / (sigma * sigma));
+  const auto m3_0 = torch::cat({q4, q4}).view({1, 8, 1, 1}).expand({1, 8, h, w}).contiguous();
+  const auto P_s = torch::tensor({{{11.5f, 11.5f}}});
+  const auto P_t = torch::tensor({{{24.4f, 19.6f}}});  // coarse estimate, ~1 px off
+  const Refined r = refine(m3_0, m3_1, P_s, P_t);
+  EXPECT_NEAR(r.centre[0][0][0].item<float>(), 24.5f, 1e-5);  // snapped to a 1/2 cell centre
+  EXPECT_NEAR(r.P_t[0][0][0].item<float>(), a, 0.02);
+  EXPECT_NEAR(r.P_t[0][0][1].item<float>(), b, 0.02);
+}
+
+class WeightsTest : public ::testing::Test {
+ protected:
+  std::string dir_ = eto::testing::ScratchDir();
+};
+
+TEST_F(WeightsTest, RoundTripReproducesOutputsExactly) {
+  torch::manual_seed(3);
+  EtoNetwork net(Tiny("full"));
+  net->eval();
+  const std::string path = dir_ + "/m.etow";
+  SaveWeights(path, net, {{"note", "test"}});
+  nlohmann::json meta;
+  EtoNetwork loaded = LoadWeights(path, &meta);
+  loaded->eval();
+  EXPECT_EQ(meta["note"], "test");
+  EXPECT_EQ(ToJson(ReadWeightsConfig(path)), ToJson(net->config()));
+  const auto a = torch::randn({1, 3, 64, 96}), b = torch::randn({1, 3, 64, 96});
+  torch::NoGradGuard ng;
+  const auto o1 = net->forward(a, b, {64, 96}, {64, 96});
+  const auto o2 = loaded->forward(a, b, {64, 96}, {64, 96});
+  EXPECT_TRUE(torch::equal(o1.P_t, o2.P_t));
+  EXPECT_TRUE(torch::equal(o1.fine_conf, o2.fine_conf));
+  // Folding BatchNorm changes nothing but rounding.
+  FuseBatchNorms(*loaded);
+  const auto o3 = loaded->forward(a, b, {64, 96}, {64, 96});
+  EXPECT_TRUE(torch::allclose(o1.P_t, o3.P_t, 1e-3, 1e-3));
+}
+
+TEST_F(WeightsTest, MismatchesAndCorruptionAreReportedClearly) {
+  EtoNetwork net(Tiny("full"));
+  const std::string path = dir_ + "/m.etow";
+  SaveWeights(path, net);
+  EtoConfig other = Tiny("full");
+  other.d_model = 64;
+  EtoNetwork wrong(other);
+  try {
+    LoadWeightsInto(path, wrong);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("another network config"), std::string::npos) << e.what();
+  }
+  // A file whose config says one thing and whose tensors another.
+  std::string bytes = ReadFile(path, "w");
+  const std::string key = "\"m3_dim\":8";
+  ASSERT_NE(bytes.find(key), std::string::npos);
+  std::string edited = bytes;
+  edited.replace(edited.find(key), key.size(), "\"m3_dim\":4");
+  WriteFileAtomic(dir_ + "/shapes.etow", edited);
+  try {
+    LoadWeights(dir_ + "/shapes.etow");
+    FAIL();
+  } catch (const InvalidInput& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("has shape [8"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("the network expects [4"), std::string::npos) << msg;
+  }
+  WriteFileAtomic(dir_ + "/trunc.etow", bytes.substr(0, bytes.size() / 2));
+  EXPECT_THROW(LoadWeights(dir_ + "/trunc.etow"), InvalidInput);
+  WriteFileAtomic(dir_ + "/junk.etow", "definitely not weights");
+  EXPECT_THROW(LoadWeights(dir_ + "/junk.etow"), InvalidInput);
+  EXPECT_THROW(LoadWeights(dir_ + "/missing.etow"), InvalidInput);
+  std::string version = bytes;
+  version[8] = 9;
+  WriteFileAtomic(dir_ + "/version.etow", version);
+  try {
+    LoadWeights(dir_ + "/version.etow");
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("format version 9"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {
+  torch::manual_seed(5);
+  EtoConfig c = Tiny("full");
+  c.coarse_threshold = 0.f;
+  c.fine_threshold = 0.f;
+  EtoNetwork net(c);
+  net->eval();
+  const cv::Mat a = eto::testing::MakeTexturedImage({100, 70}, 1);
+  const cv::Mat b = eto::testing::MakeTexturedImage({90, 81}, 2);
+  const Matches m1 = MatchWithNetwork(net, a, b, torch::kCPU, false);
+  const Matches m2 = MatchWithNetwork(net, a, b, torch::kCPU, false);
+  ASSERT_GT(m1.size(), 0u);
+  ASSERT_EQ(m1.size(), m2.size());
+  for (size_t i = 0; i < m1.size(); ++i) {
+    EXPECT_EQ(m1.keypoints1[i], m2.keypoints1[i]);
+    const cv::Point2f p = m1.keypoints0[i], q = m1.keypoints1[i];
+    // Source keypoints are 1/8 unit centres inside the real (unpadded) image.
+    EXPECT_FLOAT_EQ(std::fmod(p.x - 3.5f, 8.f), 0.f);
+    EXPECT_FLOAT_EQ(std::fmod(p.y - 3.5f, 8.f), 0.f);
+    EXPECT_LE(p.x, 100 - 0.5f);
+    EXPECT_LE(p.y, 70 - 0.5f);
+    EXPECT_GE(q.x, -0.5f);
+    EXPECT_LE(q.x, 90 - 0.5f);
+    EXPECT_LE(q.y, 81 - 0.5f);
+  }
+  // 13 x 9 units have centres inside 100 x 70.
+  EXPECT_LE(m1.size(), 13u * 9u);
+}
+
+TEST(ImageToTensor, NormalisesRgbAndGray) {
+  cv::Mat bgr(2, 2, CV_8UC3, cv::Scalar(0, 0, 255));  // pure red in BGR
+  const auto t = ImageToTensor(bgr, 3, torch::kCPU);
+  EXPECT_EQ(t.sizes(), (torch::IntArrayRef{1, 3, 2, 2}));
+  EXPECT_NEAR(t[0][0][0][0].item<float>(), (1.0 - 0.485) / 0.229, 1e-5);  // R channel first
+  EXPECT_NEAR(t[0][2][0][0].item<float>(), (0.0 - 0.406) / 0.225, 1e-5);
+  const auto g = ImageToTensor(cv::Mat(2, 2, CV_8U, cv::Scalar(255)), 1, torch::kCPU);
+  EXPECT_NEAR(g[0][0][1][1].item<float>(), (1.0 - 0.45) / 0.225, 1e-5);
+}
+
+}  // namespace
+}  // namespace eto::model

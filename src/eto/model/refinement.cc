@@ -1,0 +1,94 @@
+#include "eto/model/refinement.h"
+
+#include "eto/model/grid.h"
+
+namespace eto::model {
+
+namespace {
+
+// Features of window cells around `centres` [B, N, 2]: [B, N, K, C].
+torch::Tensor SampleWindows(const torch::Tensor& m3, const torch::Tensor& centres,
+                            const torch::Tensor& offsets) {
+  const int64_t B = centres.size(0), N = centres.size(1), K = offsets.size(0);
+  const auto points = (centres.unsqueeze(2) + offsets).view({B, N * K, 2});
+  return SampleAtPixels(m3, points, kFineStride).view({B, N, K, -1});
+}
+
+}  // namespace
+
+torch::Tensor SnapToFineCell(const torch::Tensor& xy) {
+  const double c0 = CellCentre(0, kFineStride);
+  return torch::round((xy - c0) / kFineStride) * kFineStride + c0;
+}
+
+torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options) {
+  const auto r = (torch::arange(window, options) - window / 2) * kFineStride;
+  return torch::stack({r.repeat(window), r.repeat_interleave(window)}, -1);  // (x, y)
+}
+
+UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
+    : window_(c.fine_window), heads_(c.fine_heads) {
+  const int C = c.m3_dim;
+  q_ = register_module("q", torch::nn::Linear(C, C));
+  kv_ = register_module("kv", torch::nn::Linear(C, C));
+  merge_ = register_module("merge", torch::nn::Linear(C, C));
+  conf_ = register_module("conf", torch::nn::Linear(2 * C, 1));
+  window_embed_ = register_parameter("window_embed", torch::randn({window_ * window_, C}) * 0.02);
+}
+
+Refined UniRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1,
+                                   const torch::Tensor& P_s, const torch::Tensor& P_t) {
+  Refined r;
+  const int64_t B = P_s.size(0), N = P_s.size(1);
+  r.offsets = WindowOffsets(window_, P_s.options());
+  r.centre = SnapToFineCell(P_t);
+  const auto query = SampleAtPixels(m3_0, P_s, kFineStride);               // [B, N, C]
+  const auto keys = SampleWindows(m3_1, r.centre, r.offsets) + window_embed_;  // [B, N, K, C]
+  const int64_t K = keys.size(2), C = keys.size(3), D = C / heads_;
+  const auto q = CountedLinear(q_, query).view({B, N, heads_, 1, D});
+  const auto kv = CountedLinear(kv_, keys).view({B, N, K, heads_, D}).permute({0, 1, 3, 2, 4});
+  const auto logits = torch::matmul(q, kv.transpose(-1, -2)).squeeze(-2) / std::sqrt(double(D));
+  FlopCount::Add(4.0 * B * N * K * C);
+  const auto attn = torch::softmax(logits, -1);                              // [B, N, h, K]
+  const auto message =
+      CountedLinear(merge_, torch::matmul(attn.unsqueeze(-2), kv).squeeze(-2).flatten(-2));
+  r.weights = attn.mean(2);                                                  // [B, N, K]
+  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                    // soft-argmax
+  r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
+  return r;
+}
+
+BasicRefinementImpl::BasicRefinementImpl(const EtoConfig& c) : window_(c.basic_window) {
+  self_ = register_module("self", AttentionLayer(c.m3_dim, c.fine_heads, false));
+  cross_ = register_module("cross", AttentionLayer(c.m3_dim, c.fine_heads, false));
+  conf_ = register_module("conf", torch::nn::Linear(2 * c.m3_dim, 1));
+}
+
+Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1,
+                                     const torch::Tensor& P_s, const torch::Tensor& P_t) {
+  Refined r;
+  const int64_t B = P_s.size(0), N = P_s.size(1);
+  r.offsets = WindowOffsets(window_, P_s.options());
+  r.centre = SnapToFineCell(P_t);
+  const int64_t K = r.offsets.size(0);
+  // Source window centred exactly on P_s (bilinear), target window on the snapped P_t.
+  auto w0 = SampleWindows(m3_0, P_s, r.offsets).flatten(0, 1);      // [B*N, K, C]
+  auto w1 = SampleWindows(m3_1, r.centre, r.offsets).flatten(0, 1);
+  const torch::Tensor none;
+  const auto y0 = self_(w0, w0, none, none, none), y1 = self_(w1, w1, none, none, none);
+  w0 = cross_(y0, y1, none, none, none);
+  w1 = cross_(y1, y0, none, none, none);
+  const auto centre = w0.select(1, K / 2);                          // [B*N, C]
+  const int64_t C = centre.size(-1);
+  const auto logits = torch::matmul(w1, centre.unsqueeze(-1)).squeeze(-1) / std::sqrt(double(C));
+  FlopCount::Add(2.0 * B * N * K * C);
+  const auto heat = torch::softmax(logits, -1);                     // [B*N, K]
+  const auto expected = torch::matmul(heat.unsqueeze(1), w1).squeeze(1);
+  r.weights = heat.view({B, N, K});
+  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);
+  r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1)))
+               .view({B, N});
+  return r;
+}
+
+}  // namespace eto::model

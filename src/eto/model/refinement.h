@@ -1,0 +1,59 @@
+// Refinement at M3 (1/2): the paper's uni-directional cross-attention (Sec. 3.5) and, for
+// the ablation, LoFTR's basic refinement (self + cross attention on windows of both images).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "eto/model/config.h"
+#include "eto/model/layers.h"
+#include "eto/model/transformer.h"
+
+namespace eto::model {
+
+struct Refined {
+  torch::Tensor P_t;      // [B, N, 2] refined target positions (pixels)
+  torch::Tensor conf;     // [B, N] fine confidence in (0, 1)
+  torch::Tensor centre;   // [B, N, 2] pixel centre of the target window
+  torch::Tensor weights;  // [B, N, K] attention / heat map over the K window cells
+  torch::Tensor offsets;  // [K, 2] pixel offsets of the window cells from the centre
+};
+
+// Nearest 1/2-cell centre of pixel positions [.., 2].
+torch::Tensor SnapToFineCell(const torch::Tensor& xy);
+// Pixel offsets [window^2, 2] (x, y) of a window x window block of 1/2 cells, row-major.
+torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options);
+
+// One query per match: the source M3 feature at P_s attends to the target M3 features of a
+// 7x7 window around P_t (snapped to a 1/2 cell); K and V share one projection; a learned
+// positional encoding marks the window offsets. Output: the soft-argmax of the attention
+// over the window (-> refined P_t) and a fine confidence.
+class UniRefinementImpl : public torch::nn::Module {
+ public:
+  explicit UniRefinementImpl(const EtoConfig& config);
+  Refined forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1, const torch::Tensor& P_s,
+                  const torch::Tensor& P_t);
+
+ private:
+  int window_, heads_;
+  torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
+  torch::Tensor window_embed_;  // [K, m3_dim]
+};
+TORCH_MODULE(UniRefinement);
+
+// LoFTR's fine stage: 5x5 windows around P_s (image 0) and P_t (image 1) at 1/2, one self +
+// cross layer pair over the 2 x 25 tokens, then the centre source token's softmax heat map
+// over the target window; the expectation of the offsets refines P_t.
+class BasicRefinementImpl : public torch::nn::Module {
+ public:
+  explicit BasicRefinementImpl(const EtoConfig& config);
+  Refined forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1, const torch::Tensor& P_s,
+                  const torch::Tensor& P_t);
+
+ private:
+  int window_;
+  AttentionLayer self_{nullptr}, cross_{nullptr};
+  torch::nn::Linear conf_{nullptr};
+};
+TORCH_MODULE(BasicRefinement);
+
+}  // namespace eto::model

@@ -1,0 +1,67 @@
+#include "eto/model/segmentation.h"
+
+#include "eto/model/grid.h"
+
+namespace eto::model {
+
+namespace {
+constexpr int kUnitsPerCell = kCoarseStride / kMiddleStride;  // 4 units of 1/8 per 1/32 side
+}  // namespace
+
+SegmentationImpl::SegmentationImpl(const EtoConfig& c) : enabled_(c.segmentation) {
+  if (!enabled_) return;
+  unit_proj_ = register_module("unit_proj", torch::nn::Linear(c.m2_dim, c.seg_dim));
+  cell_proj_ = register_module("cell_proj", torch::nn::Linear(c.d_model, c.seg_dim));
+  sub_embed_ = register_parameter("sub_embed",
+                                  torch::randn({kUnitsPerCell * kUnitsPerCell, c.m2_dim}) * 0.02);
+  cand_embed_ = register_parameter("cand_embed", torch::randn({kCandidates, c.d_model}) * 0.02);
+  log_scale_ = register_parameter("log_scale", torch::full({1}, std::log(10.0)));
+}
+
+Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
+                                    std::array<int64_t, 2> grid0, const Hypotheses& hyp) {
+  const int64_t B = m2_0.size(0), h2 = m2_0.size(2), w2 = m2_0.size(3), N2 = h2 * w2;
+  const int64_t h0 = grid0[0], w0 = grid0[1];
+  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(m2_0.device());
+  Segmented s;
+  s.P_s = GridCentres(h2, w2, kMiddleStride, m1_0.options()).expand({B, N2, 2});
+
+  // Candidate cells: the 3x3 coarse cells around each unit's own cell.
+  const auto r8 = torch::arange(h2, lopt).repeat_interleave(w2);
+  const auto c8 = torch::arange(w2, lopt).repeat(h2);
+  const auto d = torch::arange(-1, 2, lopt);
+  const auto dy = d.repeat_interleave(3), dx = d.repeat(3);                  // [9]
+  const auto cr = torch::div(r8, kUnitsPerCell, "floor").unsqueeze(-1) + dy;                   // [N2, 9]
+  const auto cc = torch::div(c8, kUnitsPerCell, "floor").unsqueeze(-1) + dx;
+  s.cand_valid = (cr >= 0) & (cr < h0) & (cc >= 0) & (cc < w0);
+  s.cand_cell = cr.clamp(0, h0 - 1) * w0 + cc.clamp(0, w0 - 1);
+
+  if (enabled_) {
+    // Score = cosine(proj(f2_j + pos(sub-position)), proj(f1_n + pos(n))) * learned scale.
+    const auto sub = (r8 % kUnitsPerCell) * kUnitsPerCell + (c8 % kUnitsPerCell);  // [N2]
+    const auto f2 = m2_0.flatten(2).transpose(1, 2) + sub_embed_.index_select(0, sub);  // [B,N2,C2]
+    const auto a = torch::nn::functional::normalize(
+        CountedLinear(unit_proj_, f2), torch::nn::functional::NormalizeFuncOptions().dim(-1));
+    const auto cells = CountedLinear(cell_proj_, m1_0);                             // [B,N0,S]
+    // proj(f1_n + pos(n)) = proj(f1_n) + W pos(n): project the embedding without the bias.
+    const auto cand = cells.index_select(1, s.cand_cell.flatten()).view({B, N2, kCandidates, -1}) +
+                      torch::matmul(cand_embed_, cell_proj_->weight.t());
+    const auto b = torch::nn::functional::normalize(
+        cand, torch::nn::functional::NormalizeFuncOptions().dim(-1));
+    s.scores = (a.unsqueeze(2) * b).sum(-1) * log_scale_.exp();                   // [B,N2,9]
+    s.scores = s.scores.masked_fill(~s.cand_valid.unsqueeze(0),
+                                    -std::numeric_limits<float>::infinity());
+    s.pick = s.scores.argmax(-1);
+  } else {
+    s.pick = torch::full({B, N2}, kOwnCandidate, lopt);
+  }
+
+  const auto picked_cell = torch::gather(s.cand_cell.unsqueeze(0).expand({B, N2, kCandidates}), 2,
+                                         s.pick.unsqueeze(-1)).squeeze(-1);         // [B, N2]
+  const auto H = torch::gather(hyp.H, 1, picked_cell.view({B, N2, 1, 1}).expand({B, N2, 3, 3}));
+  s.P_t = ApplyHomographies(H, s.P_s.unsqueeze(-2)).squeeze(-2);
+  s.conf = torch::gather(hyp.conf, 1, picked_cell);
+  return s;
+}
+
+}  // namespace eto::model

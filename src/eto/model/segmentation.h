@@ -1,0 +1,46 @@
+// Segmentation (paper Sec. 3.4): every 1/8 unit picks, among the hypotheses of the 3x3
+// coarse cells around its own (index 4 = its own cell, the paper's H5), the one whose
+// region it belongs to, and is mapped by it: P_t = H_pick P_s.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+
+#include "eto/model/config.h"
+#include "eto/model/hypothesis_head.h"
+#include "eto/model/layers.h"
+
+namespace eto::model {
+
+// Number of candidate hypotheses per unit, and the index of the unit's own cell.
+constexpr int kCandidates = 9;
+constexpr int kOwnCandidate = 4;
+
+struct Segmented {
+  torch::Tensor P_s;        // [B, N2, 2] unit centres in image 0 (pixels)
+  torch::Tensor P_t;        // [B, N2, 2] their targets under the picked hypotheses
+  torch::Tensor conf;       // [B, N2] confidence of the picked hypothesis
+  torch::Tensor pick;       // [B, N2] picked candidate in [0, 9) (long)
+  torch::Tensor scores;     // [B, N2, 9] candidate scores (undefined without segmentation)
+  torch::Tensor cand_cell;  // [N2, 9] coarse cell index of each candidate (clamped)
+  torch::Tensor cand_valid; // [N2, 9] candidate lies inside the coarse grid
+};
+
+class SegmentationImpl : public torch::nn::Module {
+ public:
+  explicit SegmentationImpl(const EtoConfig& config);
+  // m2_0 [B, m2_dim, 4 h0, 4 w0], m1_0 [B, N0, d] on grid0 = (h0, w0).
+  Segmented forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
+                    std::array<int64_t, 2> grid0, const Hypotheses& hypotheses);
+
+ private:
+  bool enabled_;
+  torch::nn::Linear unit_proj_{nullptr}, cell_proj_{nullptr};
+  torch::Tensor sub_embed_;   // [16, m2_dim]: position of the unit inside its cell
+  torch::Tensor cand_embed_;  // [9, d]: position of the candidate cell around the unit's
+  torch::Tensor log_scale_;   // learned temperature of the cosine scores
+};
+TORCH_MODULE(Segmentation);
+
+}  // namespace eto::model

@@ -1,0 +1,177 @@
+#include "eto/model/weights.h"
+
+#include <fmt/ranges.h>
+
+#include <cstring>
+#include <set>
+
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::model {
+
+namespace {
+
+constexpr char kMagic[8] = {'E', 'T', 'O', 'W', 'G', 'H', 'T', '\0'};
+constexpr size_t kPrefix = 20;
+
+// All parameters and buffers by name.
+std::vector<std::pair<std::string, torch::Tensor>> NamedTensors(torch::nn::Module& m) {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& p : m.named_parameters()) out.emplace_back(p.key(), p.value());
+  for (const auto& b : m.named_buffers()) out.emplace_back(b.key(), b.value());
+  return out;
+}
+
+struct Parsed {
+  nlohmann::json header;
+  std::string bytes;
+  size_t data_start = 0;
+};
+
+Parsed Parse(const std::string& path, bool header_only) {
+  Parsed p;
+  p.bytes = ReadFile(path, "weights file");
+  const auto bad = [&](const std::string& why) {
+    return InvalidInput(fmt::format("weights file '{}' is not usable: {}", path, why));
+  };
+  if (p.bytes.size() < kPrefix || std::memcmp(p.bytes.data(), kMagic, 8) != 0)
+    throw bad("it does not start with the eto weights signature (is it an eto model file?)");
+  uint32_t version = 0;
+  uint64_t length = 0;
+  std::memcpy(&version, p.bytes.data() + 8, 4);
+  std::memcpy(&length, p.bytes.data() + 12, 8);
+  if (version != kWeightsFormatVersion)
+    throw bad(fmt::format("format version {} (this eto reads version {})", version,
+                          kWeightsFormatVersion));
+  if (length > p.bytes.size() - kPrefix) throw bad("the header is truncated");
+  try {
+    p.header = nlohmann::json::parse(p.bytes.begin() + kPrefix, p.bytes.begin() + kPrefix + length);
+  } catch (const nlohmann::json::exception& e) {
+    throw bad(fmt::format("the header is not valid JSON ({})", e.what()));
+  }
+  if (!p.header.is_object() || !p.header.contains("config") || !p.header.contains("tensors") ||
+      !p.header["tensors"].is_array())
+    throw bad("the header lacks 'config' or 'tensors'");
+  p.data_start = kPrefix + length;
+  if (header_only) p.bytes.clear();
+  return p;
+}
+
+EtoConfig ConfigOf(const Parsed& p, const std::string& path) {
+  try {
+    return ConfigFromJson(p.header["config"]);
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(fmt::format("weights file '{}': {}", path, e.what()));
+  }
+}
+
+void Fill(const Parsed& p, const std::string& path, EtoNetwork& network) {
+  std::map<std::string, torch::Tensor> wanted;
+  for (auto& [name, t] : NamedTensors(*network)) wanted[name] = t;
+  std::vector<std::string> problems;
+  std::set<std::string> seen;
+  const size_t data_size = p.bytes.size() - p.data_start;
+  torch::NoGradGuard no_grad;
+  for (const auto& entry : p.header["tensors"]) {
+    try {
+      const std::string name = entry.at("name");
+      const std::string dtype = entry.at("dtype");
+      const std::vector<int64_t> shape = entry.at("shape");
+      const uint64_t offset = entry.at("offset"), nbytes = entry.at("nbytes");
+      seen.insert(name);
+      const auto it = wanted.find(name);
+      if (it == wanted.end()) {
+        problems.push_back(fmt::format("unexpected tensor '{}'", name));
+        continue;
+      }
+      torch::Tensor& target = it->second;
+      if (target.sizes() != torch::IntArrayRef(shape)) {
+        problems.push_back(fmt::format("'{}' has shape [{}] in the file, the network expects [{}]",
+                                       name, fmt::join(shape, ", "), fmt::join(target.sizes(), ", ")));
+        continue;
+      }
+      const auto type = dtype == "f32" ? torch::kFloat : dtype == "i64" ? torch::kLong : torch::kByte;
+      const size_t elem = dtype == "f32" ? 4 : dtype == "i64" ? 8 : 0;
+      if (elem == 0 || nbytes != elem * static_cast<uint64_t>(target.numel()) ||
+          offset > data_size || nbytes > data_size - offset) {
+        problems.push_back(fmt::format("'{}' has a bad dtype, size or offset (file truncated?)", name));
+        continue;
+      }
+      auto src = torch::from_blob(const_cast<char*>(p.bytes.data() + p.data_start + offset), shape,
+                                  torch::TensorOptions().dtype(type));
+      if (type == torch::kFloat && !torch::isfinite(src).all().item<bool>()) {
+        problems.push_back(fmt::format("'{}' contains NaN or infinite values", name));
+        continue;
+      }
+      target.copy_(src.to(target.dtype()));
+    } catch (const nlohmann::json::exception& e) {
+      problems.push_back(fmt::format("a tensor entry is malformed ({})", e.what()));
+    }
+  }
+  for (const auto& [name, t] : wanted)
+    if (!seen.count(name)) problems.push_back(fmt::format("missing tensor '{}'", name));
+  if (!problems.empty()) {
+    const size_t shown = std::min<size_t>(problems.size(), 12);
+    throw InvalidInput(fmt::format(
+        "weights file '{}' does not match its network config ({} problem{}): {}{}", path,
+        problems.size(), problems.size() == 1 ? "" : "s",
+        fmt::join(problems.begin(), problems.begin() + shown, "; "),
+        shown < problems.size() ? "; ..." : ""));
+  }
+}
+
+}  // namespace
+
+void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::json& meta) {
+  nlohmann::json tensors = nlohmann::json::array();
+  std::string data;
+  for (auto& [name, t] : NamedTensors(*network)) {
+    const bool is_long = t.scalar_type() == torch::kLong;
+    const auto c = (is_long ? t.to(torch::kLong) : t.to(torch::kFloat)).to(torch::kCPU).contiguous();
+    const size_t nbytes = c.numel() * c.element_size();
+    tensors.push_back({{"name", name},
+                       {"dtype", is_long ? "i64" : "f32"},
+                       {"shape", c.sizes().vec()},
+                       {"offset", data.size()},
+                       {"nbytes", nbytes}});
+    data.append(static_cast<const char*>(c.data_ptr()), nbytes);
+  }
+  const std::string header =
+      nlohmann::json{{"config", ToJson(network->config())},
+                     {"meta", meta.is_null() ? nlohmann::json::object() : meta},
+                     {"tensors", tensors}}
+          .dump();
+  std::string file(kMagic, 8);
+  const uint32_t version = kWeightsFormatVersion;
+  const uint64_t length = header.size();
+  file.append(reinterpret_cast<const char*>(&version), 4);
+  file.append(reinterpret_cast<const char*>(&length), 8);
+  file += header;
+  file += data;
+  WriteFileAtomic(path, file);
+}
+
+EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta) {
+  const Parsed p = Parse(path, false);
+  EtoNetwork network(ConfigOf(p, path));
+  Fill(p, path, network);
+  if (meta) *meta = p.header.value("meta", nlohmann::json::object());
+  return network;
+}
+
+void LoadWeightsInto(const std::string& path, EtoNetwork& network) {
+  const Parsed p = Parse(path, false);
+  const EtoConfig file_config = ConfigOf(p, path);
+  ETO_REQUIRE(ToJson(file_config) == ToJson(network->config()),
+              "weights file '{}' was made for another network config: {}", path,
+              ToJson(file_config).dump());
+  Fill(p, path, network);
+}
+
+EtoConfig ReadWeightsConfig(const std::string& path) {
+  const Parsed p = Parse(path, true);
+  return ConfigOf(p, path);
+}
+
+}  // namespace eto::model

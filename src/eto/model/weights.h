@@ -1,0 +1,38 @@
+// The inference weights file: one self-describing file holding the format version, the
+// network config and every tensor.
+//
+// Layout (little-endian):
+//   bytes 0..7    magic "ETOWGHT\0"
+//   bytes 8..11   uint32 format version (kWeightsFormatVersion)
+//   bytes 12..19  uint64 length L of the JSON header
+//   bytes 20..    JSON header: {"config": {...}, "meta": {...}, "tensors": [{"name",
+//                 "dtype": "f32"|"i64", "shape": [...], "offset", "nbytes"}, ...]}
+//   then the tensor data; offsets count from the end of the header.
+// Python reads it with numpy alone (see docs/WEIGHTS.md).
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+#include "eto/model/network.h"
+
+namespace eto::model {
+
+constexpr uint32_t kWeightsFormatVersion = 1;
+
+// Writes every parameter and buffer of `network` with its config (atomically).
+void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::json& meta = {});
+
+// Builds the network the file describes and loads its tensors. Throws InvalidInput when the
+// file is missing, truncated, corrupt, of another format version, or when its tensors do not
+// match the config's network (naming every missing, unexpected or mis-shaped tensor).
+EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta = nullptr);
+
+// Loads the file's tensors into an existing network of the same config.
+void LoadWeightsInto(const std::string& path, EtoNetwork& network);
+
+// The config stored in a weights file (reads only the header).
+EtoConfig ReadWeightsConfig(const std::string& path);
+
+}  // namespace eto::model
