@@ -43,6 +43,7 @@ set(ETO_SOURCES
   src/eto/util/fs.cc
   src/eto/util/progress.cc
   src/eto/image/image.cc
+  src/eto/image/synthetic.cc
   src/eto/geometry/homography.cc
   src/eto/geometry/pose.cc
   src/eto/core/matcher.cc
@@ -80,8 +81,13 @@ add_executable(eto
   src/eto/cli/common.cc
   src/eto/cli/match_command.cc
   src/eto/cli/eval_command.cc
+  src/eto/cli/model_command.cc
+  src/eto/cli/bench_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
+# The model and bench commands include torch: share the library's precompiled header.
+set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_command.cc
+  PROPERTIES COMPILE_OPTIONS "${TORCH_CXX_FLAGS}")
 target_compile_options(eto PRIVATE -Wall -Wextra)
 
 # ---------------------------------------------------------------------------------------
@@ -91,7 +97,7 @@ if(ETO_BUILD_TESTS)
   enable_testing()
   add_executable(eto_tests
     src/eto/testing/test_main.cc
-    src/eto/testing/synthetic.cc
+    src/eto/testing/scratch.cc
     src/eto/util/fs_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc

@@ -9,7 +9,7 @@
 #include <sys/wait.h>
 
 #include "eto/io/image_io.h"
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/fs.h"
 
 namespace eto {

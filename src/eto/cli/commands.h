@@ -25,5 +25,7 @@ MatcherOptions MatcherFromFlags(const MatcherFlags& flags);
 void AddMatchCommand(CLI::App& app);
 void AddEvalCommand(CLI::App& app);
 void AddMethodsCommand(CLI::App& app);
+void AddModelCommand(CLI::App& app);
+void AddBenchCommand(CLI::App& app);
 
 }  // namespace eto::cli

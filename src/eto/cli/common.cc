@@ -18,6 +18,14 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
       ->capture_default_str();
   cmd->add_flag("!--no-cross-check", flags.options.cross_check,
                 "keep matches that are not mutual nearest neighbours");
+  cmd->add_option("--model", flags.options.model_path, "eto: weights file");
+  cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
+      ->capture_default_str();
+  cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
+  cmd->add_option("--coarse-threshold", flags.options.coarse_threshold,
+                  "eto: coarse confidence threshold (default: the model's)");
+  cmd->add_option("--fine-threshold", flags.options.fine_threshold,
+                  "eto: fine confidence threshold (default: the model's)");
 }
 
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {

@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
   eto::cli::AddMatchCommand(app);
   eto::cli::AddEvalCommand(app);
   eto::cli::AddMethodsCommand(app);
+  eto::cli::AddModelCommand(app);
+  eto::cli::AddBenchCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

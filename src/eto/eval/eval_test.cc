@@ -13,7 +13,7 @@
 #include "eto/eval/pose_eval.h"
 #include "eto/geometry/homography.h"
 #include "eto/matchers/factory.h"
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/fs.h"
 
 namespace eto {

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 

@@ -9,7 +9,7 @@
 #include "eto/geometry/homography.h"
 #include "eto/io/image_io.h"
 #include "eto/matchers/factory.h"
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 
 namespace eto {

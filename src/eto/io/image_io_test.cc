@@ -6,7 +6,7 @@
 
 #include <fstream>
 
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 

@@ -147,19 +147,31 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
     }
   }
 
+  const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
+  const auto coarse_keep = Inside(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
   if (refine) {
-    out.refined = uni_ ? uni_(m3_0, m3_1, out.P_s, out.P_t_coarse)
-                       : basic_(m3_0, m3_1, out.P_s, out.P_t_coarse);
-    out.P_t = out.refined.P_t;
-    out.fine_conf = out.refined.conf;
+    const auto run = [&](const torch::Tensor& ps, const torch::Tensor& pt) {
+      return uni_ ? uni_(m3_0, m3_1, ps, pt) : basic_(m3_0, m3_1, ps, pt);
+    };
+    if (is_training() || B != 1) {
+      out.refined = run(out.P_s, out.P_t_coarse);
+      out.P_t = out.refined.P_t;
+      out.fine_conf = out.refined.conf;
+    } else {
+      // Inference on one pair: refine only the coarse matches that can be kept.
+      const auto idx = coarse_keep[0].nonzero().squeeze(1);
+      out.refined = run(out.P_s.index_select(1, idx), out.P_t_coarse.index_select(1, idx));
+      out.P_t = out.P_t_coarse.clone();
+      out.P_t.index_copy_(1, idx, out.refined.P_t.to(out.P_t.scalar_type()));
+      out.fine_conf = torch::zeros_like(out.coarse_conf);
+      out.fine_conf.index_copy_(1, idx, out.refined.conf.to(out.fine_conf.scalar_type()));
+    }
     clock.Mark("refinement");
   } else {
     out.P_t = out.P_t_coarse;
     out.fine_conf = torch::ones_like(out.coarse_conf);
   }
-  const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
-  out.keep = Inside(out.P_s, valid0) & Inside(out.P_t, valid1) & (out.coarse_conf > coarse_thr) &
-             (out.fine_conf > c.fine_threshold);
+  out.keep = coarse_keep & Inside(out.P_t, valid1) & (out.fine_conf > c.fine_threshold);
   return out;
 }
 

@@ -27,7 +27,9 @@ struct NetworkOutput {
   Segmented segmented;
   // base8 only: dual-softmax confidence matrix [B, N0, N1].
   torch::Tensor base8_conf;
-  // Refinement output (undefined tensors without refinement).
+  // Refinement output (undefined tensors without refinement). In inference on a single pair
+  // (eval mode, B = 1) only the coarse matches that pass the coarse checks are refined, and
+  // `refined` holds just those.
   Refined refined;
 
   // One candidate match per source unit (1/8 cell): [B, N, 2] pixels, [B, N] scores.

@@ -9,7 +9,7 @@
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 

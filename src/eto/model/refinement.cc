@@ -11,7 +11,7 @@ torch::Tensor SampleWindows(const torch::Tensor& m3, const torch::Tensor& centre
                             const torch::Tensor& offsets) {
   const int64_t B = centres.size(0), N = centres.size(1), K = offsets.size(0);
   const auto points = (centres.unsqueeze(2) + offsets).view({B, N * K, 2});
-  return SampleAtPixels(m3, points, kFineStride).view({B, N, K, -1});
+  return SampleAtPixels(m3, points, kFineStride).view({B, N, K, m3.size(1)});
 }
 
 }  // namespace

@@ -4,7 +4,7 @@
 
 #include <filesystem>
 
-#include "eto/testing/synthetic.h"
+#include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 
 namespace eto {

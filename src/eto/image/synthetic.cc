@@ -1,15 +1,11 @@
-#include "eto/testing/synthetic.h"
-
-#include <unistd.h>
+#include "eto/image/synthetic.h"
 
 #include <opencv2/imgproc.hpp>
 
-#include <cstdlib>
-#include <filesystem>
 #include <random>
 #include <vector>
 
-namespace eto::testing {
+namespace eto {
 
 cv::Mat MakeTexturedImage(const cv::Size& size, uint64_t seed) {
   cv::RNG rng(seed);
@@ -56,22 +52,4 @@ cv::Mat WarpImage(const cv::Mat& image, const cv::Matx33d& H, const cv::Size& si
   return out;
 }
 
-std::string ScratchDir() {
-  static const std::filesystem::path root = [] {
-    std::string tmpl = (std::filesystem::temp_directory_path() / "eto_test_XXXXXX").string();
-    const char* made = ::mkdtemp(tmpl.data());
-    std::filesystem::path p = made ? made : tmpl;
-    static const std::string keep = p.string();
-    std::atexit([] {
-      std::error_code ec;
-      std::filesystem::remove_all(keep, ec);
-    });
-    return p;
-  }();
-  static int counter = 0;
-  const auto dir = root / std::to_string(counter++);
-  std::filesystem::create_directories(dir);
-  return dir.string();
-}
-
-}  // namespace eto::testing
+}  // namespace eto
