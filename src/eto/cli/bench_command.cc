@@ -27,6 +27,7 @@ struct BenchArgs {
   std::string dtype = "f32", device = "cpu";
   int iters = 20, warmup = 10;
   float coarse_threshold = 0.f, fine_threshold = 0.f;
+  bool refine_all = true;
 };
 
 const char* kStages[] = {"backbone", "transformer", "hypotheses", "decoder", "segmentation",
@@ -36,6 +37,7 @@ nlohmann::json BenchOne(const std::string& name, model::EtoNetwork network, cons
                         const cv::Mat& image0, const cv::Mat& image1) {
   const torch::Device device(a.device);
   network->SetThresholds(a.coarse_threshold, a.fine_threshold);
+  network->SetRefineAll(a.refine_all);
   network->eval();
   model::FuseBatchNorms(*network);
   network->to(device);
@@ -105,7 +107,8 @@ void RunBench(const BenchArgs& a) {
                            {"device", a.device},
                            {"preset", a.model.empty() ? a.preset : "model:" + a.model},
                            {"iters", a.iters},
-                           {"warmup", a.warmup}};
+                           {"warmup", a.warmup},
+                           {"refine_all", a.refine_all}};
   nlohmann::json rows = nlohmann::json::array();
   fmt::print("eto bench | {} | {} threads | {} | {} | median of {} after {} warm-up\n", a.size,
              NumThreads(), a.dtype, a.device, a.iters, a.warmup);
@@ -150,6 +153,9 @@ void AddBenchCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--fine-threshold", a->fine_threshold, "fine threshold while timing")
       ->capture_default_str();
+  cmd->add_flag("!--no-refine-all", a->refine_all,
+                "refine only the candidates that pass the coarse checks (default: refine every "
+                "candidate, the same work for every variant)");
   cmd->add_option("--json", a->json, "write the figures as JSON");
   cmd->callback([a] { RunBench(*a); });
 }

@@ -1,5 +1,6 @@
 #include "eto/model/decoder.h"
 
+#include "eto/model/grid.h"
 #include "eto/util/check.h"
 
 namespace eto::model {
@@ -37,16 +38,23 @@ DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride) : start_stride_(s
 }
 
 DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const BackboneFeatures& s,
-                                     bool with_m3) {
+                                     M3Mode mode) {
   torch::Tensor x = coarse;
   if (start_stride_ == 32) x = up16_(torch::cat({Up2(x), s.f16}, 1));
   // base32 arrives at 1/16 and is upsampled; base8 tokens are already at 1/8.
   x = up8_(torch::cat({start_stride_ == 32 ? Up2(x) : x, s.f8}, 1));
   DecodedFeatures d;
   d.m2 = Conv1x1(out2_, x);
-  if (!with_m3) return d;
+  if (mode == M3Mode::kNone) return d;
   x = up4_(torch::cat({Up2(x), s.f4}, 1));
-  x = up2_(torch::cat({Up2(x), s.f2}, 1));
+  x = torch::cat({Up2(x), s.f2}, 1);
+  if (mode == M3Mode::kFull) {
+    x = up2_(x);
+  } else {
+    // The 3x3 conv centred on 1/2 cell (4r + 2, 4c + 2) of every unit: drop the first row and
+    // column, then a stride-4 conv without padding lands exactly on those cells.
+    x = up2_->Apply(x.narrow(2, 1, x.size(2) - 1).narrow(3, 1, x.size(3) - 1), kFinePerUnit, 0);
+  }
   d.m3 = Conv1x1(out3_, x);
   return d;
 }

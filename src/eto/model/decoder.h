@@ -12,16 +12,20 @@ namespace eto::model {
 
 struct DecodedFeatures {
   torch::Tensor m2;  // [B, m2_dim, H/8, W/8]
-  torch::Tensor m3;  // [B, m3_dim, H/2, W/2]
+  torch::Tensor m3;  // [B, m3_dim, H/2, W/2] (M3Mode::kFull), or
+                     // [B, m3_dim, H/8, W/8]: M3 at the unit anchors only (M3Mode::kAnchors)
 };
+
+enum class M3Mode { kNone, kFull, kAnchors };
 
 class DecoderImpl : public torch::nn::Module {
  public:
   // start_stride: the stride of the coarse map fed in (32 for base32, 8 for base8).
   DecoderImpl(const EtoConfig& config, int start_stride);
-  // coarse [B, d_model, H/start, W/start]; with_m3 = false skips the 1/4 and 1/2 stages.
+  // coarse [B, d_model, H/start, W/start]. kNone skips the 1/4 and 1/2 stages; kAnchors
+  // evaluates the 1/2 stage only at the unit anchors (UnitAnchor, grid.h).
   DecodedFeatures forward(const torch::Tensor& coarse, const BackboneFeatures& skips,
-                          bool with_m3 = true);
+                          M3Mode m3 = M3Mode::kFull);
 
  private:
   int start_stride_;

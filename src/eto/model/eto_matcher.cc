@@ -1,7 +1,5 @@
 #include "eto/model/eto_matcher.h"
 
-#include <ATen/autocast_mode.h>
-
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/layers.h"
@@ -11,24 +9,6 @@
 namespace eto::model {
 
 namespace {
-
-// bf16 autocast on the CPU for the duration of a scope.
-class CpuBf16Scope {
- public:
-  explicit CpuBf16Scope(bool on) : on_(on) {
-    if (!on_) return;
-    at::autocast::set_cpu_enabled(true);
-    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
-  }
-  ~CpuBf16Scope() {
-    if (!on_) return;
-    at::autocast::set_cpu_enabled(false);
-    at::autocast::clear_cache();
-  }
-
- private:
-  bool on_;
-};
 
 class EtoMatcher final : public Matcher {
  public:
@@ -78,7 +58,7 @@ Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::M
   const ResizedImage p0 = ResizeImage(image0, pad), p1 = ResizeImage(image1, pad);
   const int channels = network->config().in_channels;
   torch::InferenceMode guard;
-  CpuBf16Scope scope(bf16 && device.is_cpu());
+  network->SetBf16(bf16);
   const std::array<int64_t, 2> valid0{p0.valid_size.height, p0.valid_size.width};
   const std::array<int64_t, 2> valid1{p1.valid_size.height, p1.valid_size.width};
   const NetworkOutput out =

@@ -24,12 +24,14 @@ ConvBnImpl::ConvBnImpl(int in, int out, int kernel, int stride, bool relu)
   bn_ = register_module("bn", torch::nn::BatchNorm2d(out));
 }
 
-torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) {
+torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) { return Apply(x, stride_, padding_); }
+
+torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t padding) {
   torch::Tensor y;
   if (fused_) {
-    y = torch::conv2d(x, fused_weight_, fused_bias_, stride_, padding_);
+    y = torch::conv2d(x, fused_weight_, fused_bias_, stride, padding);
   } else {
-    y = bn_(conv_(x));
+    y = bn_(torch::conv2d(x, conv_->weight, {}, stride, padding));
   }
   if (g_flops) {
     const auto& w = conv_->weight;

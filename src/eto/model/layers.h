@@ -27,6 +27,8 @@ class ConvBnImpl : public torch::nn::Module {
  public:
   ConvBnImpl(int in, int out, int kernel, int stride, bool relu);
   torch::Tensor forward(const torch::Tensor& x);
+  // The same layer evaluated with another stride and padding (e.g. only at every 4th pixel).
+  torch::Tensor Apply(const torch::Tensor& x, int64_t stride, int64_t padding);
   void Fuse();
   void Unfuse() { fused_ = false; }
 

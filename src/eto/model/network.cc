@@ -1,5 +1,7 @@
 #include "eto/model/network.h"
 
+#include <ATen/autocast_mode.h>
+
 #include <chrono>
 
 #include "eto/model/grid.h"
@@ -28,6 +30,29 @@ class StageClock {
   torch::Device device_;
   std::chrono::steady_clock::time_point start_;
 };
+
+// bf16 autocast on the CPU for the duration of a scope.
+class CpuBf16Scope {
+ public:
+  explicit CpuBf16Scope(bool on) : on_(on) {
+    if (!on_) return;
+    at::autocast::set_cpu_enabled(true);
+    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  }
+  ~CpuBf16Scope() {
+    if (!on_) return;
+    at::autocast::set_cpu_enabled(false);
+    at::autocast::clear_cache();
+  }
+
+ private:
+  bool on_;
+};
+
+BackboneFeatures ToFloat(const BackboneFeatures& f) {
+  return {f.f2.to(torch::kFloat), f.f4.to(torch::kFloat), f.f8.to(torch::kFloat),
+          f.f16.to(torch::kFloat), f.f32.to(torch::kFloat)};
+}
 
 // Tokens [B, h*w, d] of a feature map [B, d, h, w].
 torch::Tensor Tokens(const torch::Tensor& map) { return map.flatten(2).transpose(1, 2); }
@@ -83,16 +108,26 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
   NetworkOutput out;
 
   // Backbone: one batch when both images have the same size.
+  const bool bf16 = bf16_ && image0.device().is_cpu();
   BackboneFeatures f0, f1;
-  if (image0.sizes() == image1.sizes()) {
-    const auto f = backbone_(torch::cat({image0, image1}, 0));
-    const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
-    f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
-    f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
-  } else {
-    f0 = backbone_(image0);
-    f1 = backbone_(image1);
+  {
+    CpuBf16Scope scope(bf16);
+    if (image0.sizes() == image1.sizes()) {
+      const auto f = backbone_(torch::cat({image0, image1}, 0));
+      const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
+      f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
+      f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
+    } else {
+      f0 = backbone_(image0);
+      f1 = backbone_(image1);
+    }
   }
+  if (bf16) {
+    f0 = ToFloat(f0);
+    f1 = ToFloat(f1);
+  }
+  // The decoder stays in f32: its upsampling and concatenations run slower in bf16 here.
+
   clock.Mark("backbone");
 
   // Coarse transformer on 1/32 (base32) or 1/8 (base8) tokens.
@@ -114,8 +149,12 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
   if (base32) {
     out.hypotheses = head_(m1_0, m1_1, grid0, grid1, tv1);
     clock.Mark("hypotheses");
-    const auto d0 = decoder_(Map(m1_0, grid0), f0, refine);
-    if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, true).m3;
+    // Source M3 only at the anchors for the uni-directional refinement (its only use).
+    const M3Mode source_m3 = !refine ? M3Mode::kNone
+                             : c.refinement == RefinementKind::kUni ? M3Mode::kAnchors
+                                                                    : M3Mode::kFull;
+    const auto d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
+    if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull).m3;
     m3_0 = d0.m3;
     clock.Mark("decoder");
     out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses);
@@ -134,15 +173,17 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
     const auto [best, j] = out.base8_conf.max(2);                   // [B, N0]
     const auto col_best = std::get<0>(out.base8_conf.max(1));       // [B, N1]
     const auto mutual = best == torch::gather(col_best, 1, j);
-    const auto centres0 = GridCentres(grid0[0], grid0[1], kMiddleStride, m1_0.options());
-    const auto centres1 = GridCentres(grid1[0], grid1[1], kMiddleStride, m1_0.options());
+    const auto centres0 =
+        GridCentres(grid0[0], grid0[1], kMiddleStride, m1_0.options()) + kAnchorOffset;
+    const auto centres1 =
+        GridCentres(grid1[0], grid1[1], kMiddleStride, m1_0.options()) + kAnchorOffset;
     out.P_s = centres0.expand({B, -1, 2});
     out.P_t_coarse = centres1.index_select(0, j.flatten()).view({B, -1, 2});
     out.coarse_conf = best * (mutual & pair_valid.any(2)).to(best.scalar_type());
     clock.Mark("hypotheses");
     if (refine) {
-      m3_0 = decoder_(Map(m1_0, grid0), f0, true).m3;
-      m3_1 = decoder_(Map(m1_1, grid1), f1, true).m3;
+      m3_0 = decoder_(Map(m1_0, grid0), f0, M3Mode::kFull).m3;
+      m3_1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull).m3;
       clock.Mark("decoder");
     }
   }
@@ -150,17 +191,24 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
   const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
   const auto coarse_keep = Inside(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
   if (refine) {
-    const auto run = [&](const torch::Tensor& ps, const torch::Tensor& pt) {
-      return uni_ ? uni_(m3_0, m3_1, ps, pt) : basic_(m3_0, m3_1, ps, pt);
+    // Uni: the query of unit n is cell n of the anchor-only source M3.
+    const auto queries = uni_ ? m3_0.flatten(2).transpose(1, 2) : torch::Tensor();  // [B, N2, C]
+    const auto run = [&](const torch::Tensor& idx) {
+      const auto pick = [&](const torch::Tensor& t) {
+        return idx.defined() ? t.index_select(1, idx) : t;
+      };
+      return uni_ ? uni_(pick(queries), m3_1, pick(out.P_t_coarse))
+                  : basic_(m3_0, m3_1, pick(out.P_s), pick(out.P_t_coarse));
     };
     if (is_training() || B != 1) {
-      out.refined = run(out.P_s, out.P_t_coarse);
+      out.refined = run({});
       out.P_t = out.refined.P_t;
       out.fine_conf = out.refined.conf;
     } else {
       // Inference on one pair: refine only the coarse matches that can be kept.
-      const auto idx = coarse_keep[0].nonzero().squeeze(1);
-      out.refined = run(out.P_s.index_select(1, idx), out.P_t_coarse.index_select(1, idx));
+      const auto idx =
+          (refine_all_ ? Inside(out.P_s, valid0) : coarse_keep)[0].nonzero().squeeze(1);
+      out.refined = run(idx);
       out.P_t = out.P_t_coarse.clone();
       out.P_t.index_copy_(1, idx, out.refined.P_t.to(out.P_t.scalar_type()));
       out.fine_conf = torch::zeros_like(out.coarse_conf);

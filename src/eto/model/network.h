@@ -33,7 +33,7 @@ struct NetworkOutput {
   Refined refined;
 
   // One candidate match per source unit (1/8 cell): [B, N, 2] pixels, [B, N] scores.
-  torch::Tensor P_s;          // source positions in image 0
+  torch::Tensor P_s;          // source positions in image 0: the unit anchors (grid.h)
   torch::Tensor P_t_coarse;   // target positions before refinement
   torch::Tensor P_t;          // final target positions
   torch::Tensor coarse_conf;  // hypothesis / dual-softmax confidence
@@ -53,11 +53,18 @@ class EtoNetworkImpl : public torch::nn::Module {
                         StageTimes* times = nullptr);
 
   const EtoConfig& config() const { return config_; }
+  // Runs the backbone in bf16 (CPU autocast); everything after it stays in f32.
+  void SetBf16(bool on) { bf16_ = on; }
+  // Inference: refine every candidate inside the image, whatever its coarse score (the worst
+  // case, used by `eto bench` so that every variant does the same work with random weights).
+  void SetRefineAll(bool on) { refine_all_ = on; }
   // Overrides the inference thresholds (a negative value keeps the current one).
   void SetThresholds(float coarse, float fine);
 
  private:
   EtoConfig config_;
+  bool bf16_ = false;
+  bool refine_all_ = false;
   Backbone backbone_{nullptr};
   torch::nn::Conv2d project_{nullptr};  // backbone 1/32 (or 1/8) -> d_model
   CoarseTransformer transformer_{nullptr};

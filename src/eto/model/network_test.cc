@@ -57,9 +57,10 @@ TEST(EtoNetwork, EveryVariantRunsOnDifferentImageSizes) {
     EXPECT_EQ(out.keep.sizes(), (torch::IntArrayRef{1, units})) << variant;
     EXPECT_TRUE(torch::isfinite(out.P_t).all().item<bool>()) << variant;
     EXPECT_TRUE(times.count("backbone") && times.count("transformer")) << variant;
-    // Source positions are the 1/8 unit centres: 8 c + 3.5.
-    EXPECT_FLOAT_EQ(out.P_s[0][1][0].item<float>(), 11.5f) << variant;
-    EXPECT_FLOAT_EQ(out.P_s[0][0][1].item<float>(), 3.5f) << variant;
+    // Source positions are the unit anchors: 8 c + 4.5.
+    EXPECT_FLOAT_EQ(out.P_s[0][1][0].item<float>(), UnitAnchor(1)) << variant;
+    EXPECT_FLOAT_EQ(out.P_s[0][0][1].item<float>(), UnitAnchor(0)) << variant;
+    EXPECT_FLOAT_EQ(UnitAnchor(1), 12.5f);
   }
 }
 
@@ -90,12 +91,33 @@ TEST(Segmentation, PicksThePlantedHypothesis) {
   const Segmented s = seg(m2, m1, grid, hyp);
   const int64_t unit = 5 * 12 + 6;
   EXPECT_EQ(s.pick[0][unit].item<int64_t>(), 2);
-  EXPECT_NEAR(s.P_t[0][unit][0].item<float>(), CellCentre(6, 8) + 200.0, 1e-4);
-  EXPECT_NEAR(s.P_t[0][unit][1].item<float>(), CellCentre(5, 8), 1e-4);
+  EXPECT_NEAR(s.P_t[0][unit][0].item<float>(), UnitAnchor(6) + 200.0, 1e-4);
+  EXPECT_NEAR(s.P_t[0][unit][1].item<float>(), UnitAnchor(5), 1e-4);
   EXPECT_NEAR(s.conf[0][unit].item<float>(), 0.3f, 1e-6);
   // Candidates outside the grid are never picked: a corner unit has 4 valid candidates.
   EXPECT_EQ(s.cand_valid[0].sum().item<int64_t>(), 4);
   EXPECT_TRUE(torch::gather(s.cand_valid.unsqueeze(0), 2, s.pick.unsqueeze(-1)).all().item<bool>());
+}
+
+TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {
+  torch::manual_seed(2);
+  const EtoConfig c = Tiny("full");
+  Decoder decoder(c, 32);
+  Backbone backbone(c);
+  decoder->eval();
+  backbone->eval();
+  torch::NoGradGuard ng;
+  const auto f = backbone(torch::randn({1, 3, 64, 96}));
+  const auto coarse = torch::randn({1, c.d_model, 2, 3});
+  const auto full = decoder(coarse, f, M3Mode::kFull).m3;        // [1, C, 32, 48]
+  const auto anchors = decoder(coarse, f, M3Mode::kAnchors).m3;  // [1, C, 8, 12]
+  ASSERT_EQ(anchors.sizes(), (torch::IntArrayRef{1, c.m3_dim, 8, 12}));
+  using torch::indexing::None;
+  using torch::indexing::Slice;
+  const auto picked = full.index({Slice(), Slice(), Slice(2, None, 4), Slice(2, None, 4)});
+  EXPECT_TRUE(torch::allclose(anchors, picked, 1e-5, 1e-5));
+  // The anchor of unit 0 is the centre of 1/2 cell 2.
+  EXPECT_DOUBLE_EQ(UnitAnchor(0), CellCentre(2, kFineStride));
 }
 
 TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
@@ -115,10 +137,9 @@ TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
   const auto m3_1 = torch::cat({k4, k4}, 0).view({1, 8, h, w});
   const double a = 23.3, b = 20.8, sigma = 2.0;
   const auto q4 = torch::tensor({a, b, -0.5, 0.0}, torch::kFloat) * (2.0 / (sigma * sigma));
-  const auto m3_0 = torch::cat({q4, q4}).view({1, 8, 1, 1}).expand({1, 8, h, w}).contiguous();
-  const auto P_s = torch::tensor({{{11.5f, 11.5f}}});
+  const auto query = torch::cat({q4, q4}).view({1, 1, 8});
   const auto P_t = torch::tensor({{{24.4f, 19.6f}}});  // coarse estimate, ~1 px off
-  const Refined r = refine(m3_0, m3_1, P_s, P_t);
+  const Refined r = refine(query, m3_1, P_t);
   EXPECT_NEAR(r.centre[0][0][0].item<float>(), 24.5f, 1e-5);  // snapped to a 1/2 cell centre
   EXPECT_NEAR(r.P_t[0][0][0].item<float>(), a, 0.02);
   EXPECT_NEAR(r.P_t[0][0][1].item<float>(), b, 0.02);
@@ -212,17 +233,17 @@ TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {
   for (size_t i = 0; i < m1.size(); ++i) {
     EXPECT_EQ(m1.keypoints1[i], m2.keypoints1[i]);
     const cv::Point2f p = m1.keypoints0[i], q = m1.keypoints1[i];
-    // Source keypoints are 1/8 unit centres inside the real (unpadded) image.
-    EXPECT_FLOAT_EQ(std::fmod(p.x - 3.5f, 8.f), 0.f);
-    EXPECT_FLOAT_EQ(std::fmod(p.y - 3.5f, 8.f), 0.f);
+    // Source keypoints are unit anchors (8 c + 4.5) inside the real (unpadded) image.
+    EXPECT_FLOAT_EQ(std::fmod(p.x - 4.5f, 8.f), 0.f);
+    EXPECT_FLOAT_EQ(std::fmod(p.y - 4.5f, 8.f), 0.f);
     EXPECT_LE(p.x, 100 - 0.5f);
     EXPECT_LE(p.y, 70 - 0.5f);
     EXPECT_GE(q.x, -0.5f);
     EXPECT_LE(q.x, 90 - 0.5f);
     EXPECT_LE(q.y, 81 - 0.5f);
   }
-  // 13 x 9 units have centres inside 100 x 70.
-  EXPECT_LE(m1.size(), 13u * 9u);
+  // 12 x 9 anchors lie inside 100 x 70 (column 12 would be at x = 100.5, row 9 at y = 76.5).
+  EXPECT_LE(m1.size(), 12u * 9u);
 }
 
 TEST(ImageToTensor, NormalisesRgbAndGray) {

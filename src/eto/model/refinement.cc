@@ -14,6 +14,23 @@ torch::Tensor SampleWindows(const torch::Tensor& m3, const torch::Tensor& centre
   return SampleAtPixels(m3, points, kFineStride).view({B, N, K, m3.size(1)});
 }
 
+// Cells of a level-1/2 map f [B, C, h, w] at window positions around 1/2-cell centres
+// `centres` [B, N, 2]: [B, N, K, C], zeros outside the map. Exact gathers, no interpolation.
+torch::Tensor GatherWindows(const torch::Tensor& f, const torch::Tensor& centres,
+                            const torch::Tensor& offsets) {
+  const int64_t B = f.size(0), C = f.size(1), h = f.size(2), w = f.size(3);
+  const int64_t N = centres.size(1), K = offsets.size(0);
+  const double c0 = CellCentre(0, kFineStride);
+  const auto cells = torch::round((centres.unsqueeze(2) + offsets - c0) / kFineStride)
+                         .to(torch::kLong);                       // [B, N, K, 2]
+  const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);
+  const auto inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h);
+  const auto index = (cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1)).view({B, N * K, 1});
+  const auto flat = f.flatten(2).transpose(1, 2);                 // [B, h*w, C]
+  const auto out = torch::gather(flat, 1, index.expand({B, N * K, C})).view({B, N, K, C});
+  return out * inside.unsqueeze(-1).to(out.scalar_type());
+}
+
 }  // namespace
 
 torch::Tensor SnapToFineCell(const torch::Tensor& xy) {
@@ -36,17 +53,21 @@ UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
   window_embed_ = register_parameter("window_embed", torch::randn({window_ * window_, C}) * 0.02);
 }
 
-Refined UniRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1,
-                                   const torch::Tensor& P_s, const torch::Tensor& P_t) {
+Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tensor& m3_1,
+                                   const torch::Tensor& P_t) {
   Refined r;
-  const int64_t B = P_s.size(0), N = P_s.size(1);
-  r.offsets = WindowOffsets(window_, P_s.options());
+  const int64_t B = P_t.size(0), N = P_t.size(1);
+  r.offsets = WindowOffsets(window_, P_t.options());
   r.centre = SnapToFineCell(P_t);
-  const auto query = SampleAtPixels(m3_0, P_s, kFineStride);               // [B, N, C]
-  const auto keys = SampleWindows(m3_1, r.centre, r.offsets) + window_embed_;  // [B, N, K, C]
-  const int64_t K = keys.size(2), C = keys.size(3), D = C / heads_;
+  const int64_t K = r.offsets.size(0), C = m3_1.size(1), D = C / heads_;
+  // kv(f + e_k) = W f + (W e_k + b): project the target map once (every window cell is a
+  // map cell, since the window is centred on a 1/2 cell centre), then gather the windows.
+  const auto projected = torch::conv2d(m3_1, kv_->weight.view({C, C, 1, 1}));   // [B, C, h, w]
+  FlopCount::Add(2.0 * projected.numel() * C);
+  const auto keys = GatherWindows(projected, r.centre, r.offsets) +
+                    (torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias);  // [B, N, K, C]
   const auto q = CountedLinear(q_, query).view({B, N, heads_, 1, D});
-  const auto kv = CountedLinear(kv_, keys).view({B, N, K, heads_, D}).permute({0, 1, 3, 2, 4});
+  const auto kv = keys.view({B, N, K, heads_, D}).permute({0, 1, 3, 2, 4});
   const auto logits = torch::matmul(q, kv.transpose(-1, -2)).squeeze(-2) / std::sqrt(double(D));
   FlopCount::Add(4.0 * B * N * K * C);
   const auto attn = torch::softmax(logits, -1);                              // [B, N, h, K]

@@ -30,8 +30,8 @@ torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options);
 class UniRefinementImpl : public torch::nn::Module {
  public:
   explicit UniRefinementImpl(const EtoConfig& config);
-  Refined forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1, const torch::Tensor& P_s,
-                  const torch::Tensor& P_t);
+  // query [B, N, m3_dim]: source M3 at the matches' anchors; m3_1 the full target M3.
+  Refined forward(const torch::Tensor& query, const torch::Tensor& m3_1, const torch::Tensor& P_t);
 
  private:
   int window_, heads_;

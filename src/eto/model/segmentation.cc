@@ -24,7 +24,7 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
   const int64_t h0 = grid0[0], w0 = grid0[1];
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(m2_0.device());
   Segmented s;
-  s.P_s = GridCentres(h2, w2, kMiddleStride, m1_0.options()).expand({B, N2, 2});
+  s.P_s = (GridCentres(h2, w2, kMiddleStride, m1_0.options()) + kAnchorOffset).expand({B, N2, 2});
 
   // Candidate cells: the 3x3 coarse cells around each unit's own cell.
   const auto r8 = torch::arange(h2, lopt).repeat_interleave(w2);

@@ -18,7 +18,7 @@ constexpr int kCandidates = 9;
 constexpr int kOwnCandidate = 4;
 
 struct Segmented {
-  torch::Tensor P_s;        // [B, N2, 2] unit centres in image 0 (pixels)
+  torch::Tensor P_s;        // [B, N2, 2] unit anchors in image 0 (pixels, UnitAnchor)
   torch::Tensor P_t;        // [B, N2, 2] their targets under the picked hypotheses
   torch::Tensor conf;       // [B, N2] confidence of the picked hypothesis
   torch::Tensor pick;       // [B, N2] picked candidate in [0, 9) (long)

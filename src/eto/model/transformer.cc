@@ -38,7 +38,25 @@ std::pair<torch::Tensor, torch::Tensor> CoarseTransformerImpl::forward(
     torch::Tensor x0, torch::Tensor x1, std::array<int64_t, 2> grid0,
     std::array<int64_t, 2> grid1, const torch::Tensor& valid0, const torch::Tensor& valid1) {
   const auto pe0 = pe_(grid0[0], grid0[1], x0.options());
-  const auto pe1 = grid1 == grid0 ? pe0 : pe_(grid1[0], grid1[1], x1.options());
+  if (grid0 == grid1) {
+    // Same token grid: run both images as one batch; cross layers see the halves swapped.
+    const int64_t B = x0.size(0);
+    const auto swap = [B](const torch::Tensor& t) {
+      return torch::cat({t.narrow(0, B, B), t.narrow(0, 0, B)}, 0);
+    };
+    auto x = torch::cat({x0, x1}, 0);
+    torch::Tensor valid, valid_swapped;
+    if (valid0.defined() && valid1.defined()) {
+      valid = torch::cat({valid0, valid1}, 0);
+      valid_swapped = torch::cat({valid1, valid0}, 0);
+    }
+    for (size_t i = 0; i < self_.size(); ++i) {
+      x = self_[i](x, x, pe0, pe0, valid);
+      x = cross_[i](x, swap(x), pe0, pe0, valid_swapped);
+    }
+    return {x.narrow(0, 0, B), x.narrow(0, B, B)};
+  }
+  const auto pe1 = pe_(grid1[0], grid1[1], x1.options());
   for (size_t i = 0; i < self_.size(); ++i) {
     auto y0 = self_[i](x0, x0, pe0, pe0, valid0);
     auto y1 = self_[i](x1, x1, pe1, pe1, valid1);
