@@ -14,6 +14,16 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 option(ETO_BUILD_TESTS "Build the test binary" ON)
 
 find_package(Torch REQUIRED)
+# A CUDA build of libtorch (e.g. the one inside PyTorch's Python package) brings torch_cuda;
+# Debian's libtorch is CPU-only. The code is device-agnostic: `--device cuda` works when
+# the library and the machine have CUDA.
+if(TARGET torch_cuda OR TORCH_CUDA_LIBRARIES)
+  set(ETO_WITH_CUDA ON)
+  message(STATUS "eto: libtorch with CUDA")
+else()
+  set(ETO_WITH_CUDA OFF)
+  message(STATUS "eto: CPU-only libtorch")
+endif()
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)

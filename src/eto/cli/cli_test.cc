@@ -118,5 +118,45 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
   EXPECT_NE(r.output.find("expected 38 tokens"), std::string::npos) << r.output;
 }
 
+TEST_F(Cli, EtoModelInitMatchAndBench) {
+  CliRun r = Eto(fmt::format("model init --preset tiny --variant full --seed 1 --out {0}/m.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  r = Eto(fmt::format("model info {0}/m.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("variant: full"), std::string::npos) << r.output;
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/m.etow "
+                      "--coarse-threshold 0 --fine-threshold 0 --out {0}/e.json",
+                      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/e.json", "json"));
+  EXPECT_EQ(j["method"], "eto");
+  EXPECT_GT(j["num_matches"].get<int>(), 0);
+  // Without a model, or with a broken one: a clear message.
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("needs a model"), std::string::npos) << r.output;
+  WriteFileAtomic(dir_ + "/bad.etow", "nope");
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/bad.etow", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("eto weights signature"), std::string::npos) << r.output;
+
+  r = Eto(fmt::format("bench --size 128x96 --preset tiny --variants full,base8-basic --iters 1 "
+                      "--warmup 0 --json {0}/b.json",
+                      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json b = nlohmann::json::parse(ReadFile(dir_ + "/b.json", "json"));
+  EXPECT_EQ(b["size"], "128x96");
+  EXPECT_EQ(b["dtype"], "f32");
+  ASSERT_EQ(b["variants"].size(), 2u);
+  EXPECT_EQ(b["variants"][1]["name"], "base8-basic");
+  for (const auto& v : b["variants"]) {
+    EXPECT_GT(v["median_ms"].get<double>(), 0.0);
+    EXPECT_GT(v["params"].get<int64_t>(), 0);
+    EXPECT_GT(v["gflops"].get<double>(), 0.0);
+    EXPECT_TRUE(v["stages"].contains("backbone"));
+  }
+  EXPECT_TRUE(b["variants"][0]["stages"].contains("segmentation"));
+}
+
 }  // namespace
 }  // namespace eto

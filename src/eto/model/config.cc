@@ -74,6 +74,7 @@ EtoConfig EtoConfig::Preset(const std::string& name) {
   if (name == "small") {
     c.widths = {32, 32, 64, 128, 192};
     c.d_model = 128;
+    c.heads = 2;  // head width 64, as in the paper's config (256 / 4)
     c.layers = 4;
     c.m2_dim = 64;
     c.m3_dim = 32;
