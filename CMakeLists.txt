@@ -48,6 +48,9 @@ set(ETO_TORCH_SOURCES
   src/eto/model/image_tensor.cc
   src/eto/model/weights.cc
   src/eto/model/eto_matcher.cc
+  src/eto/data/homography_pairs.cc
+  src/eto/train/losses.cc
+  src/eto/train/trainer.cc
 )
 set(ETO_SOURCES
   src/eto/util/fs.cc
@@ -93,10 +96,12 @@ add_executable(eto
   src/eto/cli/eval_command.cc
   src/eto/cli/model_command.cc
   src/eto/cli/bench_command.cc
+  src/eto/cli/train_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 # The model and bench commands include torch: share the library's precompiled header.
 set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_command.cc
+  src/eto/cli/train_command.cc
   PROPERTIES COMPILE_OPTIONS "${TORCH_CXX_FLAGS}")
 target_compile_options(eto PRIVATE -Wall -Wextra)
 
@@ -120,6 +125,8 @@ if(ETO_BUILD_TESTS)
     src/eto/cli/cli_test.cc
     src/eto/model/hypothesis_geometry_test.cc
     src/eto/model/network_test.cc
+    src/eto/data/homography_pairs_test.cc
+    src/eto/train/train_test.cc
   )
   target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)
   target_precompile_headers(eto_tests PRIVATE <torch/torch.h> <gtest/gtest.h>)

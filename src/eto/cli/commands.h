@@ -27,5 +27,6 @@ void AddEvalCommand(CLI::App& app);
 void AddMethodsCommand(CLI::App& app);
 void AddModelCommand(CLI::App& app);
 void AddBenchCommand(CLI::App& app);
+void AddTrainCommand(CLI::App& app);
 
 }  // namespace eto::cli

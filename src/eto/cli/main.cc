@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   eto::cli::AddMethodsCommand(app);
   eto::cli::AddModelCommand(app);
   eto::cli::AddBenchCommand(app);
+  eto::cli::AddTrainCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,86 @@
+#include "eto/data/homography_pairs.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "eto/model/hypothesis_geometry.h"
+#include "eto/testing/scratch.h"
+#include "eto/util/check.h"
+
+namespace eto::data {
+namespace {
+
+// A folder of generated "photos".
+std::string PhotoFolder(int n = 6) {
+  const std::string dir = testing::ScratchDir();
+  for (int i = 0; i < n; ++i)
+    cv::imwrite(dir + "/p" + std::to_string(i) + ".png", testing::MakeTexturedImage({200, 160}, 40 + i));
+  return dir;
+}
+
+TEST(RandomHomography, DeterministicAndRespectsOverlap) {
+  HomographySamplerOptions o;
+  o.min_overlap = 0.5;
+  for (uint64_t seed = 0; seed < 30; ++seed) {
+    const cv::Matx33d H = RandomHomography(256, 192, o, seed);
+    EXPECT_EQ(cv::norm(H - RandomHomography(256, 192, o, seed)), 0.0);
+    EXPECT_GE(Overlap(H, 256, 192), 0.5) << seed;
+  }
+  EXPECT_NE(cv::norm(RandomHomography(256, 192, o, 1) - RandomHomography(256, 192, o, 2)), 0.0);
+  o.scale_min = 0;
+  EXPECT_THROW(o.Check(), InvalidInput);
+}
+
+TEST(MakePairs, DeterministicAndImage1IsImage0SeenThroughH) {
+  const PhotoCollection photos(PhotoFolder(), 3, 160, 3);
+  EXPECT_EQ(photos.train_size() + photos.validation_size(), 6u);
+  EXPECT_EQ(photos.validation_size(), 2u);  // every 3rd photo
+  PairOptions o;
+  o.width = 128;
+  o.height = 96;
+  o.photometric = PhotometricOptions{0, 0, 0, 0, 0, 0.3};  // no photometric change
+  const PairBatch a = MakePairs(photos, false, {0, 1, 2}, 7, o);
+  const PairBatch b = MakePairs(photos, false, {0, 1, 2}, 7, o);
+  EXPECT_TRUE(torch::equal(a.image1, b.image1));
+  EXPECT_TRUE(torch::equal(a.H, b.H));
+  EXPECT_EQ(a.image0.sizes(), (torch::IntArrayRef{3, 3, 96, 128}));
+  const PairBatch c = MakePairs(photos, false, {3}, 7, o);
+  EXPECT_FALSE(torch::equal(c.image0[0], a.image0[0]));
+  // image1(H x) == image0(x) where H x lands inside image 1.
+  for (int k = 0; k < 3; ++k) {
+    double diff = 0;
+    int n = 0;
+    for (int y = 8; y < 96; y += 8) {
+      for (int x = 8; x < 128; x += 8) {
+        const auto q = model::ApplyHomographies(a.H[k].to(torch::kDouble),
+                                                torch::tensor({{double(x), double(y)}}, torch::kDouble))[0];
+        const int u = static_cast<int>(std::lround(q[0].item<double>()));
+        const int v = static_cast<int>(std::lround(q[1].item<double>()));
+        if (u < 2 || v < 2 || u >= 126 || v >= 94) continue;
+        diff += (a.image1[k].select(1, v).select(1, u) - a.image0[k].select(1, y).select(1, x))
+                    .abs().mean().item<double>();
+        ++n;
+      }
+    }
+    ASSERT_GT(n, 20) << k;
+    EXPECT_LT(diff / n, 0.08) << k;  // nearest-pixel lookup on a textured image
+  }
+}
+
+TEST(MakePairs, PhotometricAugmentationStaysInRange) {
+  const PhotoCollection photos(PhotoFolder(3), 1, 160, 2);
+  PairOptions o;
+  o.width = 64;
+  o.height = 64;
+  o.in_channels = 1;
+  o.photometric.blur_prob = 1.0;
+  const PairBatch a = MakePairs(photos, true, {0, 1}, 3, o);
+  EXPECT_EQ(a.image0.size(1), 1);
+  EXPECT_GE(a.image0.min().item<float>(), 0.f);
+  EXPECT_LE(a.image1.max().item<float>(), 1.f);
+  EXPECT_THROW(PhotoCollection(testing::ScratchDir(), 3, 160), InvalidInput);  // empty folder
+}
+
+}  // namespace
+}  // namespace eto::data

@@ -1,0 +1,177 @@
+#include "eto/train/losses.h"
+
+#include "eto/model/grid.h"
+#include "eto/model/hypothesis_geometry.h"
+#include "eto/model/refinement.h"
+#include "eto/model/segmentation.h"
+#include "eto/util/check.h"
+
+namespace eto::train {
+
+namespace {
+
+using model::kCoarseStride;
+
+torch::Tensor Inside(const torch::Tensor& p, std::array<int64_t, 2> size) {
+  const auto x = p.select(-1, 0), y = p.select(-1, 1);
+  return (x >= -0.5) & (x <= size[1] - 0.5) & (y >= -0.5) & (y <= size[0] - 0.5);
+}
+
+// Mean of `values` where `mask`, 0 (with a graph) when the mask is empty.
+torch::Tensor MaskedMean(const torch::Tensor& values, const torch::Tensor& mask) {
+  const auto m = mask.to(values.scalar_type());
+  return (values * m).sum() / m.sum().clamp_min(1.0);
+}
+
+// Binary focal loss on probabilities p for targets t in {0, 1}.
+torch::Tensor Focal(const torch::Tensor& logits, const torch::Tensor& target, double gamma) {
+  const auto p = torch::sigmoid(logits);
+  const auto logp = torch::nn::functional::logsigmoid(logits);
+  const auto log1mp = torch::nn::functional::logsigmoid(-logits);
+  return -(target * (1 - p).pow(gamma) * logp + (1 - target) * p.pow(gamma) * log1mp);
+}
+
+}  // namespace
+
+Stage ParseStage(const std::string& name) {
+  if (name == "coarse") return Stage::kCoarse;
+  if (name == "fine") return Stage::kFine;
+  if (name == "end2end") return Stage::kEndToEnd;
+  throw InvalidInput(fmt::format("unknown stage '{}'; use coarse, fine or end2end", name));
+}
+
+std::string ToString(Stage s) {
+  return s == Stage::kCoarse ? "coarse" : s == Stage::kFine ? "fine" : "end2end";
+}
+
+void LossOptions::Check() const {
+  ETO_REQUIRE(w_classify >= 0 && w_position >= 0 && w_confidence >= 0 && w_segmentation >= 0 &&
+                  w_refine_position >= 0 && w_refine_confidence >= 0,
+              "loss weights must be >= 0");
+  ETO_REQUIRE(theta1_cells >= 0, "theta1_cells must be >= 0");
+  ETO_REQUIRE(position_scale_px > 0 && refine_scale_px > 0, "loss scales must be > 0");
+  ETO_REQUIRE(trim >= 0 && trim < 1, "trim must be in [0, 1)");
+  ETO_REQUIRE(seg_positive_px > 0 && seg_negative_px >= seg_positive_px,
+              "need 0 < seg_positive_px <= seg_negative_px");
+  ETO_REQUIRE(fine_positive_px > 0 && focal_gamma >= 0, "fine_positive_px > 0, focal_gamma >= 0");
+}
+
+LossTerms ComputeLosses(const model::NetworkOutput& out, const torch::Tensor& H,
+                        std::array<int64_t, 2> size, const model::EtoConfig& config, Stage stage,
+                        const LossOptions& o) {
+  ETO_REQUIRE(config.coarse == model::CoarseKind::kBase32,
+              "training supports the base32 variants (full, uni-noseg, basic, base32-h, "
+              "base32-noh); base8 (LoFTR coarse) training is not implemented");
+  LossTerms terms;
+  const auto& hyp = out.hypotheses;
+  const auto& seg = out.segmented;
+  const int64_t B = hyp.c_s.size(0);
+  const int64_t w1 = (size[1] + kCoarseStride - 1) / kCoarseStride;
+  torch::Tensor total = torch::zeros({}, hyp.c_s.options());
+  const bool coarse = stage != Stage::kFine;
+  const bool fine = stage != Stage::kCoarse;
+
+  // Ground truth of the coarse cells and of the unit anchors.
+  const auto gt_cell = model::ApplyHomographies(H, hyp.c_s);        // [B, N0, 2]
+  const auto cell_valid = Inside(gt_cell, size);                     // [B, N0]
+  const auto gt_col = torch::floor((gt_cell.select(-1, 0) + 0.5) / kCoarseStride).to(torch::kLong);
+  const auto gt_row = torch::floor((gt_cell.select(-1, 1) + 0.5) / kCoarseStride).to(torch::kLong);
+  const auto best_row = torch::div(hyp.best, w1, "floor"), best_col = hyp.best % w1;
+  const auto cell_dist = torch::maximum((best_row - gt_row).abs(), (best_col - gt_col).abs());
+  const auto near = cell_valid & (cell_dist <= o.theta1_cells);      // [B, N0]
+  const auto far = cell_valid & ~near;
+
+  const auto gt_unit = model::ApplyHomographies(H, seg.P_s);         // [B, N2, 2]
+  const auto unit_valid = Inside(gt_unit, size);                     // [B, N2]
+  // Each unit's error under each of its 9 candidate hypotheses (pixels): [B, N2, 9].
+  const int64_t N2 = seg.P_s.size(1);
+  const auto cand = seg.cand_cell.unsqueeze(0).expand({B, N2, model::kCandidates});
+  const auto Hc = torch::gather(hyp.H, 1, cand.reshape({B, -1, 1, 1}).expand({B, N2 * 9, 3, 3}))
+                      .view({B, N2, 9, 3, 3});
+  const auto mapped = model::ApplyHomographies(Hc, seg.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
+  const auto errors = (mapped - gt_unit.unsqueeze(2)).norm(2, -1);   // [B, N2, 9]
+  const auto cand_valid = seg.cand_valid.unsqueeze(0).expand({B, N2, 9});
+  const double inf = 1e9;
+
+  // Units inherit the near / far decision of their own coarse cell.
+  const auto own_cell = seg.cand_cell.select(1, model::kOwnCandidate).unsqueeze(0).expand({B, N2});
+  const auto unit_near = torch::gather(near, 1, own_cell) & unit_valid;
+
+  if (coarse) {
+    // Classification: NLL of the true target cell (stronger gradients than 1 - p at the start).
+    const auto gt_index = (gt_row.clamp(0, 1 << 20) * w1 + gt_col.clamp(0, 1 << 20))
+                              .clamp(0, hyp.logits.size(2) - 1);
+    const auto logp = torch::log_softmax(hyp.logits, -1);
+    const auto nll = -torch::gather(logp, 2, gt_index.unsqueeze(-1)).squeeze(-1);
+    const auto l_cls = MaskedMean(nll, far);
+    // Correspondence: best of the 9 hypotheses, non-centre errors x2, trimmed.
+    auto weighted = errors / o.position_scale_px;
+    const auto factor = torch::full({9}, 2.0, weighted.options()).index_fill_(0,
+                          torch::tensor({model::kOwnCandidate}), 1.0);
+    weighted = (weighted * factor).masked_fill(~cand_valid, inf);
+    const auto best = std::get<0>(weighted.min(-1));                 // [B, N2]
+    auto keep = unit_near;
+    if (o.trim > 0 && keep.any().item<bool>()) {
+      const auto vals = best.masked_select(keep).detach();
+      const int64_t k = std::max<int64_t>(1, static_cast<int64_t>((1 - o.trim) * vals.numel()));
+      const double cut = std::get<0>(vals.kthvalue(k)).item<double>();
+      keep = keep & (best <= cut);
+    }
+    const auto l_pos = MaskedMean(best.pow(2), keep);
+    // Confidence c_i: a cell with a true match whose predicted cell is near it.
+    const auto l_conf = torch::nn::functional::binary_cross_entropy(
+        hyp.conf.clamp(1e-6, 1 - 1e-6), near.to(hyp.conf.scalar_type()));
+    total = total + o.w_classify * l_cls + o.w_position * l_pos + o.w_confidence * l_conf;
+    terms.parts["classify"] = o.w_classify * l_cls.item<double>();
+    terms.parts["position"] = o.w_position * l_pos.item<double>();
+    terms.parts["confidence"] = o.w_confidence * l_conf.item<double>();
+    const auto exact = cell_valid & (cell_dist == 0);
+    terms.metrics["cell_exact"] = MaskedMean(exact.to(torch::kFloat), cell_valid).item<double>();
+    terms.metrics["cell_near"] = MaskedMean(near.to(torch::kFloat), cell_valid).item<double>();
+    const auto own_err = errors.select(-1, model::kOwnCandidate).detach();
+    terms.metrics["unit_err_px"] = MaskedMean(own_err, unit_near).item<double>();
+  }
+
+  if (fine && seg.scores.defined()) {
+    const auto e = errors.detach().masked_fill(~cand_valid, inf);
+    const auto [min_err, argmin] = e.min(-1);
+    auto target = torch::zeros_like(e);
+    target.scatter_(-1, argmin.unsqueeze(-1), 1.0);
+    const auto positive = target.to(torch::kBool) & (min_err < o.seg_positive_px).unsqueeze(-1);
+    const auto negative = cand_valid & (e > o.seg_negative_px);
+    const auto labelled = (positive | negative) & unit_valid.unsqueeze(-1);
+    const auto scores = seg.scores.masked_fill(~cand_valid, 0.0);
+    const auto l_seg = MaskedMean(Focal(scores, positive.to(scores.scalar_type()), o.focal_gamma),
+                                  labelled);
+    total = total + o.w_segmentation * l_seg;
+    terms.parts["segmentation"] = o.w_segmentation * l_seg.item<double>();
+    const auto has_positive = positive.any(-1) & unit_valid;
+    terms.metrics["seg_pick_ok"] =
+        MaskedMean(torch::gather(positive, 2, seg.pick.unsqueeze(-1)).squeeze(-1).to(torch::kFloat),
+                   has_positive).item<double>();
+  }
+
+  if (fine && out.refined.P_t.defined()) {
+    const auto& r = out.refined;
+    const double half = (r.offsets.abs().max().item<double>());
+    const auto in_window =
+        ((gt_unit - r.centre).abs() <= half).all(-1) & unit_valid;   // [B, N2]
+    const auto err = (r.P_t - gt_unit).norm(2, -1);                  // [B, N2]
+    const auto l_rpos = MaskedMean((err / o.refine_scale_px).pow(2), in_window);
+    const auto positive = (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
+    const auto l_rconf = MaskedMean(
+        torch::nn::functional::binary_cross_entropy(
+            r.conf.clamp(1e-6, 1 - 1e-6), positive,
+            torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone)),
+        unit_valid);
+    total = total + o.w_refine_position * l_rpos + o.w_refine_confidence * l_rconf;
+    terms.parts["refine_position"] = o.w_refine_position * l_rpos.item<double>();
+    terms.parts["refine_confidence"] = o.w_refine_confidence * l_rconf.item<double>();
+    terms.metrics["fine_err_px"] = MaskedMean(err.detach(), in_window).item<double>();
+    terms.metrics["fine_in_window"] = MaskedMean(in_window.to(torch::kFloat), unit_valid).item<double>();
+  }
+  terms.total = total;
+  return terms;
+}
+
+}  // namespace eto::train

@@ -1,0 +1,191 @@
+// Losses are minimal at the ground truth and fall under gradient steps; training resumes
+// exactly; recipes are checked; checkpoints export to weights files.
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <filesystem>
+
+#include "eto/model/hypothesis_geometry.h"
+#include "eto/model/weights.h"
+#include "eto/testing/scratch.h"
+#include "eto/train/losses.h"
+#include "eto/train/trainer.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::train {
+namespace {
+
+std::string PhotoFolder() {
+  static const std::string dir = [] {
+    const std::string d = testing::ScratchDir();
+    for (int i = 0; i < 8; ++i)
+      cv::imwrite(d + "/p" + std::to_string(i) + ".png", testing::MakeTexturedImage({160, 128}, 60 + i));
+    return d;
+  }();
+  return dir;
+}
+
+TrainConfig TinyRecipe() {
+  TrainConfig c;
+  c.preset = "tiny";
+  c.photos = PhotoFolder();
+  c.validation_every = 4;
+  c.cache_side = 128;
+  c.pairs.width = 64;
+  c.pairs.height = 64;
+  c.batch_size = 2;
+  c.steps = 6;
+  c.warmup_steps = 2;
+  c.validation_pairs = 2;
+  c.validate_every = 1000;
+  c.checkpoint_every = 1000;
+  c.log_every = 1;
+  c.stage = "end2end";
+  return c;
+}
+
+struct Fixture {
+  model::EtoNetwork net{nullptr};
+  data::PairBatch batch;
+  std::array<int64_t, 2> size{64, 64};
+  explicit Fixture(const std::string& variant = "full") {
+    torch::manual_seed(0);
+    model::EtoConfig c = model::EtoConfig::Preset("tiny");
+    c.ApplyVariant(variant);
+    net = model::EtoNetwork(c);
+    const data::PhotoCollection photos(PhotoFolder(), 3, 128, 4);
+    data::PairOptions o;
+    o.width = o.height = 64;
+    o.homography.scale_min = 0.8;
+    o.homography.scale_max = 1.25;
+    o.homography.rotation_deg = 15;
+    batch = data::MakePairs(photos, false, {0, 1}, 11, o);
+  }
+  model::NetworkOutput Forward() {
+    return net->forward(data::NormaliseImages(batch.image0), data::NormaliseImages(batch.image1),
+                        size, size);
+  }
+};
+
+TEST(Losses, MinimalAtGroundTruth) {
+  Fixture f;
+  f.net->train();
+  model::NetworkOutput out = f.Forward();
+  const LossOptions o;
+  const auto& cfg = f.net->config();
+  const LossTerms before = ComputeLosses(out, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  // Plant the ground truth: every hypothesis is the true H, the target distribution peaks at
+  // the true cell, the confidences are certain, the refinement lands on the truth.
+  const int64_t B = 2, N0 = out.hypotheses.c_s.size(1);
+  out.hypotheses.H = f.batch.H.unsqueeze(1).expand({B, N0, 3, 3});
+  const auto gt = model::ApplyHomographies(f.batch.H, out.hypotheses.c_s);
+  const auto col = torch::floor((gt.select(-1, 0) + 0.5) / 32).clamp(0, 1);
+  const auto row = torch::floor((gt.select(-1, 1) + 0.5) / 32).clamp(0, 1);
+  const auto index = (row * 2 + col).to(torch::kLong);
+  out.hypotheses.logits = torch::full_like(out.hypotheses.logits, -50.0)
+                              .scatter(2, index.unsqueeze(-1), 50.0);
+  out.hypotheses.best = index;
+  const auto inside = (gt.select(-1, 0) >= -0.5) & (gt.select(-1, 0) <= 63.5) &
+                      (gt.select(-1, 1) >= -0.5) & (gt.select(-1, 1) <= 63.5);
+  out.hypotheses.conf = inside.to(torch::kFloat);
+  const auto gt_units = model::ApplyHomographies(f.batch.H, out.segmented.P_s);
+  out.refined.P_t = gt_units;
+  out.refined.centre = model::SnapToFineCell(gt_units);
+  out.refined.conf = torch::ones_like(out.refined.conf);
+  const LossTerms at_gt = ComputeLosses(out, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  for (const char* part : {"classify", "position", "confidence", "refine_position"})
+    EXPECT_LT(at_gt.parts.at(part), 1e-3) << part;
+  EXPECT_NEAR(at_gt.metrics.at("cell_exact"), 1.0, 1e-6);
+  EXPECT_GT(before.total.item<double>(), 100 * at_gt.total.item<double>());
+
+  // Moving away from the truth raises each term.
+  model::NetworkOutput moved = out;
+  moved.hypotheses.H = out.hypotheses.H.clone();
+  moved.hypotheses.H.select(-1, 2).narrow(-1, 0, 1).add_(3.0);  // every H shifted 3 px in x
+  moved.refined.P_t = out.refined.P_t + 1.0;
+  const LossTerms off = ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  EXPECT_GT(off.parts.at("position"), 100 * at_gt.parts.at("position") + 1e-3);
+  EXPECT_GT(off.parts.at("refine_position"), 100 * at_gt.parts.at("refine_position") + 1e-3);
+  // With theta_1 = 0 and a wrong best cell, the cell is classified: NLL ~0 when the
+  // distribution peaks at the true cell, large when it is flat.
+  LossOptions strict = o;
+  strict.theta1_cells = 0;
+  moved = out;
+  moved.hypotheses.best = (index + 1) % 4;
+  EXPECT_LT(ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
+            1e-3);
+  moved.hypotheses.logits = torch::zeros_like(out.hypotheses.logits);
+  EXPECT_GT(ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
+            100.0);  // 100 x log(4)
+}
+
+TEST(Losses, FallUnderGradientSteps) {
+  for (const Stage stage : {Stage::kCoarse, Stage::kFine}) {
+    Fixture f;
+    f.net->train();
+    torch::optim::Adam opt(f.net->parameters(), torch::optim::AdamOptions(3e-3));
+    double first = 0, last = 0;
+    for (int i = 0; i < 40; ++i) {
+      LossTerms t = ComputeLosses(f.Forward(), f.batch.H, f.size, f.net->config(), stage, {});
+      opt.zero_grad();
+      t.total.backward();
+      opt.step();
+      (i == 0 ? first : last) = t.total.item<double>();
+    }
+    EXPECT_LT(last, 0.6 * first) << ToString(stage) << ": " << first << " -> " << last;
+  }
+}
+
+TEST(Losses, Base8IsRejectedClearly) {
+  Fixture f("base8");
+  try {
+    ComputeLosses(f.Forward(), f.batch.H, f.size, f.net->config(), Stage::kCoarse, {});
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("not implemented"), std::string::npos);
+  }
+}
+
+TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
+  const TrainConfig c = TinyRecipe();
+  const std::string straight = testing::ScratchDir(), split = testing::ScratchDir();
+  Train(c, straight, false, false);
+  Train(c, split, false, false, 3);  // stops after 3 steps, with a checkpoint
+  Train(c, split, true, false);      // resumes for the other 3
+  model::EtoNetwork a = model::LoadWeights(straight + "/checkpoint/model.etow");
+  model::EtoNetwork b = model::LoadWeights(split + "/checkpoint/model.etow");
+  const auto pa = a->named_parameters(), pb = b->named_parameters();
+  for (const auto& p : pa)
+    EXPECT_TRUE(torch::allclose(p.value(), pb[p.key()], 1e-5, 1e-6)) << p.key();
+  // The log of the split run has every step once.
+  const std::string log = ReadFile(split + "/log.jsonl", "log");
+  for (int s = 1; s <= 6; ++s)
+    EXPECT_NE(log.find("{\"grad_norm\""), std::string::npos);
+  EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 7);  // 6 steps + 1 validation
+  EXPECT_TRUE(std::filesystem::exists(straight + "/best.etow"));
+  // Export gives a loadable weights file.
+  ExportCheckpoint(split, split + "/model.etow");
+  EXPECT_NO_THROW(model::LoadWeights(split + "/model.etow"));
+  EXPECT_THROW(Train(c, testing::ScratchDir(), true, false), InvalidInput);  // nothing to resume
+}
+
+TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {
+  const TrainConfig c = TinyRecipe();
+  EXPECT_EQ(ToJson(TrainConfigFromJson(ToJson(c))), ToJson(c));
+  EXPECT_THROW(TrainConfigFromJson({{"learning_rate", 1}}), InvalidInput);
+  EXPECT_THROW(TrainConfigFromJson({{"homography", {{"scale", 2}}}}), InvalidInput);
+  EXPECT_THROW(TrainConfigFromJson({{"stage", "warm"}}), InvalidInput);
+  const TrainConfig rel = TrainConfigFromJson({{"photos", "photos"}}, "/data/recipes");
+  EXPECT_EQ(rel.photos, "/data/recipes/photos");
+  TrainConfig s = c;
+  s.steps = 100;
+  s.warmup_steps = 10;
+  EXPECT_LT(LearningRate(s, 0), LearningRate(s, 9));
+  EXPECT_NEAR(LearningRate(s, 10), s.lr, 1e-12);
+  EXPECT_NEAR(LearningRate(s, 100), s.lr * s.min_lr_ratio, 1e-12);
+}
+
+}  // namespace
+}  // namespace eto::train

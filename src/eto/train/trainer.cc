@@ -1,0 +1,434 @@
+#include "eto/train/trainer.h"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "eto/geometry/homography.h"
+#include "eto/eval/metrics.h"
+#include "eto/model/weights.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+#include "eto/util/progress.h"
+
+namespace eto::train {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Parameters of the coarse part (frozen in the fine stage).
+bool IsCoarse(const std::string& name) {
+  for (const char* prefix : {"backbone.", "project.", "transformer.", "hypothesis."})
+    if (name.rfind(prefix, 0) == 0) return true;
+  return false;
+}
+
+// Puts the network in training mode, keeping frozen modules (and their BatchNorms) in eval.
+void SetTrainMode(model::EtoNetwork& net, Stage stage) {
+  net->train();
+  if (stage != Stage::kFine) return;
+  for (const auto& child : net->named_children())
+    if (IsCoarse(child.key() + ".")) child.value()->eval();
+}
+
+std::string OptimizerBytes(torch::optim::Optimizer& opt) {
+  torch::serialize::OutputArchive archive;
+  opt.save(archive);
+  std::ostringstream out;
+  archive.save_to(out);
+  return out.str();
+}
+
+void LoadOptimizer(torch::optim::Optimizer& opt, const std::string& path) {
+  try {
+    torch::serialize::InputArchive archive;
+    archive.load_from(path);
+    opt.load(archive);
+  } catch (const c10::Error& e) {
+    throw InvalidInput(fmt::format("optimizer state '{}' is unreadable: {}", path,
+                                   std::string(e.what()).substr(0, 200)));
+  }
+}
+
+// Replaces dir/checkpoint by a freshly written one, never leaving no checkpoint behind.
+void SaveCheckpoint(const std::string& dir, model::EtoNetwork& net, torch::optim::Optimizer& opt,
+                    const nlohmann::json& state) {
+  const fs::path tmp = fs::path(dir) / "checkpoint.tmp", cur = fs::path(dir) / "checkpoint",
+                 old = fs::path(dir) / "checkpoint.old";
+  std::error_code ec;
+  fs::remove_all(tmp, ec);
+  fs::create_directories(tmp);
+  model::SaveWeights((tmp / "model.etow").string(), net, {{"trained", true}, {"step", state["step"]}});
+  WriteFileAtomic((tmp / "optimizer.pt").string(), OptimizerBytes(opt));
+  WriteFileAtomic((tmp / "state.json").string(), state.dump(2) + "\n");
+  fs::remove_all(old, ec);
+  if (fs::exists(cur)) fs::rename(cur, old);
+  fs::rename(tmp, cur);
+  fs::remove_all(old, ec);
+}
+
+// The checkpoint folder to resume from: checkpoint/, or checkpoint.old/ after a crash
+// between the two renames of SaveCheckpoint.
+std::string FindCheckpoint(const std::string& dir) {
+  for (const char* name : {"checkpoint", "checkpoint.old"}) {
+    const fs::path p = fs::path(dir) / name;
+    if (fs::exists(p / "state.json")) return p.string();
+  }
+  return "";
+}
+
+// Keeps the log lines of steps <= `step` (a resumed run rewrites what came after).
+void TruncateLog(const std::string& path, int step) {
+  if (!fs::exists(path)) return;
+  std::istringstream in(ReadFile(path, "training log"));
+  std::string line, kept;
+  while (std::getline(in, line)) {
+    try {
+      if (nlohmann::json::parse(line).value("step", 0) <= step) kept += line + "\n";
+    } catch (const nlohmann::json::exception&) {
+      // A line cut by a crash: drop it.
+    }
+  }
+  WriteFileAtomic(path, kept);
+}
+
+// The figure validation improves: 3-px corner accuracy, then 1-px point accuracy.
+double Score(const nlohmann::json& v) {
+  return v.value("corner_acc_3", 0.0) * 1000.0 + v.value("point_acc_1px", 0.0);
+}
+
+}  // namespace
+
+void TrainConfig::Check() const {
+  model::EtoConfig c = model::EtoConfig::Preset(preset);
+  c.ApplyVariant(variant);
+  pairs.Check();
+  loss.Check();
+  ParseStage(stage);
+  ETO_REQUIRE(batch_size >= 1 && steps >= 1, "batch_size and steps must be >= 1");
+  ETO_REQUIRE(lr > 0 && weight_decay >= 0 && warmup_steps >= 0 && min_lr_ratio >= 0 &&
+                  min_lr_ratio <= 1 && clip_grad >= 0,
+              "learning-rate settings out of range");
+  ETO_REQUIRE(log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
+              "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
+  ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
+}
+
+nlohmann::json ToJson(const TrainConfig& c) {
+  const auto& h = c.pairs.homography;
+  const auto& p = c.pairs.photometric;
+  const auto& l = c.loss;
+  return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init}, {"photos", c.photos},
+          {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
+          {"width", c.pairs.width}, {"height", c.pairs.height},
+          {"homography", {{"scale_min", h.scale_min}, {"scale_max", h.scale_max},
+                          {"rotation_deg", h.rotation_deg}, {"perspective", h.perspective},
+                          {"translation", h.translation}, {"rotate90", h.rotate90},
+                          {"min_overlap", h.min_overlap}}},
+          {"photometric", {{"brightness", p.brightness}, {"contrast", p.contrast},
+                           {"gamma", p.gamma}, {"noise", p.noise}, {"blur_prob", p.blur_prob},
+                           {"blur_sigma", p.blur_sigma}}},
+          {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
+          {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
+          {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad},
+          {"loss", {{"w_classify", l.w_classify}, {"w_position", l.w_position},
+                    {"w_confidence", l.w_confidence}, {"w_segmentation", l.w_segmentation},
+                    {"w_refine_position", l.w_refine_position},
+                    {"w_refine_confidence", l.w_refine_confidence},
+                    {"theta1_cells", l.theta1_cells}, {"position_scale_px", l.position_scale_px},
+                    {"refine_scale_px", l.refine_scale_px}, {"trim", l.trim},
+                    {"seg_positive_px", l.seg_positive_px}, {"seg_negative_px", l.seg_negative_px},
+                    {"focal_gamma", l.focal_gamma}, {"fine_positive_px", l.fine_positive_px}}},
+          {"log_every", c.log_every}, {"validate_every", c.validate_every},
+          {"validation_pairs", c.validation_pairs}, {"checkpoint_every", c.checkpoint_every},
+          {"seed", c.seed}, {"device", c.device}};
+}
+
+namespace {
+
+// Overwrites the fields of `target` present in `source`, rejecting unknown keys.
+void Merge(nlohmann::json& target, const nlohmann::json& source, const std::string& where) {
+  ETO_REQUIRE(source.is_object(), "recipe{}: expected an object", where);
+  for (const auto& [key, value] : source.items()) {
+    ETO_REQUIRE(target.contains(key), "recipe: unknown key '{}{}'", where.empty() ? "" : where + ".", key);
+    if (target[key].is_object()) Merge(target[key], value, where.empty() ? key : where + "." + key);
+    else target[key] = value;
+  }
+}
+
+}  // namespace
+
+TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base_dir) {
+  nlohmann::json m = ToJson(TrainConfig{});
+  Merge(m, j, "");
+  TrainConfig c;
+  try {
+    m.at("preset").get_to(c.preset);
+    m.at("variant").get_to(c.variant);
+    m.at("init").get_to(c.init);
+    m.at("photos").get_to(c.photos);
+    m.at("validation_every").get_to(c.validation_every);
+    m.at("cache_side").get_to(c.cache_side);
+    m.at("width").get_to(c.pairs.width);
+    m.at("height").get_to(c.pairs.height);
+    auto& h = c.pairs.homography;
+    const auto& mh = m.at("homography");
+    mh.at("scale_min").get_to(h.scale_min);
+    mh.at("scale_max").get_to(h.scale_max);
+    mh.at("rotation_deg").get_to(h.rotation_deg);
+    mh.at("perspective").get_to(h.perspective);
+    mh.at("translation").get_to(h.translation);
+    mh.at("rotate90").get_to(h.rotate90);
+    mh.at("min_overlap").get_to(h.min_overlap);
+    auto& p = c.pairs.photometric;
+    const auto& mp = m.at("photometric");
+    mp.at("brightness").get_to(p.brightness);
+    mp.at("contrast").get_to(p.contrast);
+    mp.at("gamma").get_to(p.gamma);
+    mp.at("noise").get_to(p.noise);
+    mp.at("blur_prob").get_to(p.blur_prob);
+    mp.at("blur_sigma").get_to(p.blur_sigma);
+    m.at("stage").get_to(c.stage);
+    m.at("batch_size").get_to(c.batch_size);
+    m.at("steps").get_to(c.steps);
+    m.at("lr").get_to(c.lr);
+    m.at("weight_decay").get_to(c.weight_decay);
+    m.at("warmup_steps").get_to(c.warmup_steps);
+    m.at("min_lr_ratio").get_to(c.min_lr_ratio);
+    m.at("clip_grad").get_to(c.clip_grad);
+    auto& l = c.loss;
+    const auto& ml = m.at("loss");
+    ml.at("w_classify").get_to(l.w_classify);
+    ml.at("w_position").get_to(l.w_position);
+    ml.at("w_confidence").get_to(l.w_confidence);
+    ml.at("w_segmentation").get_to(l.w_segmentation);
+    ml.at("w_refine_position").get_to(l.w_refine_position);
+    ml.at("w_refine_confidence").get_to(l.w_refine_confidence);
+    ml.at("theta1_cells").get_to(l.theta1_cells);
+    ml.at("position_scale_px").get_to(l.position_scale_px);
+    ml.at("refine_scale_px").get_to(l.refine_scale_px);
+    ml.at("trim").get_to(l.trim);
+    ml.at("seg_positive_px").get_to(l.seg_positive_px);
+    ml.at("seg_negative_px").get_to(l.seg_negative_px);
+    ml.at("focal_gamma").get_to(l.focal_gamma);
+    ml.at("fine_positive_px").get_to(l.fine_positive_px);
+    m.at("log_every").get_to(c.log_every);
+    m.at("validate_every").get_to(c.validate_every);
+    m.at("validation_pairs").get_to(c.validation_pairs);
+    m.at("checkpoint_every").get_to(c.checkpoint_every);
+    m.at("seed").get_to(c.seed);
+    m.at("device").get_to(c.device);
+  } catch (const nlohmann::json::exception& e) {
+    throw InvalidInput(fmt::format("recipe: {}", e.what()));
+  }
+  const auto resolve = [&](std::string& p) {
+    if (!p.empty() && !base_dir.empty() && fs::path(p).is_relative())
+      p = (fs::path(base_dir) / p).lexically_normal().string();
+  };
+  resolve(c.photos);
+  resolve(c.init);
+  c.Check();
+  return c;
+}
+
+TrainConfig LoadTrainConfig(const std::string& path) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadFile(path, "recipe"));
+  } catch (const nlohmann::json::exception& e) {
+    throw InvalidInput(fmt::format("recipe '{}' is not valid JSON: {}", path, e.what()));
+  }
+  return TrainConfigFromJson(j, fs::path(path).parent_path().string());
+}
+
+double LearningRate(const TrainConfig& c, int step) {
+  if (step < c.warmup_steps) return c.lr * (step + 1) / (c.warmup_steps + 1);
+  const double span = std::max(1, c.steps - c.warmup_steps);
+  const double t = std::min(1.0, (step - c.warmup_steps) / span);
+  return c.lr * (c.min_lr_ratio + (1 - c.min_lr_ratio) * 0.5 * (1 + std::cos(M_PI * t)));
+}
+
+nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& photos,
+                        const TrainConfig& c) {
+  const bool was_training = net->is_training();
+  net->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Device device(c.device);
+  const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
+  std::vector<double> corner, point;
+  double matches = 0;
+  constexpr uint64_t kValidationSeed = 0x5EED;
+  for (int first = 0; first < c.validation_pairs; first += 4) {
+    std::vector<int64_t> idx;
+    for (int i = first; i < std::min(first + 4, c.validation_pairs); ++i) idx.push_back(i);
+    const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, c.pairs, device);
+    const auto out = net->forward(data::NormaliseImages(batch.image0),
+                                  data::NormaliseImages(batch.image1), size, size);
+    for (size_t b = 0; b < idx.size(); ++b) {
+      const auto keep = out.keep[b].to(torch::kCPU);
+      const auto ps = out.P_s[b].to(torch::kCPU).index({keep}).contiguous();
+      const auto pt = out.P_t[b].to(torch::kCPU).index({keep}).contiguous();
+      std::vector<cv::Point2f> p0(ps.size(0)), p1(pt.size(0));
+      for (int64_t i = 0; i < ps.size(0); ++i) {
+        p0[i] = {ps[i][0].item<float>(), ps[i][1].item<float>()};
+        p1[i] = {pt[i][0].item<float>(), pt[i][1].item<float>()};
+      }
+      const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();
+      const cv::Matx33d H_gt(Hd.data_ptr<double>());
+      matches += p0.size();
+      point.push_back(FractionBelow(TransferErrors(H_gt, p0, p1), 1.0));
+      const auto fit = EstimateHomography(p0, p1, HomographyOptions{});
+      corner.push_back(fit ? MeanCornerError(fit->H, H_gt, {c.pairs.width, c.pairs.height})
+                           : std::numeric_limits<double>::infinity());
+    }
+  }
+  if (was_training) net->train();
+  double mean_point = 0;
+  for (double p : point) mean_point += p;
+  const double n = static_cast<double>(corner.size());
+  return {{"pairs", corner.size()},
+          {"corner_acc_1", 100 * FractionBelow(corner, 1)},
+          {"corner_acc_3", 100 * FractionBelow(corner, 3)},
+          {"corner_acc_5", 100 * FractionBelow(corner, 5)},
+          {"median_corner_err_px", std::min(1e6, Median(corner))},
+          {"point_acc_1px", 100 * mean_point / n},
+          {"mean_matches", matches / n}};
+}
+
+TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume,
+                   bool show_progress, int stop_after) {
+  c.Check();
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  ETO_REQUIRE(fs::is_directory(out_dir), "cannot create output folder '{}'", out_dir);
+  const Stage stage = ParseStage(c.stage);
+  const torch::Device device(c.device);
+  ETO_REQUIRE(!device.is_cuda() || torch::cuda::is_available(),
+              "device '{}' requested but CUDA is not available", c.device);
+
+  // Network and starting step.
+  int start = 0;
+  double best_score = -1;
+  model::EtoNetwork net{nullptr};
+  const std::string ckpt = resume ? FindCheckpoint(out_dir) : "";
+  ETO_REQUIRE(!resume || !ckpt.empty(),
+              "--resume: no checkpoint in '{}' (start without --resume)", out_dir);
+  nlohmann::json state = nlohmann::json::object();
+  if (!ckpt.empty()) {
+    state = nlohmann::json::parse(ReadFile(ckpt + "/state.json", "checkpoint state"));
+    net = model::LoadWeights(ckpt + "/model.etow");
+    start = state.at("step");
+    best_score = state.value("best_score", -1.0);
+  } else if (!c.init.empty()) {
+    net = model::LoadWeights(c.init);
+  } else {
+    torch::manual_seed(c.seed);
+    model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
+    mc.ApplyVariant(c.variant);
+    net = model::EtoNetwork(mc);
+  }
+  net->to(device);
+  WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");
+
+  std::vector<torch::Tensor> params;
+  for (auto& p : net->named_parameters()) {
+    const bool frozen = stage == Stage::kFine && IsCoarse(p.key());
+    p.value().set_requires_grad(!frozen);
+    if (!frozen) params.push_back(p.value());
+  }
+  torch::optim::AdamW opt(params, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+  if (!ckpt.empty()) LoadOptimizer(opt, ckpt + "/optimizer.pt");
+
+  const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
+                                     c.validation_every);
+  const std::string log_path = out_dir + "/log.jsonl";
+  if (!ckpt.empty()) TruncateLog(log_path, start);
+  else WriteFileAtomic(log_path, "");
+  std::ofstream log(log_path, std::ios::app);
+
+  const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
+  const int end = stop_after > 0 ? std::min(c.steps, start + stop_after) : c.steps;
+  TrainSummary summary;
+  ProgressBar bar(show_progress ? end - start : 0, fmt::format("train {}", c.stage));
+  const auto t0 = std::chrono::steady_clock::now();
+  SetTrainMode(net, stage);
+  for (int step = start; step < end; ++step) {
+    const double lr = LearningRate(c, step);
+    for (auto& group : opt.param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    std::vector<int64_t> idx(c.batch_size);
+    for (int k = 0; k < c.batch_size; ++k) idx[k] = static_cast<int64_t>(step) * c.batch_size + k;
+    const auto batch = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
+    const auto out = net->forward(data::NormaliseImages(batch.image0),
+                                  data::NormaliseImages(batch.image1), size, size);
+    LossTerms terms = ComputeLosses(out, batch.H, size, net->config(), stage, c.loss);
+    opt.zero_grad();
+    terms.total.backward();
+    double grad_norm = 0;
+    if (c.clip_grad > 0) grad_norm = torch::nn::utils::clip_grad_norm_(params, c.clip_grad);
+    opt.step();
+    summary.last_loss = terms.total.item<double>();
+    ETO_CHECK(std::isfinite(summary.last_loss), "the loss became {} at step {}", summary.last_loss,
+              step + 1);
+
+    const int done = step + 1;
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (done % c.log_every == 0 || done == end) {
+      nlohmann::json row = {{"step", done}, {"lr", lr}, {"loss", summary.last_loss},
+                            {"grad_norm", grad_norm}, {"parts", terms.parts},
+                            {"metrics", terms.metrics},
+                            {"steps_per_s", (done - start) / std::max(1e-9, elapsed)}};
+      log << row.dump() << "\n" << std::flush;
+    }
+    if (done % c.validate_every == 0 || done == c.steps) {
+      summary.last_validation = Validate(net, photos, c);
+      SetTrainMode(net, stage);
+      log << nlohmann::json{{"step", done}, {"validation", summary.last_validation}}.dump() << "\n"
+          << std::flush;
+      const double score = Score(summary.last_validation);
+      if (score > best_score) {
+        best_score = score;
+        model::SaveWeights(out_dir + "/best.etow", net,
+                           {{"trained", true}, {"step", done}, {"validation", summary.last_validation},
+                            {"recipe", ToJson(c)}});
+      }
+    }
+    if (done % c.checkpoint_every == 0 || done == end) {
+      SaveCheckpoint(out_dir, net, opt,
+                     {{"step", done}, {"best_score", best_score}, {"stage", c.stage},
+                      {"seconds", elapsed + state.value("seconds", 0.0)}});
+    }
+    if (show_progress)
+      bar.Update(done - start, fmt::format("loss {:.3f} lr {:.1e}", summary.last_loss, lr));
+    summary.steps_done = done;
+  }
+  bar.Finish();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return summary;
+}
+
+void ExportCheckpoint(const std::string& checkpoint, const std::string& out) {
+  std::string dir = checkpoint;
+  if (!fs::exists(fs::path(dir) / "model.etow")) {
+    const std::string found = FindCheckpoint(checkpoint);
+    ETO_REQUIRE(!found.empty(), "'{}' is neither a checkpoint folder nor a training folder with one",
+                checkpoint);
+    dir = found;
+  }
+  nlohmann::json meta;
+  model::EtoNetwork net = model::LoadWeights(dir + "/model.etow", &meta);
+  nlohmann::json state;
+  if (fs::exists(fs::path(dir) / "state.json"))
+    state = nlohmann::json::parse(ReadFile(dir + "/state.json", "checkpoint state"));
+  meta["exported_from"] = dir;
+  meta["state"] = state;
+  model::SaveWeights(out, net, meta);
+}
+
+}  // namespace eto::train

@@ -1,0 +1,80 @@
+// The training loop: AdamW, warm-up + cosine learning rate, the paper's two stages (or end
+// to end), gradient clipping, periodic validation on synthetic pairs from held-apart photos,
+// a JSONL log, atomic checkpoints and exact resumption.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+#include "eto/data/homography_pairs.h"
+#include "eto/model/config.h"
+#include "eto/train/losses.h"
+
+namespace eto::train {
+
+struct TrainConfig {
+  // Network: a preset's sizes with a variant, or start from a weights file (`init`, e.g. the
+  // export of a coarse stage for the fine stage).
+  std::string preset = "small";
+  std::string variant = "full";
+  std::string init;
+  // Data: a folder of photos; every n-th photo is held apart for validation.
+  std::string photos = "../shared/data/train";
+  int validation_every = 20;
+  int cache_side = 480;
+  data::PairOptions pairs;
+  // Optimisation.
+  std::string stage = "coarse";  // coarse, fine, end2end
+  int batch_size = 4;
+  int steps = 2000;
+  double lr = 3e-4;
+  double weight_decay = 1e-2;
+  int warmup_steps = 100;
+  double min_lr_ratio = 0.05;  // cosine decays to lr * this
+  double clip_grad = 1.0;      // max gradient norm (0: off)
+  LossOptions loss;
+  // Bookkeeping.
+  int log_every = 10;
+  int validate_every = 250;
+  int validation_pairs = 40;
+  int checkpoint_every = 100;
+  uint64_t seed = 0;
+  std::string device = "cpu";
+
+  void Check() const;
+};
+
+nlohmann::json ToJson(const TrainConfig& c);
+// Reads a recipe; unknown keys are errors, missing keys keep their defaults. Relative
+// `photos` and `init` paths are resolved against `base_dir` (the recipe's folder).
+TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base_dir = "");
+TrainConfig LoadTrainConfig(const std::string& path);
+
+// The learning rate at `step`: linear warm-up, then cosine decay to lr * min_lr_ratio.
+double LearningRate(const TrainConfig& c, int step);
+
+struct TrainSummary {
+  int steps_done = 0;
+  double seconds = 0;
+  double last_loss = 0;
+  nlohmann::json last_validation;
+};
+
+// Trains into `out_dir` (created if needed): out_dir/log.jsonl, out_dir/checkpoint/{model.etow,
+// optimizer.pt, state.json}, out_dir/best.etow (best validation so far) and
+// out_dir/config.json. With `resume`, continues from out_dir/checkpoint exactly where it
+// stopped (same batches, same optimizer state). `stop_after` > 0 ends after that many steps of
+// this call (for tests and time-boxed sessions), checkpointing first.
+TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool resume,
+                   bool show_progress = true, int stop_after = 0);
+
+// Validation metrics of a network on synthetic pairs from held-apart photos (see Train).
+nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
+                        const TrainConfig& config);
+
+// Writes the inference weights of a checkpoint (a checkpoint folder, or a training output
+// folder holding one) to `out`, with training metadata.
+void ExportCheckpoint(const std::string& checkpoint, const std::string& out);
+
+}  // namespace eto::train
