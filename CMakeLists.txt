@@ -51,6 +51,7 @@ set(ETO_TORCH_SOURCES
   src/eto/data/homography_pairs.cc
   src/eto/train/losses.cc
   src/eto/train/trainer.cc
+  src/eto/train/distributed.cc
 )
 set(ETO_SOURCES
   src/eto/util/fs.cc

@@ -15,11 +15,12 @@ struct TrainArgs {
   std::string config, out;
   bool resume = false, quiet = false;
   int stop_after = 0;
+  train::DistributedOptions distributed;
 };
 
 void RunTrain(const TrainArgs& a) {
   const train::TrainConfig config = train::LoadTrainConfig(a.config);
-  const train::TrainSummary s = train::Train(config, a.out, a.resume, !a.quiet, a.stop_after);
+  const train::TrainSummary s = train::Train(config, a.out, a.resume, !a.quiet, a.stop_after, a.distributed);
   fmt::print("trained to step {} of {} in {:.0f} s; last loss {:.4f}; checkpoint in {}/checkpoint\n",
              s.steps_done, config.steps, s.seconds, s.last_loss, a.out);
   if (!s.last_validation.is_null()) fmt::print("validation: {}\n", s.last_validation.dump());
@@ -36,6 +37,15 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--stop-after", a->stop_after,
                   "stop (with a checkpoint) after this many steps of this run");
   cmd->add_flag("--quiet,-q", a->quiet, "no progress bar");
+  cmd->add_option("--world-size", a->distributed.world_size,
+                  "data-parallel processes (each launched with its own --rank and --out)")
+      ->capture_default_str();
+  cmd->add_option("--rank", a->distributed.rank, "this process's rank in [0, world-size)")
+      ->capture_default_str();
+  cmd->add_option("--master-addr", a->distributed.master_addr, "rank 0's address")
+      ->capture_default_str();
+  cmd->add_option("--master-port", a->distributed.master_port, "rendezvous port on rank 0")
+      ->capture_default_str();
   cmd->callback([a] { RunTrain(*a); });
 
   auto e = std::make_shared<std::pair<std::string, std::string>>();

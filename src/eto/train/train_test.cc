@@ -4,6 +4,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <fmt/format.h>
+#include <unistd.h>
+
 #include <filesystem>
 
 #include "eto/model/hypothesis_geometry.h"
@@ -169,6 +172,42 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   ExportCheckpoint(split, split + "/model.etow");
   EXPECT_NO_THROW(model::LoadWeights(split + "/model.etow"));
   EXPECT_THROW(Train(c, testing::ScratchDir(), true, false), InvalidInput);  // nothing to resume
+}
+
+TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
+  const std::string dir = testing::ScratchDir();
+  TrainConfig c = TinyRecipe();
+  c.steps = 3;
+  WriteFileAtomic(dir + "/recipe.json", ToJson(c).dump());
+  const int port = 20000 + static_cast<int>(::getpid() % 20000);
+  FILE* procs[2];
+  for (int r = 0; r < 2; ++r) {
+    const std::string cmd = fmt::format(
+        "{} --threads 1 train --config {}/recipe.json --out {}/rank{} -q --world-size 2 --rank {} "
+        "--master-port {} 2>&1",
+        ETO_CLI_PATH, dir, dir, r, r, port);
+    procs[r] = ::popen(cmd.c_str(), "r");
+    ASSERT_NE(procs[r], nullptr);
+  }
+  for (FILE* p : procs) {
+    std::string output;
+    char buf[512];
+    size_t n;
+    while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) output.append(buf, n);
+    EXPECT_EQ(::pclose(p), 0) << output;
+  }
+  model::EtoNetwork a = model::LoadWeights(dir + "/rank0/checkpoint/model.etow");
+  model::EtoNetwork b = model::LoadWeights(dir + "/rank1/checkpoint/model.etow");
+  torch::manual_seed(c.seed);
+  model::EtoConfig mc = model::EtoConfig::Preset("tiny");
+  model::EtoNetwork init(mc);
+  const auto pb = b->named_parameters(), p0 = init->named_parameters();
+  bool moved = false;
+  for (const auto& p : a->named_parameters()) {
+    EXPECT_TRUE(torch::equal(p.value(), pb[p.key()])) << p.key();
+    moved = moved || !torch::equal(p.value(), p0[p.key()]);
+  }
+  EXPECT_TRUE(moved);  // they trained, identically
 }
 
 TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {

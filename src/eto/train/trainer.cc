@@ -301,7 +301,7 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
 }
 
 TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume,
-                   bool show_progress, int stop_after) {
+                   bool show_progress, int stop_after, const DistributedOptions& distributed) {
   c.Check();
   std::error_code ec;
   fs::create_directories(out_dir, ec);
@@ -341,6 +341,15 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     p.value().set_requires_grad(!frozen);
     if (!frozen) params.push_back(p.value());
   }
+  std::unique_ptr<DataParallel> dp;
+  if (distributed.enabled()) {
+    dp = std::make_unique<DataParallel>(distributed);
+    std::vector<torch::Tensor> all;
+    for (auto& t : net->parameters()) all.push_back(t);
+    for (auto& t : net->buffers()) all.push_back(t);
+    dp->Broadcast(all);
+  }
+  const int rank = dp ? dp->rank() : 0, world = dp ? dp->world_size() : 1;
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
   if (!ckpt.empty()) LoadOptimizer(opt, ckpt + "/optimizer.pt");
 
@@ -362,17 +371,19 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
     std::vector<int64_t> idx(c.batch_size);
-    for (int k = 0; k < c.batch_size; ++k) idx[k] = static_cast<int64_t>(step) * c.batch_size + k;
+    for (int k = 0; k < c.batch_size; ++k)
+      idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
     const auto batch = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
     const auto out = net->forward(data::NormaliseImages(batch.image0),
                                   data::NormaliseImages(batch.image1), size, size);
     LossTerms terms = ComputeLosses(out, batch.H, size, net->config(), stage, c.loss);
     opt.zero_grad();
     terms.total.backward();
+    if (dp) dp->AverageGradients(params);
     double grad_norm = 0;
     if (c.clip_grad > 0) grad_norm = torch::nn::utils::clip_grad_norm_(params, c.clip_grad);
     opt.step();
-    summary.last_loss = terms.total.item<double>();
+    summary.last_loss = dp ? dp->Average(terms.total.item<double>()) : terms.total.item<double>();
     ETO_CHECK(std::isfinite(summary.last_loss), "the loss became {} at step {}", summary.last_loss,
               step + 1);
 

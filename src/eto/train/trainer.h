@@ -9,6 +9,7 @@
 
 #include "eto/data/homography_pairs.h"
 #include "eto/model/config.h"
+#include "eto/train/distributed.h"
 #include "eto/train/losses.h"
 
 namespace eto::train {
@@ -66,8 +67,13 @@ struct TrainSummary {
 // out_dir/config.json. With `resume`, continues from out_dir/checkpoint exactly where it
 // stopped (same batches, same optimizer state). `stop_after` > 0 ends after that many steps of
 // this call (for tests and time-boxed sessions), checkpointing first.
+//
+// With `distributed` enabled, each process trains on its own share of every global batch
+// (batch_size pairs each; pair indices step * world * batch + rank * batch + k), gradients are
+// averaged, and every process writes its own `out_dir` (give each rank its own folder).
 TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool resume,
-                   bool show_progress = true, int stop_after = 0);
+                   bool show_progress = true, int stop_after = 0,
+                   const DistributedOptions& distributed = {});
 
 // Validation metrics of a network on synthetic pairs from held-apart photos (see Train).
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
