@@ -66,6 +66,7 @@ set(ETO_SOURCES
   src/eto/io/image_io.cc
   src/eto/io/matches_io.cc
   src/eto/io/visualize.cc
+  src/eto/io/plot.cc
   src/eto/eval/metrics.cc
   src/eto/eval/pairs.cc
   src/eto/eval/homography_eval.cc
@@ -98,6 +99,7 @@ add_executable(eto
   src/eto/cli/model_command.cc
   src/eto/cli/bench_command.cc
   src/eto/cli/train_command.cc
+  src/eto/cli/plot_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 # The model and bench commands include torch: share the library's precompiled header.

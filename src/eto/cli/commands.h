@@ -28,5 +28,6 @@ void AddMethodsCommand(CLI::App& app);
 void AddModelCommand(CLI::App& app);
 void AddBenchCommand(CLI::App& app);
 void AddTrainCommand(CLI::App& app);
+void AddPlotCommand(CLI::App& app);
 
 }  // namespace eto::cli

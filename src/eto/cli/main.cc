@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   eto::cli::AddModelCommand(app);
   eto::cli::AddBenchCommand(app);
   eto::cli::AddTrainCommand(app);
+  eto::cli::AddPlotCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

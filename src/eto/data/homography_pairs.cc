@@ -146,15 +146,6 @@ void PairOptions::Check() const {
   photometric.Check();
 }
 
-torch::Tensor NormaliseImages(const torch::Tensor& images) {
-  if (images.size(1) == 3) {
-    const auto mean = torch::tensor({0.485f, 0.456f, 0.406f}, images.options()).view({1, 3, 1, 1});
-    const auto std = torch::tensor({0.229f, 0.224f, 0.225f}, images.options()).view({1, 3, 1, 1});
-    return (images - mean) / std;
-  }
-  return (images - 0.45f) / 0.225f;
-}
-
 cv::Matx33d RandomHomography(int width, int height, const HomographySamplerOptions& options,
                              uint64_t seed) {
   options.Check();

@@ -43,15 +43,12 @@ struct PairOptions {
   void Check() const;
 };
 
-// A batch of pairs: images in [0, 1] (normalise with NormaliseImages before the network).
+// A batch of pairs: images in [0, 1] (model::NormaliseImages before the network).
 struct PairBatch {
   torch::Tensor image0;  // [B, C, H, W]
   torch::Tensor image1;  // [B, C, H, W]
   torch::Tensor H;       // [B, 3, 3] float: x1 ~ H x0 in pixels (pixel centres at integers)
 };
-
-// Normalises [0, 1] images as ImageToTensor does (ImageNet mean / std for RGB).
-torch::Tensor NormaliseImages(const torch::Tensor& images);
 
 // A random homography mapping image-0 pixels to image-1 pixels (both width x height),
 // determined by `seed`. At least min_overlap of image 1 shows image 0 (50 draws, then the

@@ -23,12 +23,16 @@ torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::
                .to(device, torch::kFloat)
                .div_(255.0)
                .unsqueeze(0);
-  if (in_channels == 3) {
-    const auto mean = torch::tensor({0.485f, 0.456f, 0.406f}, t.options()).view({1, 3, 1, 1});
-    const auto std = torch::tensor({0.229f, 0.224f, 0.225f}, t.options()).view({1, 3, 1, 1});
-    return (t - mean) / std;
+  return NormaliseImages(t);
+}
+
+torch::Tensor NormaliseImages(const torch::Tensor& images) {
+  if (images.size(1) == 3) {
+    const auto mean = torch::tensor({0.485f, 0.456f, 0.406f}, images.options()).view({1, 3, 1, 1});
+    const auto std = torch::tensor({0.229f, 0.224f, 0.225f}, images.options()).view({1, 3, 1, 1});
+    return (images - mean) / std;
   }
-  return (t - 0.45f) / 0.225f;
+  return (images - 0.45f) / 0.225f;
 }
 
 }  // namespace eto::model

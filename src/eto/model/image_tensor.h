@@ -10,4 +10,7 @@ namespace eto::model {
 // RGB with ImageNet mean / std for in_channels = 3, grayscale (x / 255 - 0.45) / 0.225 for 1.
 torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::Device& device);
 
+// The same normalisation for a batch of images already in [0, 1]: [B, 1 or 3, H, W].
+torch::Tensor NormaliseImages(const torch::Tensor& images);
+
 }  // namespace eto::model

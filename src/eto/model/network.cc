@@ -145,7 +145,7 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
   clock.Mark("transformer");
 
   torch::Tensor m3_0, m3_1;
-  const bool refine = c.refinement != RefinementKind::kNone;
+  const bool refine = c.refinement != RefinementKind::kNone && !(base32 && coarse_only_);
   if (base32) {
     out.hypotheses = head_(m1_0, m1_1, grid0, grid1, tv1);
     clock.Mark("hypotheses");
@@ -153,10 +153,13 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
     const M3Mode source_m3 = !refine ? M3Mode::kNone
                              : c.refinement == RefinementKind::kUni ? M3Mode::kAnchors
                                                                     : M3Mode::kFull;
-    const auto d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
-    if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull).m3;
-    m3_0 = d0.m3;
-    clock.Mark("decoder");
+    DecodedFeatures d0;
+    if (!coarse_only_) {
+      d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
+      if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull).m3;
+      m3_0 = d0.m3;
+      clock.Mark("decoder");
+    }
     out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses);
     out.P_s = out.segmented.P_s;
     out.P_t_coarse = out.segmented.P_t;

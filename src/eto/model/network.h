@@ -58,6 +58,10 @@ class EtoNetworkImpl : public torch::nn::Module {
   // Inference: refine every candidate inside the image, whatever its coarse score (the worst
   // case, used by `eto bench` so that every variant does the same work with random weights).
   void SetRefineAll(bool on) { refine_all_ = on; }
+  // Training the coarse stage: skip the decoder, the segmentation scores and the refinement
+  // (their outputs would receive no gradient). base32 only.
+  void SetCoarseOnly(bool on) { coarse_only_ = on; }
+  bool is_coarse_only() const { return coarse_only_; }
   // Overrides the inference thresholds (a negative value keeps the current one).
   void SetThresholds(float coarse, float fine);
 
@@ -65,6 +69,7 @@ class EtoNetworkImpl : public torch::nn::Module {
   EtoConfig config_;
   bool bf16_ = false;
   bool refine_all_ = false;
+  bool coarse_only_ = false;
   Backbone backbone_{nullptr};
   torch::nn::Conv2d project_{nullptr};  // backbone 1/32 (or 1/8) -> d_model
   CoarseTransformer transformer_{nullptr};

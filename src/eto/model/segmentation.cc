@@ -20,9 +20,9 @@ SegmentationImpl::SegmentationImpl(const EtoConfig& c) : enabled_(c.segmentation
 
 Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
                                     std::array<int64_t, 2> grid0, const Hypotheses& hyp) {
-  const int64_t B = m2_0.size(0), h2 = m2_0.size(2), w2 = m2_0.size(3), N2 = h2 * w2;
   const int64_t h0 = grid0[0], w0 = grid0[1];
-  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(m2_0.device());
+  const int64_t B = m1_0.size(0), h2 = h0 * kUnitsPerCell, w2 = w0 * kUnitsPerCell, N2 = h2 * w2;
+  const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(m1_0.device());
   Segmented s;
   s.P_s = (GridCentres(h2, w2, kMiddleStride, m1_0.options()) + kAnchorOffset).expand({B, N2, 2});
 
@@ -36,7 +36,7 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
   s.cand_valid = (cr >= 0) & (cr < h0) & (cc >= 0) & (cc < w0);
   s.cand_cell = cr.clamp(0, h0 - 1) * w0 + cc.clamp(0, w0 - 1);
 
-  if (enabled_) {
+  if (enabled_ && m2_0.defined()) {
     // Score = cosine(proj(f2_j + pos(sub-position)), proj(f1_n + pos(n))) * learned scale.
     const auto sub = (r8 % kUnitsPerCell) * kUnitsPerCell + (c8 % kUnitsPerCell);  // [N2]
     const auto f2 = m2_0.flatten(2).transpose(1, 2) + sub_embed_.index_select(0, sub);  // [B,N2,C2]

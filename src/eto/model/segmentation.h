@@ -30,7 +30,9 @@ struct Segmented {
 class SegmentationImpl : public torch::nn::Module {
  public:
   explicit SegmentationImpl(const EtoConfig& config);
-  // m2_0 [B, m2_dim, 4 h0, 4 w0], m1_0 [B, N0, d] on grid0 = (h0, w0).
+  // m2_0 [B, m2_dim, 4 h0, 4 w0], m1_0 [B, N0, d] on grid0 = (h0, w0). An undefined m2_0
+  // skips the scores and takes each unit's own cell (the coarse training stage needs only
+  // the candidate geometry).
   Segmented forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
                     std::array<int64_t, 2> grid0, const Hypotheses& hypotheses);
 

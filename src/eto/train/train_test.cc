@@ -10,6 +10,7 @@
 #include <filesystem>
 
 #include "eto/model/hypothesis_geometry.h"
+#include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
 #include "eto/testing/scratch.h"
 #include "eto/train/losses.h"
@@ -67,7 +68,7 @@ struct Fixture {
     batch = data::MakePairs(photos, false, {0, 1}, 11, o);
   }
   model::NetworkOutput Forward() {
-    return net->forward(data::NormaliseImages(batch.image0), data::NormaliseImages(batch.image1),
+    return net->forward(model::NormaliseImages(batch.image0), model::NormaliseImages(batch.image1),
                         size, size);
   }
 };

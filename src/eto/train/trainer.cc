@@ -10,6 +10,7 @@
 
 #include "eto/geometry/homography.h"
 #include "eto/eval/metrics.h"
+#include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -257,6 +258,12 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
                         const TrainConfig& c) {
   const bool was_training = net->is_training();
   net->eval();
+  struct FullNetwork {  // validation always runs the whole network
+    model::EtoNetwork& n;
+    ~FullNetwork() { n->SetCoarseOnly(coarse); }
+    bool coarse;
+  } restore{net, net->is_coarse_only()};
+  net->SetCoarseOnly(false);
   torch::NoGradGuard no_grad;
   const torch::Device device(c.device);
   const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
@@ -267,8 +274,8 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
     std::vector<int64_t> idx;
     for (int i = first; i < std::min(first + 4, c.validation_pairs); ++i) idx.push_back(i);
     const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, c.pairs, device);
-    const auto out = net->forward(data::NormaliseImages(batch.image0),
-                                  data::NormaliseImages(batch.image1), size, size);
+    const auto out = net->forward(model::NormaliseImages(batch.image0),
+                                  model::NormaliseImages(batch.image1), size, size);
     for (size_t b = 0; b < idx.size(); ++b) {
       const auto keep = out.keep[b].to(torch::kCPU);
       const auto ps = out.P_s[b].to(torch::kCPU).index({keep}).contiguous();
@@ -366,6 +373,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   ProgressBar bar(show_progress ? end - start : 0, fmt::format("train {}", c.stage));
   const auto t0 = std::chrono::steady_clock::now();
   SetTrainMode(net, stage);
+  net->SetCoarseOnly(stage == Stage::kCoarse);
   for (int step = start; step < end; ++step) {
     const double lr = LearningRate(c, step);
     for (auto& group : opt.param_groups())
@@ -374,8 +382,8 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     for (int k = 0; k < c.batch_size; ++k)
       idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
     const auto batch = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
-    const auto out = net->forward(data::NormaliseImages(batch.image0),
-                                  data::NormaliseImages(batch.image1), size, size);
+    const auto out = net->forward(model::NormaliseImages(batch.image0),
+                                  model::NormaliseImages(batch.image1), size, size);
     LossTerms terms = ComputeLosses(out, batch.H, size, net->config(), stage, c.loss);
     opt.zero_grad();
     terms.total.backward();
