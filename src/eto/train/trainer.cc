@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -258,12 +259,6 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
                         const TrainConfig& c) {
   const bool was_training = net->is_training();
   net->eval();
-  struct FullNetwork {  // validation always runs the whole network
-    model::EtoNetwork& n;
-    ~FullNetwork() { n->SetCoarseOnly(coarse); }
-    bool coarse;
-  } restore{net, net->is_coarse_only()};
-  net->SetCoarseOnly(false);
   torch::NoGradGuard no_grad;
   const torch::Device device(c.device);
   const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
@@ -358,7 +353,16 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   }
   const int rank = dp ? dp->rank() : 0, world = dp ? dp->world_size() : 1;
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
-  if (!ckpt.empty()) LoadOptimizer(opt, ckpt + "/optimizer.pt");
+  if (!ckpt.empty()) {
+    if (fs::exists(ckpt + "/optimizer.pt")) {
+      LoadOptimizer(opt, ckpt + "/optimizer.pt");
+    } else {
+      // A checkpoint committed without its optimizer state (to keep the repository small):
+      // same weights, step and schedule; the AdamW moments start again.
+      std::fprintf(stderr, "eto train: %s has no optimizer.pt; resuming with fresh AdamW moments\n",
+                   ckpt.c_str());
+    }
+  }
 
   const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                      c.validation_every);

@@ -65,7 +65,8 @@ struct TrainSummary {
 // Trains into `out_dir` (created if needed): out_dir/log.jsonl, out_dir/checkpoint/{model.etow,
 // optimizer.pt, state.json}, out_dir/best.etow (best validation so far) and
 // out_dir/config.json. With `resume`, continues from out_dir/checkpoint exactly where it
-// stopped (same batches, same optimizer state). `stop_after` > 0 ends after that many steps of
+// stopped (same batches, same optimizer state; a checkpoint without optimizer.pt resumes with
+// fresh AdamW moments). `stop_after` > 0 ends after that many steps of
 // this call (for tests and time-boxed sessions), checkpointing first.
 //
 // With `distributed` enabled, each process trains on its own share of every global batch
@@ -76,6 +77,8 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
                    const DistributedOptions& distributed = {});
 
 // Validation metrics of a network on synthetic pairs from held-apart photos (see Train).
+// In the coarse stage the network is validated coarse-only (each unit mapped by its own
+// cell's hypothesis, no refinement): the untrained fine parts would only add noise.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
                         const TrainConfig& config);
 
