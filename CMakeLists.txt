@@ -49,6 +49,8 @@ set(ETO_TORCH_SOURCES
   src/eto/model/weights.cc
   src/eto/model/eto_matcher.cc
   src/eto/data/homography_pairs.cc
+  src/eto/data/ground_truth.cc
+  src/eto/data/depth_pairs.cc
   src/eto/train/losses.cc
   src/eto/train/trainer.cc
   src/eto/train/distributed.cc
@@ -116,6 +118,7 @@ if(ETO_BUILD_TESTS)
   add_executable(eto_tests
     src/eto/testing/test_main.cc
     src/eto/testing/scratch.cc
+    src/eto/testing/scene.cc
     src/eto/util/fs_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc
@@ -129,6 +132,7 @@ if(ETO_BUILD_TESTS)
     src/eto/model/hypothesis_geometry_test.cc
     src/eto/model/network_test.cc
     src/eto/data/homography_pairs_test.cc
+    src/eto/data/ground_truth_test.cc
     src/eto/train/train_test.cc
   )
   target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)

@@ -96,8 +96,10 @@ torch::Tensor Warp(const torch::Tensor& photo, const cv::Matx33d& M, int w, int 
       .squeeze(0);
 }
 
-torch::Tensor Photometric(torch::Tensor x, const PhotometricOptions& o, std::mt19937_64& rng,
-                          torch::Generator& gen) {
+}  // namespace
+
+torch::Tensor ApplyPhotometric(torch::Tensor x, const PhotometricOptions& o, std::mt19937_64& rng,
+                               torch::Generator& gen) {
   const double gamma = std::exp(Uniform(rng, -o.gamma, o.gamma));
   const double contrast = Uniform(rng, 1 - o.contrast, 1 + o.contrast);
   const double brightness = Uniform(rng, -o.brightness, o.brightness);
@@ -122,7 +124,6 @@ torch::Tensor Photometric(torch::Tensor x, const PhotometricOptions& o, std::mt1
   return x.clamp(0, 1);
 }
 
-}  // namespace
 
 void HomographySamplerOptions::Check() const {
   ETO_REQUIRE(scale_min > 0 && scale_max >= scale_min, "homography: need 0 < scale_min <= scale_max");
@@ -215,8 +216,8 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
     const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
     const cv::Matx33d M0(a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1);
     const cv::Matx33d H = SampleHomography(w, h, o.homography, rng);
-    im0.push_back(Photometric(Warp(photo, M0, w, h), o.photometric, rng, gen));
-    im1.push_back(Photometric(Warp(photo, M0 * H.inv(), w, h), o.photometric, rng, gen));
+    im0.push_back(ApplyPhotometric(Warp(photo, M0, w, h), o.photometric, rng, gen));
+    im1.push_back(ApplyPhotometric(Warp(photo, M0 * H.inv(), w, h), o.photometric, rng, gen));
     Hs.push_back(torch::from_blob(const_cast<double*>(H.val), {3, 3}, torch::kDouble)
                      .to(device, torch::kFloat));
   }

@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -55,6 +56,10 @@ struct PairBatch {
 // identity).
 cv::Matx33d RandomHomography(int width, int height, const HomographySamplerOptions& options,
                              uint64_t seed);
+
+// Photometric noise on an image [C, H, W] in [0, 1], drawn from rng (scalars) and gen (noise).
+torch::Tensor ApplyPhotometric(torch::Tensor image, const PhotometricOptions& options,
+                               std::mt19937_64& rng, torch::Generator& gen);
 
 // Fraction of image 1 (w x h) whose pre-image under H lies inside image 0 (on a 12x12 grid).
 double Overlap(const cv::Matx33d& H, int w, int h);

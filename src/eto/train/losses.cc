@@ -12,11 +12,6 @@ namespace {
 
 using model::kCoarseStride;
 
-torch::Tensor Inside(const torch::Tensor& p, std::array<int64_t, 2> size) {
-  const auto x = p.select(-1, 0), y = p.select(-1, 1);
-  return (x >= -0.5) & (x <= size[1] - 0.5) & (y >= -0.5) & (y <= size[0] - 0.5);
-}
-
 // Mean of `values` where `mask`, 0 (with a graph) when the mask is empty.
 torch::Tensor MaskedMean(const torch::Tensor& values, const torch::Tensor& mask) {
   const auto m = mask.to(values.scalar_type());
@@ -56,7 +51,7 @@ void LossOptions::Check() const {
   ETO_REQUIRE(fine_positive_px > 0 && focal_gamma >= 0, "fine_positive_px > 0, focal_gamma >= 0");
 }
 
-LossTerms ComputeLosses(const model::NetworkOutput& out, const torch::Tensor& H,
+LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth& gt,
                         std::array<int64_t, 2> size, const model::EtoConfig& config, Stage stage,
                         const LossOptions& o) {
   ETO_REQUIRE(config.coarse == model::CoarseKind::kBase32,
@@ -72,8 +67,7 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const torch::Tensor& H,
   const bool fine = stage != Stage::kCoarse;
 
   // Ground truth of the coarse cells and of the unit anchors.
-  const auto gt_cell = model::ApplyHomographies(H, hyp.c_s);        // [B, N0, 2]
-  const auto cell_valid = Inside(gt_cell, size);                     // [B, N0]
+  const auto [gt_cell, cell_valid] = gt.Map(hyp.c_s);               // [B, N0, 2], [B, N0]
   const auto gt_col = torch::floor((gt_cell.select(-1, 0) + 0.5) / kCoarseStride).to(torch::kLong);
   const auto gt_row = torch::floor((gt_cell.select(-1, 1) + 0.5) / kCoarseStride).to(torch::kLong);
   const auto best_row = torch::div(hyp.best, w1, "floor"), best_col = hyp.best % w1;
@@ -81,8 +75,7 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const torch::Tensor& H,
   const auto near = cell_valid & (cell_dist <= o.theta1_cells);      // [B, N0]
   const auto far = cell_valid & ~near;
 
-  const auto gt_unit = model::ApplyHomographies(H, seg.P_s);         // [B, N2, 2]
-  const auto unit_valid = Inside(gt_unit, size);                     // [B, N2]
+  const auto [gt_unit, unit_valid] = gt.Map(seg.P_s);               // [B, N2, 2], [B, N2]
   // Each unit's error under each of its 9 candidate hypotheses (pixels): [B, N2, 9].
   const int64_t N2 = seg.P_s.size(1);
   const auto cand = seg.cand_cell.unsqueeze(0).expand({B, N2, model::kCandidates});

@@ -17,6 +17,7 @@
 #include <map>
 #include <string>
 
+#include "eto/data/ground_truth.h"
 #include "eto/model/network.h"
 
 namespace eto::train {
@@ -50,8 +51,9 @@ struct LossTerms {
   std::map<std::string, double> metrics;        // accuracies and errors, for logs
 };
 
-// `H` [B, 3, 3] maps image-0 pixels to image-1 pixels; both images are size (h, w).
-LossTerms ComputeLosses(const model::NetworkOutput& out, const torch::Tensor& H,
+// `gt` maps image-0 pixels to image-1 pixels (a homography, or depth + pose); `size` is
+// the (h, w) of image 1.
+LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth& gt,
                         std::array<int64_t, 2> size, const model::EtoConfig& config, Stage stage,
                         const LossOptions& options);
 

@@ -12,6 +12,7 @@
 #include "eto/model/hypothesis_geometry.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
+#include "eto/testing/scene.h"
 #include "eto/testing/scratch.h"
 #include "eto/train/losses.h"
 #include "eto/train/trainer.h"
@@ -67,6 +68,7 @@ struct Fixture {
     o.homography.rotation_deg = 15;
     batch = data::MakePairs(photos, false, {0, 1}, 11, o);
   }
+  data::HomographyGroundTruth Gt() const { return {batch.H, size}; }
   model::NetworkOutput Forward() {
     return net->forward(model::NormaliseImages(batch.image0), model::NormaliseImages(batch.image1),
                         size, size);
@@ -79,7 +81,7 @@ TEST(Losses, MinimalAtGroundTruth) {
   model::NetworkOutput out = f.Forward();
   const LossOptions o;
   const auto& cfg = f.net->config();
-  const LossTerms before = ComputeLosses(out, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  const LossTerms before = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
   // Plant the ground truth: every hypothesis is the true H, the target distribution peaks at
   // the true cell, the confidences are certain, the refinement lands on the truth.
   const int64_t B = 2, N0 = out.hypotheses.c_s.size(1);
@@ -98,7 +100,7 @@ TEST(Losses, MinimalAtGroundTruth) {
   out.refined.P_t = gt_units;
   out.refined.centre = model::SnapToFineCell(gt_units);
   out.refined.conf = torch::ones_like(out.refined.conf);
-  const LossTerms at_gt = ComputeLosses(out, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  const LossTerms at_gt = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
   for (const char* part : {"classify", "position", "confidence", "refine_position"})
     EXPECT_LT(at_gt.parts.at(part), 1e-3) << part;
   EXPECT_NEAR(at_gt.metrics.at("cell_exact"), 1.0, 1e-6);
@@ -109,7 +111,7 @@ TEST(Losses, MinimalAtGroundTruth) {
   moved.hypotheses.H = out.hypotheses.H.clone();
   moved.hypotheses.H.select(-1, 2).narrow(-1, 0, 1).add_(3.0);  // every H shifted 3 px in x
   moved.refined.P_t = out.refined.P_t + 1.0;
-  const LossTerms off = ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kEndToEnd, o);
+  const LossTerms off = ComputeLosses(moved, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
   EXPECT_GT(off.parts.at("position"), 100 * at_gt.parts.at("position") + 1e-3);
   EXPECT_GT(off.parts.at("refine_position"), 100 * at_gt.parts.at("refine_position") + 1e-3);
   // With theta_1 = 0 and a wrong best cell, the cell is classified: NLL ~0 when the
@@ -118,10 +120,10 @@ TEST(Losses, MinimalAtGroundTruth) {
   strict.theta1_cells = 0;
   moved = out;
   moved.hypotheses.best = (index + 1) % 4;
-  EXPECT_LT(ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
+  EXPECT_LT(ComputeLosses(moved, f.Gt(), f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
             1e-3);
   moved.hypotheses.logits = torch::zeros_like(out.hypotheses.logits);
-  EXPECT_GT(ComputeLosses(moved, f.batch.H, f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
+  EXPECT_GT(ComputeLosses(moved, f.Gt(), f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
             100.0);  // 100 x log(4)
 }
 
@@ -132,7 +134,7 @@ TEST(Losses, FallUnderGradientSteps) {
     torch::optim::Adam opt(f.net->parameters(), torch::optim::AdamOptions(3e-3));
     double first = 0, last = 0;
     for (int i = 0; i < 40; ++i) {
-      LossTerms t = ComputeLosses(f.Forward(), f.batch.H, f.size, f.net->config(), stage, {});
+      LossTerms t = ComputeLosses(f.Forward(), f.Gt(), f.size, f.net->config(), stage, {});
       opt.zero_grad();
       t.total.backward();
       opt.step();
@@ -145,7 +147,7 @@ TEST(Losses, FallUnderGradientSteps) {
 TEST(Losses, Base8IsRejectedClearly) {
   Fixture f("base8");
   try {
-    ComputeLosses(f.Forward(), f.batch.H, f.size, f.net->config(), Stage::kCoarse, {});
+    ComputeLosses(f.Forward(), f.Gt(), f.size, f.net->config(), Stage::kCoarse, {});
     FAIL();
   } catch (const InvalidInput& e) {
     EXPECT_NE(std::string(e.what()).find("not implemented"), std::string::npos);
@@ -209,6 +211,22 @@ TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
     moved = moved || !torch::equal(p.value(), p0[p.key()]);
   }
   EXPECT_TRUE(moved);  // they trained, identically
+}
+
+TEST(Trainer, TrainsOnDepthPosePairsInScanNetLayout) {
+  const std::string root = testing::ScratchDir();
+  testing::WriteTwoViewScene(root, "scene0000_00");
+  TrainConfig c = TinyRecipe();
+  c.scannet_root = root;
+  c.scannet_pairs = root + "/pairs.txt";
+  c.pairs.width = testing::kSceneWidth;
+  c.pairs.height = testing::kSceneHeight;
+  c.steps = 3;
+  const std::string out = testing::ScratchDir();
+  const TrainSummary s = Train(c, out, false, false);
+  EXPECT_EQ(s.steps_done, 3);
+  EXPECT_TRUE(std::isfinite(s.last_loss));
+  EXPECT_GT(s.last_loss, 0.0);
 }
 
 TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {

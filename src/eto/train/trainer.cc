@@ -10,6 +10,8 @@
 #include <sstream>
 
 #include "eto/geometry/homography.h"
+#include "eto/data/depth_pairs.h"
+#include "eto/data/ground_truth.h"
 #include "eto/eval/metrics.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
@@ -135,6 +137,7 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"photometric", {{"brightness", p.brightness}, {"contrast", p.contrast},
                            {"gamma", p.gamma}, {"noise", p.noise}, {"blur_prob", p.blur_prob},
                            {"blur_sigma", p.blur_sigma}}},
+          {"scannet_root", c.scannet_root}, {"scannet_pairs", c.scannet_pairs},
           {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
           {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad},
@@ -195,6 +198,8 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     mp.at("noise").get_to(p.noise);
     mp.at("blur_prob").get_to(p.blur_prob);
     mp.at("blur_sigma").get_to(p.blur_sigma);
+    m.at("scannet_root").get_to(c.scannet_root);
+    m.at("scannet_pairs").get_to(c.scannet_pairs);
     m.at("stage").get_to(c.stage);
     m.at("batch_size").get_to(c.batch_size);
     m.at("steps").get_to(c.steps);
@@ -234,6 +239,8 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
   };
   resolve(c.photos);
   resolve(c.init);
+  resolve(c.scannet_root);
+  resolve(c.scannet_pairs);
   c.Check();
   return c;
 }
@@ -366,6 +373,9 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
 
   const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                      c.validation_every);
+  std::unique_ptr<data::ScanNetPairs> scannet;
+  if (!c.scannet_pairs.empty())
+    scannet = std::make_unique<data::ScanNetPairs>(c.scannet_root, c.scannet_pairs);
   const std::string log_path = out_dir + "/log.jsonl";
   if (!ckpt.empty()) TruncateLog(log_path, start);
   else WriteFileAtomic(log_path, "");
@@ -385,10 +395,22 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     std::vector<int64_t> idx(c.batch_size);
     for (int k = 0; k < c.batch_size; ++k)
       idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
-    const auto batch = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
-    const auto out = net->forward(model::NormaliseImages(batch.image0),
-                                  model::NormaliseImages(batch.image1), size, size);
-    LossTerms terms = ComputeLosses(out, batch.H, size, net->config(), stage, c.loss);
+    torch::Tensor image0, image1;
+    std::unique_ptr<data::GroundTruth> gt;
+    if (scannet) {
+      auto b = scannet->Load(idx, c.pairs, c.seed, device);
+      image0 = b.image0;
+      image1 = b.image1;
+      gt = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
+    } else {
+      auto b = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
+      image0 = b.image0;
+      image1 = b.image1;
+      gt = std::make_unique<data::HomographyGroundTruth>(b.H, size);
+    }
+    const auto out = net->forward(model::NormaliseImages(image0), model::NormaliseImages(image1),
+                                  size, size);
+    LossTerms terms = ComputeLosses(out, *gt, size, net->config(), stage, c.loss);
     opt.zero_grad();
     terms.total.backward();
     if (dp) dp->AverageGradients(params);

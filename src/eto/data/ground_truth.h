@@ -1,0 +1,52 @@
+// Dense ground truth for training: where points of image 0 land in image 1, and whether
+// that is known there.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <array>
+#include <utility>
+
+namespace eto::data {
+
+class GroundTruth {
+ public:
+  virtual ~GroundTruth() = default;
+  // points0 [B, N, 2] pixels of image 0 -> (targets [B, N, 2] pixels of image 1, valid [B, N]).
+  virtual std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const = 0;
+};
+
+// x1 ~ H x0; valid where the target lies inside image 1 (h, w).
+class HomographyGroundTruth final : public GroundTruth {
+ public:
+  HomographyGroundTruth(torch::Tensor H, std::array<int64_t, 2> size1)
+      : H_(std::move(H)), size1_(size1) {}
+  std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
+
+ private:
+  torch::Tensor H_;  // [B, 3, 3]
+  std::array<int64_t, 2> size1_;
+};
+
+// Reprojection through depth: X0 = z0 K0^-1 (x, y, 1), X1 = R X0 + t, x1 = K1 X1 / z1.
+// Valid where image 0 has a depth (> 0), X1 lies in front of camera 1 and inside image 1,
+// and image 1's own depth there agrees with z1 within `max_relative_error` (occlusion check).
+// Depths are looked up at the nearest pixel (no interpolation across depth edges).
+class DepthGroundTruth final : public GroundTruth {
+ public:
+  // depth [B, H, W] (any unit, 0 = unknown), K [B, 3, 3], T_0to1 [B, 4, 4].
+  DepthGroundTruth(torch::Tensor depth0, torch::Tensor depth1, torch::Tensor K0, torch::Tensor K1,
+                   torch::Tensor T_0to1, double max_relative_error = 0.1)
+      : depth0_(std::move(depth0)), depth1_(std::move(depth1)), K0_(std::move(K0)),
+        K1_(std::move(K1)), T_(std::move(T_0to1)), max_relative_error_(max_relative_error) {}
+  std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
+
+ private:
+  torch::Tensor depth0_, depth1_, K0_, K1_, T_;
+  double max_relative_error_;
+};
+
+// Points [B, N, 2] inside an image of size (h, w) (pixel centres at integers).
+torch::Tensor InsideImage(const torch::Tensor& points, std::array<int64_t, 2> size);
+
+}  // namespace eto::data

@@ -1,0 +1,95 @@
+// Depth + pose ground truth on a generated scene: two textured planes (a wall and a nearer
+// square occluder) rendered from two known cameras, written in ScanNet's layout.
+#include "eto/data/ground_truth.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <filesystem>
+
+#include "eto/data/depth_pairs.h"
+#include "eto/testing/scene.h"
+#include "eto/testing/scratch.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::data {
+namespace {
+
+constexpr int kW = testing::kSceneWidth, kH = testing::kSceneHeight;
+
+TEST(DepthGroundTruth, ReprojectsAndRejectsOccludedPointsOnAGeneratedScene) {
+  const std::string root = testing::ScratchDir();
+  const cv::Matx44d pose0 = cv::Matx44d::eye();
+  const cv::Matx44d pose1 = testing::WriteTwoViewScene(root, "scene0000_00");
+  const cv::Matx33d kK = testing::SceneIntrinsics();
+
+  const ScanNetPairs pairs(root, root + "/pairs.txt");
+  PairOptions o;
+  o.width = kW;
+  o.height = kH;
+  o.photometric = PhotometricOptions{0, 0, 0, 0, 0, 0.3};
+  const DepthPairBatch b = pairs.Load({0}, o, 1);
+  ASSERT_EQ(b.depth0.sizes(), (torch::IntArrayRef{1, kH, kW}));
+  EXPECT_NEAR(b.K0[0][0][0].item<float>(), 150.f, 1e-4);
+  const DepthGroundTruth gt(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
+
+  // Every pixel: compare with the analytic answer.
+  const cv::Matx44d T = pose1.inv() * pose0;
+  int checked = 0, occluded = 0, wrong = 0;
+  std::vector<float> pts;
+  for (int y = 2; y < kH; y += 4)
+    for (int x = 2; x < kW; x += 4) pts.insert(pts.end(), {float(x), float(y)});
+  const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat).clone();
+  const auto [q, valid] = gt.Map(p);
+  for (int64_t i = 0; i < p.size(1); ++i) {
+    const double u = pts[2 * i], v = pts[2 * i + 1];
+    const testing::SceneHit h0 = testing::CastRay(pose0, u, v);
+    const cv::Vec4d X1 = T * cv::Vec4d(h0.X[0], h0.X[1], h0.X[2], 1);
+    const cv::Vec3d x1 = kK * cv::Vec3d(X1[0], X1[1], X1[2]);
+    const double u1 = x1[0] / x1[2], v1 = x1[1] / x1[2];
+    const bool inside = u1 >= -0.5 && u1 <= kW - 0.5 && v1 >= -0.5 && v1 <= kH - 0.5;
+    const bool visible = inside && std::abs(testing::CastRay(pose1, u1, v1).depth - X1[2]) < 0.05 * X1[2];
+    if (!valid[0][i].item<bool>()) {
+      occluded += inside && !visible;
+      wrong += visible;  // a visible point must be valid...
+      continue;
+    }
+    ++checked;
+    wrong += !visible;
+    // ...and land where the analytic projection does (depth is stored in whole mm).
+    EXPECT_NEAR(q[0][i][0].item<float>(), u1, 0.05) << u << "," << v;
+    EXPECT_NEAR(q[0][i][1].item<float>(), v1, 0.05) << u << "," << v;
+  }
+  EXPECT_GT(checked, 500);
+  EXPECT_GT(occluded, 10);  // the occluder hides part of the wall from camera 1
+  // Pixels at depth edges can go either way with nearest lookups; allow a handful.
+  EXPECT_LE(wrong, 8);
+}
+
+TEST(ScanNetPairs, MissingFilesAndBadLinesAreReported) {
+  const std::string root = testing::ScratchDir();
+  WriteFileAtomic(root + "/pairs.txt", "sceneX 0 1\n");
+  try {
+    ScanNetPairs(root, root + "/pairs.txt");
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("pairs.txt:1:"), std::string::npos) << e.what();
+  }
+  WriteFileAtomic(root + "/bad.txt", "sceneX 0\n");
+  EXPECT_THROW(ScanNetPairs(root, root + "/bad.txt"), InvalidInput);
+}
+
+TEST(HomographyGroundTruth, MapsAndFlagsOutsidePoints) {
+  const auto H = torch::tensor({{1.0f, 0.f, 10.f}, {0.f, 1.f, 0.f}, {0.f, 0.f, 1.f}}).unsqueeze(0);
+  const HomographyGroundTruth gt(H, {20, 20});
+  const auto [q, valid] = gt.Map(torch::tensor({{{0.f, 0.f}, {15.f, 5.f}}}));
+  EXPECT_FLOAT_EQ(q[0][0][0].item<float>(), 10.f);
+  EXPECT_TRUE(valid[0][0].item<bool>());
+  EXPECT_FALSE(valid[0][1].item<bool>());  // x = 25 is outside 20 columns
+}
+
+}  // namespace
+}  // namespace eto::data

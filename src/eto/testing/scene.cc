@@ -1,0 +1,74 @@
+#include "eto/testing/scene.h"
+
+#include <fmt/format.h>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <filesystem>
+
+#include "eto/image/synthetic.h"
+#include "eto/util/fs.h"
+
+namespace eto::testing {
+
+namespace {
+constexpr int kW = kSceneWidth, kH = kSceneHeight;
+const cv::Matx33d kK(150, 0, 79.5, 0, 150, 63.5, 0, 0, 1);
+
+void Render(const std::string& dir, const std::string& frame, const cv::Matx44d& pose,
+            const cv::Mat& texture) {
+  cv::Mat mapx(kH, kW, CV_32F), mapy(kH, kW, CV_32F), depth(kH, kW, CV_16U);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) {
+      const SceneHit h = CastRay(pose, x, y);
+      mapx.at<float>(y, x) = static_cast<float>((h.X[0] + 3) * 80 + (h.X[2] < 4 ? 40 : 0));
+      mapy.at<float>(y, x) = static_cast<float>((h.X[1] + 3) * 80);
+      depth.at<uint16_t>(y, x) = static_cast<uint16_t>(std::lround(h.depth * 1000));
+    }
+  cv::Mat colour;
+  cv::remap(texture, colour, mapx, mapy, cv::INTER_LINEAR);
+  cv::imwrite(dir + "/color/" + frame + ".png", colour);
+  cv::imwrite(dir + "/depth/" + frame + ".png", depth);
+  std::string text;
+  for (int r = 0; r < 4; ++r)
+    text += fmt::format("{} {} {} {}\n", pose(r, 0), pose(r, 1), pose(r, 2), pose(r, 3));
+  WriteFileAtomic(dir + "/pose/" + frame + ".txt", text);
+}
+}  // namespace
+
+cv::Matx33d SceneIntrinsics() { return kK; }
+
+SceneHit CastRay(const cv::Matx44d& P, double u, double v) {
+  const cv::Matx33d R(P(0, 0), P(0, 1), P(0, 2), P(1, 0), P(1, 1), P(1, 2), P(2, 0), P(2, 1), P(2, 2));
+  const cv::Vec3d c(P(0, 3), P(1, 3), P(2, 3));
+  const cv::Vec3d d = R * (kK.inv() * cv::Vec3d(u, v, 1));  // camera ray with z = 1
+  SceneHit best{1e9, {}};
+  for (double zp : {3.0, 6.0}) {
+    const double s = (zp - c[2]) / d[2];
+    if (s <= 0) continue;
+    const cv::Vec3d X = c + s * d;
+    if (zp == 3.0 && (std::abs(X[0]) >= 0.5 || std::abs(X[1]) >= 0.5)) continue;
+    if (s < best.depth) best = {s, X};  // s is the camera-frame z since the ray has z = 1
+  }
+  return best;
+}
+
+cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene) {
+  const std::string dir = root + "/" + scene;
+  for (const char* sub : {"color", "depth", "pose", "intrinsic"})
+    std::filesystem::create_directories(dir + "/" + sub);
+  WriteFileAtomic(dir + "/intrinsic/intrinsic_color.txt",
+                  fmt::format("{} 0 {} 0\n0 {} {} 0\n0 0 1 0\n0 0 0 1\n", kK(0, 0), kK(0, 2),
+                              kK(1, 1), kK(1, 2)));
+  const cv::Mat texture = MakeTexturedImage({600, 500}, 5);
+  const double a = 0.12;  // camera 1: moved right, turned back towards the scene
+  const cv::Matx44d pose1(std::cos(a), 0, -std::sin(a), 0.9, 0, 1, 0, 0.05, std::sin(a), 0,
+                          std::cos(a), 0.1, 0, 0, 0, 1);
+  Render(dir, "0", cv::Matx44d::eye(), texture);
+  Render(dir, "10", pose1, texture);
+  WriteFileAtomic(root + "/pairs.txt", "# scene frame0 frame1\n" + scene + " 0 10\n");
+  return pose1;
+}
+
+}  // namespace eto::testing

@@ -1,0 +1,27 @@
+// A generated 3D scene for depth + pose tests: a textured wall (z = 6) and a nearer square
+// occluder (z = 3, |x|, |y| < 0.5) rendered from cameras with known poses, written in
+// ScanNet's export layout (see eto/data/depth_pairs.h).
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <string>
+
+namespace eto::testing {
+
+constexpr int kSceneWidth = 160, kSceneHeight = 128;
+// The intrinsics of every rendered view.
+cv::Matx33d SceneIntrinsics();
+
+struct SceneHit {
+  double depth;  // camera-frame z of the first surface hit
+  cv::Vec3d X;   // world point
+};
+// Casts the ray through pixel (u, v) of a camera with pose cam_to_world.
+SceneHit CastRay(const cv::Matx44d& cam_to_world, double u, double v);
+
+// Writes ROOT/<scene>/{color,depth,pose,intrinsic} for two views (frames "0" and "10") and
+// ROOT/pairs.txt listing the pair. Returns pose1 (pose0 is the identity).
+cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene);
+
+}  // namespace eto::testing
