@@ -11,7 +11,7 @@ struct MatchDrawOptions {
   // The taller image is scaled to this height (0: keep sizes; images are never enlarged).
   int max_height = 720;
   // At most this many match lines, evenly subsampled (0: all).
-  int max_lines = 2000;
+  int max_lines = 600;
   int thickness = 1;
 };
 

@@ -29,11 +29,6 @@ constexpr Variant kVariants[] = {
     {"base8-basic", CoarseKind::kBase8, false, false, RefinementKind::kBasic},
 };
 
-const char* ToString(CoarseKind k) { return k == CoarseKind::kBase32 ? "base32" : "base8"; }
-const char* ToString(RefinementKind k) {
-  return k == RefinementKind::kNone ? "none" : k == RefinementKind::kBasic ? "basic" : "uni";
-}
-
 }  // namespace
 
 void EtoConfig::Check() const {
@@ -131,31 +126,18 @@ std::string EtoConfig::VariantName() const {
   return "";
 }
 
-nlohmann::json ToJson(const EtoConfig& c) {
-  return {{"coarse", ToString(c.coarse)},
-          {"homography", c.homography},
-          {"segmentation", c.segmentation},
-          {"refinement", ToString(c.refinement)},
-          {"in_channels", c.in_channels},
-          {"widths", c.widths},
-          {"blocks", c.blocks},
-          {"d_model", c.d_model},
-          {"heads", c.heads},
-          {"layers", c.layers},
-          {"dual_softmax_temperature", c.dual_softmax_temperature},
-          {"base8_threshold", c.base8_threshold},
-          {"m2_dim", c.m2_dim},
-          {"m3_dim", c.m3_dim},
-          {"corr_groups", c.corr_groups},
-          {"corr_window", c.corr_window},
-          {"head_hidden", c.head_hidden},
-          {"seg_dim", c.seg_dim},
-          {"fine_window", c.fine_window},
-          {"basic_window", c.basic_window},
-          {"fine_heads", c.fine_heads},
-          {"coarse_threshold", c.coarse_threshold},
-          {"fine_threshold", c.fine_threshold}};
-}
+NLOHMANN_JSON_SERIALIZE_ENUM(CoarseKind, {{CoarseKind::kBase32, "base32"},
+                                          {CoarseKind::kBase8, "base8"}})
+NLOHMANN_JSON_SERIALIZE_ENUM(RefinementKind, {{RefinementKind::kNone, "none"},
+                                              {RefinementKind::kBasic, "basic"},
+                                              {RefinementKind::kUni, "uni"}})
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(EtoConfig, coarse, homography, segmentation, refinement,
+                                   in_channels, widths, blocks, d_model, heads, layers,
+                                   dual_softmax_temperature, base8_threshold, m2_dim, m3_dim,
+                                   corr_groups, corr_window, head_hidden, seg_dim, fine_window,
+                                   basic_window, fine_heads, coarse_threshold, fine_threshold)
+
+nlohmann::json ToJson(const EtoConfig& c) { return c; }
 
 EtoConfig ConfigFromJson(const nlohmann::json& j) {
   ETO_REQUIRE(j.is_object(), "model config must be a JSON object");
@@ -164,38 +146,19 @@ EtoConfig ConfigFromJson(const nlohmann::json& j) {
     ETO_REQUIRE(reference.contains(key), "model config: unknown key '{}'", key);
   for (const auto& [key, value] : reference.items())
     ETO_REQUIRE(j.contains(key), "model config: missing key '{}'", key);
+  // The enum mapping turns unknown strings into the first value: check them first.
+  const auto one_of = [&](const char* key, std::initializer_list<const char*> names) {
+    const auto& v = j.at(key);
+    for (const char* n : names)
+      if (v.is_string() && v.get<std::string>() == n) return;
+    throw InvalidInput(fmt::format("model config: {} must be one of {}, got {}", key,
+                                   fmt::join(names, ", "), v.dump()));
+  };
+  one_of("coarse", {"base32", "base8"});
+  one_of("refinement", {"none", "basic", "uni"});
   EtoConfig c;
   try {
-    const std::string coarse = j.at("coarse");
-    ETO_REQUIRE(coarse == "base32" || coarse == "base8", "model config: coarse '{}'", coarse);
-    c.coarse = coarse == "base32" ? CoarseKind::kBase32 : CoarseKind::kBase8;
-    const std::string refinement = j.at("refinement");
-    ETO_REQUIRE(refinement == "none" || refinement == "basic" || refinement == "uni",
-                "model config: refinement '{}'", refinement);
-    c.refinement = refinement == "none"    ? RefinementKind::kNone
-                   : refinement == "basic" ? RefinementKind::kBasic
-                                           : RefinementKind::kUni;
-    j.at("homography").get_to(c.homography);
-    j.at("segmentation").get_to(c.segmentation);
-    j.at("in_channels").get_to(c.in_channels);
-    j.at("widths").get_to(c.widths);
-    j.at("blocks").get_to(c.blocks);
-    j.at("d_model").get_to(c.d_model);
-    j.at("heads").get_to(c.heads);
-    j.at("layers").get_to(c.layers);
-    j.at("dual_softmax_temperature").get_to(c.dual_softmax_temperature);
-    j.at("base8_threshold").get_to(c.base8_threshold);
-    j.at("m2_dim").get_to(c.m2_dim);
-    j.at("m3_dim").get_to(c.m3_dim);
-    j.at("corr_groups").get_to(c.corr_groups);
-    j.at("corr_window").get_to(c.corr_window);
-    j.at("head_hidden").get_to(c.head_hidden);
-    j.at("seg_dim").get_to(c.seg_dim);
-    j.at("fine_window").get_to(c.fine_window);
-    j.at("basic_window").get_to(c.basic_window);
-    j.at("fine_heads").get_to(c.fine_heads);
-    j.at("coarse_threshold").get_to(c.coarse_threshold);
-    j.at("fine_threshold").get_to(c.fine_threshold);
+    c = j.get<EtoConfig>();
   } catch (const nlohmann::json::exception& e) {
     throw InvalidInput(fmt::format("model config: {}", e.what()));
   }

@@ -123,32 +123,32 @@ void TrainConfig::Check() const {
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
 }
 
+}  // namespace eto::train
+
+namespace eto::data {
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(HomographySamplerOptions, scale_min, scale_max, rotation_deg,
+                                   perspective, translation, rotate90, min_overlap)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PhotometricOptions, brightness, contrast, gamma, noise,
+                                   blur_prob, blur_sigma)
+}  // namespace eto::data
+
+namespace eto::train {
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confidence,
+                                   w_segmentation, w_refine_position, w_refine_confidence,
+                                   theta1_cells, position_scale_px, refine_scale_px, trim,
+                                   seg_positive_px, seg_negative_px, focal_gamma,
+                                   fine_positive_px)
+
 nlohmann::json ToJson(const TrainConfig& c) {
-  const auto& h = c.pairs.homography;
-  const auto& p = c.pairs.photometric;
-  const auto& l = c.loss;
   return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init}, {"photos", c.photos},
           {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
           {"width", c.pairs.width}, {"height", c.pairs.height},
-          {"homography", {{"scale_min", h.scale_min}, {"scale_max", h.scale_max},
-                          {"rotation_deg", h.rotation_deg}, {"perspective", h.perspective},
-                          {"translation", h.translation}, {"rotate90", h.rotate90},
-                          {"min_overlap", h.min_overlap}}},
-          {"photometric", {{"brightness", p.brightness}, {"contrast", p.contrast},
-                           {"gamma", p.gamma}, {"noise", p.noise}, {"blur_prob", p.blur_prob},
-                           {"blur_sigma", p.blur_sigma}}},
+          {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
           {"scannet_root", c.scannet_root}, {"scannet_pairs", c.scannet_pairs},
           {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
-          {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad},
-          {"loss", {{"w_classify", l.w_classify}, {"w_position", l.w_position},
-                    {"w_confidence", l.w_confidence}, {"w_segmentation", l.w_segmentation},
-                    {"w_refine_position", l.w_refine_position},
-                    {"w_refine_confidence", l.w_refine_confidence},
-                    {"theta1_cells", l.theta1_cells}, {"position_scale_px", l.position_scale_px},
-                    {"refine_scale_px", l.refine_scale_px}, {"trim", l.trim},
-                    {"seg_positive_px", l.seg_positive_px}, {"seg_negative_px", l.seg_negative_px},
-                    {"focal_gamma", l.focal_gamma}, {"fine_positive_px", l.fine_positive_px}}},
+          {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
           {"log_every", c.log_every}, {"validate_every", c.validate_every},
           {"validation_pairs", c.validation_pairs}, {"checkpoint_every", c.checkpoint_every},
           {"seed", c.seed}, {"device", c.device}};
@@ -181,23 +181,8 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("cache_side").get_to(c.cache_side);
     m.at("width").get_to(c.pairs.width);
     m.at("height").get_to(c.pairs.height);
-    auto& h = c.pairs.homography;
-    const auto& mh = m.at("homography");
-    mh.at("scale_min").get_to(h.scale_min);
-    mh.at("scale_max").get_to(h.scale_max);
-    mh.at("rotation_deg").get_to(h.rotation_deg);
-    mh.at("perspective").get_to(h.perspective);
-    mh.at("translation").get_to(h.translation);
-    mh.at("rotate90").get_to(h.rotate90);
-    mh.at("min_overlap").get_to(h.min_overlap);
-    auto& p = c.pairs.photometric;
-    const auto& mp = m.at("photometric");
-    mp.at("brightness").get_to(p.brightness);
-    mp.at("contrast").get_to(p.contrast);
-    mp.at("gamma").get_to(p.gamma);
-    mp.at("noise").get_to(p.noise);
-    mp.at("blur_prob").get_to(p.blur_prob);
-    mp.at("blur_sigma").get_to(p.blur_sigma);
+    m.at("homography").get_to(c.pairs.homography);
+    m.at("photometric").get_to(c.pairs.photometric);
     m.at("scannet_root").get_to(c.scannet_root);
     m.at("scannet_pairs").get_to(c.scannet_pairs);
     m.at("stage").get_to(c.stage);
@@ -208,22 +193,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("warmup_steps").get_to(c.warmup_steps);
     m.at("min_lr_ratio").get_to(c.min_lr_ratio);
     m.at("clip_grad").get_to(c.clip_grad);
-    auto& l = c.loss;
-    const auto& ml = m.at("loss");
-    ml.at("w_classify").get_to(l.w_classify);
-    ml.at("w_position").get_to(l.w_position);
-    ml.at("w_confidence").get_to(l.w_confidence);
-    ml.at("w_segmentation").get_to(l.w_segmentation);
-    ml.at("w_refine_position").get_to(l.w_refine_position);
-    ml.at("w_refine_confidence").get_to(l.w_refine_confidence);
-    ml.at("theta1_cells").get_to(l.theta1_cells);
-    ml.at("position_scale_px").get_to(l.position_scale_px);
-    ml.at("refine_scale_px").get_to(l.refine_scale_px);
-    ml.at("trim").get_to(l.trim);
-    ml.at("seg_positive_px").get_to(l.seg_positive_px);
-    ml.at("seg_negative_px").get_to(l.seg_negative_px);
-    ml.at("focal_gamma").get_to(l.focal_gamma);
-    ml.at("fine_positive_px").get_to(l.fine_positive_px);
+    m.at("loss").get_to(c.loss);
     m.at("log_every").get_to(c.log_every);
     m.at("validate_every").get_to(c.validate_every);
     m.at("validation_pairs").get_to(c.validation_pairs);
