@@ -131,6 +131,15 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/e.json", "json"));
   EXPECT_EQ(j["method"], "eto");
   EXPECT_GT(j["num_matches"].get<int>(), 0);
+  // The evaluation harness runs the network too.
+  std::string line = "a.png b.png";
+  for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
+  WriteFileAtomic(dir_ + "/pairs.txt", line + " synth\n");
+  r = Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method eto --model {0}/m.etow "
+                      "--coarse-threshold 0 -q --json {0}/h.json",
+                      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/h.json", "json"))["method"], "eto");
   // Without a model, or with a broken one: a clear message.
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto", dir_));
   EXPECT_EQ(r.status, 2);
