@@ -9,6 +9,7 @@
 
 #include "eto/image/image.h"
 #include "eto/io/image_io.h"
+#include "eto/model/image_tensor.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 
@@ -91,13 +92,7 @@ DepthPairBatch ScanNetPairs::Load(const std::vector<int64_t>& indices, const Pai
       const ResizedImage rc = ResizeImage(colour, size);
       cv::Mat rd;
       cv::resize(depth, rd, {o.width, o.height}, 0, 0, cv::INTER_NEAREST);
-      cv::Mat rgb = rc.image;
-      if (o.in_channels == 3)
-        cv::cvtColor(rgb, rgb, rgb.channels() == 1 ? cv::COLOR_GRAY2RGB : cv::COLOR_BGR2RGB);
-      else if (rgb.channels() == 3)
-        cv::cvtColor(rgb, rgb, cv::COLOR_BGR2GRAY);
-      auto t = torch::from_blob(rgb.data, {rgb.rows, rgb.cols, o.in_channels}, torch::kUInt8)
-                   .permute({2, 0, 1}).to(torch::kFloat).div(255.0);
+      const auto t = model::ImageToChannels(rc.image, o.in_channels).to(torch::kFloat).div(255.0);
       std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(index) * 2 + k);
       auto gen = at::detail::createCPUGenerator(rng());
       im[k].push_back(ApplyPhotometric(t, o.photometric, rng, gen).to(device));

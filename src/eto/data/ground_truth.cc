@@ -18,14 +18,9 @@ torch::Tensor Nearest(const torch::Tensor& map, const torch::Tensor& points) {
 
 }  // namespace
 
-torch::Tensor InsideImage(const torch::Tensor& p, std::array<int64_t, 2> size) {
-  const auto x = p.select(-1, 0), y = p.select(-1, 1);
-  return (x >= -0.5) & (x <= size[1] - 0.5) & (y >= -0.5) & (y <= size[0] - 0.5);
-}
-
 std::pair<torch::Tensor, torch::Tensor> HomographyGroundTruth::Map(const torch::Tensor& p) const {
   const auto q = model::ApplyHomographies(H_.to(p.scalar_type()), p);
-  return {q, InsideImage(q, size1_) & torch::isfinite(q).all(-1)};
+  return {q, model::InsideImage(q, size1_) & torch::isfinite(q).all(-1)};
 }
 
 std::pair<torch::Tensor, torch::Tensor> DepthGroundTruth::Map(const torch::Tensor& p) const {
@@ -44,7 +39,7 @@ std::pair<torch::Tensor, torch::Tensor> DepthGroundTruth::Map(const torch::Tenso
   const std::array<int64_t, 2> size1{depth1_.size(1), depth1_.size(2)};
   const auto d1 = Nearest(depth1_.to(opts.dtype()), q);
   const auto consistent = (d1 > 0) & ((d1 - z1).abs() < max_relative_error_ * z1);
-  const auto valid = (z0 > 0) & (z1 > 0) & InsideImage(q, size1) & consistent;
+  const auto valid = (z0 > 0) & (z1 > 0) & model::InsideImage(q, size1) & consistent;
   return {q, valid};
 }
 

@@ -46,7 +46,4 @@ class DepthGroundTruth final : public GroundTruth {
   double max_relative_error_;
 };
 
-// Points [B, N, 2] inside an image of size (h, w) (pixel centres at integers).
-torch::Tensor InsideImage(const torch::Tensor& points, std::array<int64_t, 2> size);
-
 }  // namespace eto::data

@@ -9,6 +9,7 @@
 #include <random>
 
 #include "eto/io/image_io.h"
+#include "eto/model/image_tensor.h"
 #include "eto/util/check.h"
 
 namespace eto::data {
@@ -185,13 +186,8 @@ PhotoCollection::PhotoCollection(const std::string& folder, int in_channels, int
       const double s = static_cast<double>(cache_side) / shorter;
       cv::resize(image, image, cv::Size(), s, s, cv::INTER_AREA);
     }
-    if (in_channels == 3 && image.channels() == 1) cv::cvtColor(image, image, cv::COLOR_GRAY2RGB);
-    else if (in_channels == 3) cv::cvtColor(image, image, cv::COLOR_BGR2RGB);
-    else if (image.channels() == 3) cv::cvtColor(image, image, cv::COLOR_BGR2GRAY);
-    auto t = torch::from_blob(image.data, {image.rows, image.cols, in_channels}, torch::kUInt8)
-                 .permute({2, 0, 1})
-                 .clone();
-    (i % validation_every == 0 ? validation_ : train_).push_back(t);
+    (i % validation_every == 0 ? validation_ : train_).push_back(
+        model::ImageToChannels(image, in_channels));
   }
   ETO_REQUIRE(!train_.empty() && !validation_.empty(),
               "photo folder '{}': too few readable photos for a training / validation split", folder);

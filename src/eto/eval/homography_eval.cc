@@ -107,11 +107,6 @@ nlohmann::json SummaryJson(const HomographySummary& s) {
   return j;
 }
 
-// JSON has no infinity: a failed fit is written as null.
-nlohmann::json FiniteOrNull(double v) {
-  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-}
-
 }  // namespace
 
 nlohmann::json ToJson(const HomographyEvalReport& report) {

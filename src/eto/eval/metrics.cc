@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <nlohmann/json.hpp>
 
 #include "eto/util/check.h"
 
@@ -29,6 +30,10 @@ double FractionBelow(const std::vector<double>& values, double threshold) {
   const auto n = std::count_if(values.begin(), values.end(),
                                [&](double v) { return v < threshold; });
   return static_cast<double>(n) / values.size();
+}
+
+nlohmann::json FiniteOrNull(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
 }
 
 double Median(std::vector<double> values) {

@@ -1,6 +1,8 @@
 // Summary statistics of evaluation protocols.
 #pragma once
 
+#include <nlohmann/json_fwd.hpp>
+
 #include <vector>
 
 namespace eto {
@@ -13,6 +15,9 @@ double CumulativeAuc(std::vector<double> errors, double threshold);
 
 // Fraction of values strictly below `threshold` (0 for an empty list).
 double FractionBelow(const std::vector<double>& values, double threshold);
+
+// JSON has no infinity: a failed estimate (+inf error) is written as null.
+nlohmann::json FiniteOrNull(double value);
 
 // Median of values (0 for an empty list).
 double Median(std::vector<double> values);

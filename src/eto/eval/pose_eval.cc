@@ -71,9 +71,6 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
 }
 
 nlohmann::json ToJson(const PoseEvalReport& report) {
-  const auto finite = [](double v) {
-    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
-  };
   nlohmann::json j;
   j["method"] = report.method;
   j["pairs"] = report.per_pair.size();
@@ -91,9 +88,9 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
                     {"image1", r.name1},
                     {"matches", r.num_matches},
                     {"inliers", r.num_inliers},
-                    {"R_error_deg", finite(r.rotation_error)},
-                    {"t_error_deg", finite(r.translation_error)},
-                    {"pose_error_deg", finite(r.pose_error)},
+                    {"R_error_deg", FiniteOrNull(r.rotation_error)},
+                    {"t_error_deg", FiniteOrNull(r.translation_error)},
+                    {"pose_error_deg", FiniteOrNull(r.pose_error)},
                     {"match_ms", r.match_ms}});
   }
   j["per_pair"] = rows;

@@ -64,11 +64,15 @@ Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::M
   const NetworkOutput out =
       network->forward(ImageToTensor(p0.image, channels, device),
                        ImageToTensor(p1.image, channels, device), valid0, valid1, times);
-  const auto keep = out.keep[0].to(torch::kCPU);
-  const auto P_s = out.P_s[0].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
-  const auto P_t = out.P_t[0].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+  return KeptMatches(out, 0);
+}
+
+Matches KeptMatches(const NetworkOutput& out, int64_t b) {
+  const auto keep = out.keep[b].to(torch::kCPU);
+  const auto P_s = out.P_s[b].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+  const auto P_t = out.P_t[b].to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
   const auto conf =
-      (out.coarse_conf[0] * out.fine_conf[0]).to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
+      (out.coarse_conf[b] * out.fine_conf[b]).to(torch::kCPU, torch::kFloat).index({keep}).contiguous();
   Matches m;
   const int64_t n = P_s.size(0);
   m.Reserve(n);

@@ -12,6 +12,10 @@ namespace eto::model {
 // computing in options.dtype. Thresholds < 0 in the options keep the model's own.
 std::unique_ptr<Matcher> CreateEtoMatcher(const MatcherOptions& options);
 
+// The matches network output `out` keeps for pair `b` of its batch (keypoints in the pixels
+// the network saw), confidence = coarse x fine.
+Matches KeptMatches(const NetworkOutput& out, int64_t b);
+
 // Runs a network on two 8-bit images already at matching resolution (padded to multiples
 // of 32 internally); matches in the images' pixels, confidence = coarse x fine.
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,

@@ -73,6 +73,11 @@ torch::Tensor HomographyFromFourPoints(const torch::Tensor& src, const torch::Te
       .to(src.scalar_type());
 }
 
+torch::Tensor InsideImage(const torch::Tensor& p, std::array<int64_t, 2> size) {
+  const auto x = p.select(-1, 0), y = p.select(-1, 1);
+  return (x >= -0.5) & (x <= size[1] - 0.5) & (y >= -0.5) & (y <= size[0] - 0.5);
+}
+
 torch::Tensor ApplyHomographies(const torch::Tensor& H, const torch::Tensor& x) {
   const auto xh = torch::cat({x, torch::ones_like(x.narrow(-1, 0, 1))}, -1);  // [.., N, 3]
   const auto y = torch::matmul(xh, H.transpose(-1, -2));                      // [.., N, 3]

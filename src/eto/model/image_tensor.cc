@@ -7,7 +7,7 @@
 
 namespace eto::model {
 
-torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::Device& device) {
+torch::Tensor ImageToChannels(const cv::Mat& image, int in_channels) {
   ETO_CHECK(in_channels == 1 || in_channels == 3, "in_channels {}", in_channels);
   cv::Mat u8 = ToUint8(image);
   cv::Mat converted;
@@ -17,13 +17,15 @@ torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::
     converted = u8.channels() == 1 ? u8 : ToGray(u8);
   }
   if (!converted.isContinuous()) converted = converted.clone();
-  auto t = torch::from_blob(converted.data, {converted.rows, converted.cols, in_channels},
-                            torch::kUInt8)
-               .permute({2, 0, 1})
-               .to(device, torch::kFloat)
-               .div_(255.0)
-               .unsqueeze(0);
-  return NormaliseImages(t);
+  return torch::from_blob(converted.data, {converted.rows, converted.cols, in_channels},
+                          torch::kUInt8)
+      .permute({2, 0, 1})
+      .clone();
+}
+
+torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::Device& device) {
+  return NormaliseImages(
+      ImageToChannels(image, in_channels).to(device, torch::kFloat).div_(255.0).unsqueeze(0));
 }
 
 torch::Tensor NormaliseImages(const torch::Tensor& images) {

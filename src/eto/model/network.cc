@@ -69,12 +69,6 @@ torch::Tensor ValidCells(std::array<int64_t, 2> grid, std::array<int64_t, 2> val
   return (rows.unsqueeze(1) & cols.unsqueeze(0)).flatten().unsqueeze(0);
 }
 
-// Points [B, N, 2] inside the real content (h, w) of an image, in pixel-centre coordinates.
-torch::Tensor Inside(const torch::Tensor& p, std::array<int64_t, 2> valid) {
-  const auto x = p.select(-1, 0), y = p.select(-1, 1);
-  return (x >= -0.5) & (x <= valid[1] - 0.5) & (y >= -0.5) & (y <= valid[0] - 0.5);
-}
-
 }  // namespace
 
 EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
@@ -192,7 +186,7 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
   }
 
   const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
-  const auto coarse_keep = Inside(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
+  const auto coarse_keep = InsideImage(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
   if (refine) {
     // Uni: the query of unit n is cell n of the anchor-only source M3.
     const auto queries = uni_ ? m3_0.flatten(2).transpose(1, 2) : torch::Tensor();  // [B, N2, C]
@@ -210,7 +204,7 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
     } else {
       // Inference on one pair: refine only the coarse matches that can be kept.
       const auto idx =
-          (refine_all_ ? Inside(out.P_s, valid0) : coarse_keep)[0].nonzero().squeeze(1);
+          (refine_all_ ? InsideImage(out.P_s, valid0) : coarse_keep)[0].nonzero().squeeze(1);
       out.refined = run(idx);
       out.P_t = out.P_t_coarse.clone();
       out.P_t.index_copy_(1, idx, out.refined.P_t.to(out.P_t.scalar_type()));
@@ -222,7 +216,7 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
     out.P_t = out.P_t_coarse;
     out.fine_conf = torch::ones_like(out.coarse_conf);
   }
-  out.keep = coarse_keep & Inside(out.P_t, valid1) & (out.fine_conf > c.fine_threshold);
+  out.keep = coarse_keep & InsideImage(out.P_t, valid1) & (out.fine_conf > c.fine_threshold);
   return out;
 }
 

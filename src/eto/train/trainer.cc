@@ -13,6 +13,7 @@
 #include "eto/data/depth_pairs.h"
 #include "eto/data/ground_truth.h"
 #include "eto/eval/metrics.h"
+#include "eto/model/eto_matcher.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
 #include "eto/util/check.h"
@@ -249,14 +250,9 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
     const auto out = net->forward(model::NormaliseImages(batch.image0),
                                   model::NormaliseImages(batch.image1), size, size);
     for (size_t b = 0; b < idx.size(); ++b) {
-      const auto keep = out.keep[b].to(torch::kCPU);
-      const auto ps = out.P_s[b].to(torch::kCPU).index({keep}).contiguous();
-      const auto pt = out.P_t[b].to(torch::kCPU).index({keep}).contiguous();
-      std::vector<cv::Point2f> p0(ps.size(0)), p1(pt.size(0));
-      for (int64_t i = 0; i < ps.size(0); ++i) {
-        p0[i] = {ps[i][0].item<float>(), ps[i][1].item<float>()};
-        p1[i] = {pt[i][0].item<float>(), pt[i][1].item<float>()};
-      }
+      const Matches m = model::KeptMatches(out, static_cast<int64_t>(b));
+      const auto& p0 = m.keypoints0;
+      const auto& p1 = m.keypoints1;
       const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();
       const cv::Matx33d H_gt(Hd.data_ptr<double>());
       matches += p0.size();
