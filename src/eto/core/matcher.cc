@@ -31,12 +31,31 @@ void MatcherOptions::Check() const {
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   ETO_REQUIRE(!image0.empty(), "image 0 is empty");
   ETO_REQUIRE(!image1.empty(), "image 1 is empty");
-  const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
-  const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
-  Matches m = MatchResized(r0.image, r1.image);
-  MapToOriginal(m.keypoints0, r0.transform);
-  MapToOriginal(m.keypoints1, r1.transform);
+  return MatchFeatures(*Extract(image0), *Extract(image1));
+}
+
+std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
+  ETO_REQUIRE(!image.empty(), "the image is empty");
+  auto features = ExtractResized(ResizeImage(ToUint8(image), options_.resize));
+  features->original_size = image.size();
+  return features;
+}
+
+Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
+  Matches m = MatchExtracted(features0, features1);
+  MapToOriginal(m.keypoints0, features0.resized.transform);
+  MapToOriginal(m.keypoints1, features1.resized.transform);
   return m;
+}
+
+std::shared_ptr<ImageFeatures> Matcher::ExtractResized(ResizedImage resized) {
+  auto features = std::make_shared<ImageFeatures>();
+  features->resized = std::move(resized);
+  return features;
+}
+
+Matches Matcher::MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1) {
+  return MatchResized(features0.resized.image, features1.resized.image);
 }
 
 }  // namespace eto

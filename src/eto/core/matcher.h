@@ -5,6 +5,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <memory>
 #include <string>
 
 #include "eto/core/matches.h"
@@ -42,21 +43,47 @@ struct MatcherOptions {
   void Check() const;
 };
 
+// The per-image part of matching, which a matcher can reuse across the pairs an image is in:
+// the resized image, plus whatever the method computes from one image alone (keypoints and
+// descriptors for the classical methods, backbone features for eto). Made by
+// Matcher::Extract and only meaningful to the matcher that made it.
+class ImageFeatures {
+ public:
+  virtual ~ImageFeatures() = default;
+  // The image the matcher saw (8-bit, resized per the options) and its transform from
+  // original pixels.
+  ResizedImage resized;
+  cv::Size original_size;
+  // Memory held, in bytes (for caches).
+  virtual size_t Bytes() const { return resized.image.total() * resized.image.elemSize(); }
+};
+
 class Matcher {
  public:
   virtual ~Matcher() = default;
 
   // Matches two images of any size and type ToUint8 accepts. Resizes them per the options,
-  // calls MatchResized and maps the keypoints back to original pixel coordinates.
+  // matches, and maps the keypoints back to original pixel coordinates.
   // Throws InvalidInput for empty or unsupported images.
   Matches Match(const cv::Mat& image0, const cv::Mat& image1);
 
+  // The same in two steps, for callers that match one image against many:
+  // MatchFeatures(*Extract(a), *Extract(b)) equals Match(a, b).
+  std::shared_ptr<const ImageFeatures> Extract(const cv::Mat& image);
+  Matches MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1);
+
   virtual std::string Name() const = 0;
+  const MatcherOptions& options() const { return options_; }
 
  protected:
   explicit Matcher(const MatcherOptions& options) : options_(options) {}
   // Matches two 8-bit (1 or 3 channel) images; keypoints in their own pixel coordinates.
   virtual Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) = 0;
+  // Per-image work on the resized image. The default keeps just the image.
+  virtual std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized);
+  // Matches two extracts of this matcher; keypoints in the resized images' pixels. The
+  // default runs MatchResized on the two images.
+  virtual Matches MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1);
 
   MatcherOptions options_;
 };

@@ -10,6 +10,16 @@ namespace eto {
 
 namespace {
 
+// Keypoints and descriptors of one image.
+struct KeypointFeatures : ImageFeatures {
+  std::vector<cv::KeyPoint> keypoints;
+  cv::Mat descriptors;
+  size_t Bytes() const override {
+    return ImageFeatures::Bytes() + keypoints.size() * sizeof(cv::KeyPoint) +
+           descriptors.total() * descriptors.elemSize();
+  }
+};
+
 class ClassicalMatcher final : public Matcher {
  public:
   explicit ClassicalMatcher(const MatcherOptions& options) : Matcher(options) {
@@ -35,20 +45,32 @@ class ClassicalMatcher final : public Matcher {
 
  protected:
   Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
-    std::vector<cv::KeyPoint> kp0, kp1;
-    cv::Mat desc0, desc1;
-    Detect(image0, kp0, desc0);
-    Detect(image1, kp1, desc1);
+    return MatchExtracted(*ExtractResized({image0, image0.size(), {}}),
+                          *ExtractResized({image1, image1.size(), {}}));
+  }
+
+  std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
+    auto f = std::make_shared<KeypointFeatures>();
+    Detect(resized.image, f->keypoints, f->descriptors);
+    f->resized = std::move(resized);
+    return f;
+  }
+
+  Matches MatchExtracted(const ImageFeatures& features0,
+                         const ImageFeatures& features1) override {
+    const auto& f0 = dynamic_cast<const KeypointFeatures&>(features0);
+    const auto& f1 = dynamic_cast<const KeypointFeatures&>(features1);
+    const auto &kp0 = f0.keypoints, &kp1 = f1.keypoints;
     Matches out;
     if (kp0.size() < 2 || kp1.size() < 2) return out;
 
     cv::BFMatcher bf(norm_);
     std::vector<std::vector<cv::DMatch>> knn;
-    bf.knnMatch(desc0, desc1, knn, 2);
+    bf.knnMatch(f0.descriptors, f1.descriptors, knn, 2);
     std::vector<int> reverse;
     if (options_.cross_check) {
       std::vector<cv::DMatch> back;
-      bf.match(desc1, desc0, back);
+      bf.match(f1.descriptors, f0.descriptors, back);
       reverse.assign(kp1.size(), -1);
       for (const auto& d : back) reverse[d.queryIdx] = d.trainIdx;
     }

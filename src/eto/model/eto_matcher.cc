@@ -10,6 +10,28 @@ namespace eto::model {
 
 namespace {
 
+// An image padded for the network, and its backbone features.
+struct NetworkFeatures : ImageFeatures {
+  ResizedImage padded;
+  BackboneFeatures features;
+  size_t Bytes() const override {
+    size_t n = ImageFeatures::Bytes() + padded.image.total() * padded.image.elemSize();
+    for (const auto* t : {&features.f2, &features.f4, &features.f8, &features.f16, &features.f32})
+      n += t->numel() * t->element_size();
+    return n;
+  }
+};
+
+ResizedImage PadForNetwork(const cv::Mat& image) {
+  ResizeOptions pad;
+  pad.pad_multiple = kSizeMultiple;
+  return ResizeImage(image, pad);
+}
+
+std::array<int64_t, 2> ValidSize(const ResizedImage& padded) {
+  return {padded.valid_size.height, padded.valid_size.width};
+}
+
 class EtoMatcher final : public Matcher {
  public:
   explicit EtoMatcher(const MatcherOptions& options)
@@ -30,6 +52,27 @@ class EtoMatcher final : public Matcher {
  protected:
   Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
     return MatchWithNetwork(network_, image0, image1, device_, bf16_);
+  }
+
+  std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
+    auto f = std::make_shared<NetworkFeatures>();
+    f->padded = PadForNetwork(resized.image);
+    torch::InferenceMode guard;
+    network_->SetBf16(bf16_);
+    f->features = network_->features(
+        ImageToTensor(f->padded.image, network_->config().in_channels, device_));
+    f->resized = std::move(resized);
+    return f;
+  }
+
+  Matches MatchExtracted(const ImageFeatures& features0,
+                         const ImageFeatures& features1) override {
+    const auto& f0 = dynamic_cast<const NetworkFeatures&>(features0);
+    const auto& f1 = dynamic_cast<const NetworkFeatures&>(features1);
+    torch::InferenceMode guard;
+    return KeptMatches(network_->forward_features(f0.features, f1.features, ValidSize(f0.padded),
+                                                  ValidSize(f1.padded)),
+                       0);
   }
 
  private:
@@ -53,17 +96,14 @@ class EtoMatcher final : public Matcher {
 
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
                          const torch::Device& device, bool bf16, StageTimes* times) {
-  ResizeOptions pad;
-  pad.pad_multiple = kSizeMultiple;
-  const ResizedImage p0 = ResizeImage(image0, pad), p1 = ResizeImage(image1, pad);
+  const ResizedImage p0 = PadForNetwork(image0), p1 = PadForNetwork(image1);
   const int channels = network->config().in_channels;
   torch::InferenceMode guard;
   network->SetBf16(bf16);
-  const std::array<int64_t, 2> valid0{p0.valid_size.height, p0.valid_size.width};
-  const std::array<int64_t, 2> valid1{p1.valid_size.height, p1.valid_size.width};
   const NetworkOutput out =
       network->forward(ImageToTensor(p0.image, channels, device),
-                       ImageToTensor(p1.image, channels, device), valid0, valid1, times);
+                       ImageToTensor(p1.image, channels, device), ValidSize(p0), ValidSize(p1),
+                       times);
   return KeptMatches(out, 0);
 }
 

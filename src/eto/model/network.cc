@@ -9,8 +9,6 @@
 
 namespace eto::model {
 
-namespace {
-
 // Records the time since the previous mark under a stage name (synchronising CUDA).
 class StageClock {
  public:
@@ -30,6 +28,8 @@ class StageClock {
   torch::Device device_;
   std::chrono::steady_clock::time_point start_;
 };
+
+namespace {
 
 // bf16 autocast on the CPU for the duration of a scope.
 class CpuBf16Scope {
@@ -91,45 +91,62 @@ EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
     basic_ = register_module("refine_basic", BasicRefinement(c));
 }
 
+BackboneFeatures EtoNetworkImpl::features(const torch::Tensor& images) {
+  const bool bf16 = bf16_ && images.device().is_cpu();
+  BackboneFeatures f;
+  {
+    CpuBf16Scope scope(bf16);
+    f = backbone_(images);
+  }
+  // The decoder stays in f32: its upsampling and concatenations run slower in bf16 here.
+  return bf16 ? ToFloat(f) : f;
+}
+
 NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::Tensor& image1,
                                       std::array<int64_t, 2> valid0,
                                       std::array<int64_t, 2> valid1, StageTimes* times) {
+  StageClock clock(times, image0.device());
+  // Backbone: one batch when both images have the same size.
+  BackboneFeatures f0, f1;
+  if (image0.sizes() == image1.sizes()) {
+    const int64_t B = image0.size(0);
+    const auto f = features(torch::cat({image0, image1}, 0));
+    const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
+    f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
+    f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
+  } else {
+    f0 = features(image0);
+    f1 = features(image1);
+  }
+  clock.Mark("backbone");
+  return Match(f0, f1, valid0, valid1, clock);
+}
+
+NetworkOutput EtoNetworkImpl::forward_features(const BackboneFeatures& f0,
+                                               const BackboneFeatures& f1,
+                                               std::array<int64_t, 2> valid0,
+                                               std::array<int64_t, 2> valid1,
+                                               StageTimes* times) {
+  StageClock clock(times, f0.f2.device());
+  return Match(f0, f1, valid0, valid1, clock);
+}
+
+NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFeatures& f1,
+                                    std::array<int64_t, 2> valid0,
+                                    std::array<int64_t, 2> valid1, StageClock& clock) {
   const auto& c = config_;
   const bool base32 = c.coarse == CoarseKind::kBase32;
   const int stride = base32 ? kCoarseStride : kMiddleStride;
-  const int64_t B = image0.size(0);
-  StageClock clock(times, image0.device());
+  const int64_t B = f0.f2.size(0);
+  const auto device = f0.f2.device();
   NetworkOutput out;
-
-  // Backbone: one batch when both images have the same size.
-  const bool bf16 = bf16_ && image0.device().is_cpu();
-  BackboneFeatures f0, f1;
-  {
-    CpuBf16Scope scope(bf16);
-    if (image0.sizes() == image1.sizes()) {
-      const auto f = backbone_(torch::cat({image0, image1}, 0));
-      const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
-      f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
-      f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
-    } else {
-      f0 = backbone_(image0);
-      f1 = backbone_(image1);
-    }
-  }
-  if (bf16) {
-    f0 = ToFloat(f0);
-    f1 = ToFloat(f1);
-  }
-  // The decoder stays in f32: its upsampling and concatenations run slower in bf16 here.
-
-  clock.Mark("backbone");
 
   // Coarse transformer on 1/32 (base32) or 1/8 (base8) tokens.
   const torch::Tensor& c0 = base32 ? f0.f32 : f0.f8;
   const torch::Tensor& c1 = base32 ? f1.f32 : f1.f8;
   const std::array<int64_t, 2> grid0{c0.size(2), c0.size(3)}, grid1{c1.size(2), c1.size(3)};
-  const auto tv0 = ValidCells(grid0, valid0, stride, image0.device()).expand({B, -1});
-  const auto tv1 = ValidCells(grid1, valid1, stride, image0.device()).expand({B, -1});
+  const auto tv0 = ValidCells(grid0, valid0, stride, device).expand({B, -1});
+  const auto tv1 = ValidCells(grid1, valid1, stride, device).expand({B, -1});
   const auto project = [&](const torch::Tensor& x) {
     const auto y = project_(x);
     FlopCount::Add(2.0 * y.numel() * x.size(1));

@@ -20,6 +20,7 @@ namespace eto::model {
 // Per-stage wall time in ms, keyed by stage name: backbone, transformer, hypotheses,
 // decoder, segmentation, refinement.
 using StageTimes = std::map<std::string, double>;
+class StageClock;
 
 struct NetworkOutput {
   // base32 only.
@@ -51,6 +52,13 @@ class EtoNetworkImpl : public torch::nn::Module {
   NetworkOutput forward(const torch::Tensor& image0, const torch::Tensor& image1,
                         std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
                         StageTimes* times = nullptr);
+  // The same in two steps, so that one image's backbone features serve many pairs:
+  // forward_features(features(image0), features(image1), ...) equals forward(image0, ...).
+  // features() runs in bf16 when SetBf16 is on and returns f32 either way.
+  BackboneFeatures features(const torch::Tensor& images);
+  NetworkOutput forward_features(const BackboneFeatures& f0, const BackboneFeatures& f1,
+                                 std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
+                                 StageTimes* times = nullptr);
 
   const EtoConfig& config() const { return config_; }
   // Runs the backbone in bf16 (CPU autocast); everything after it stays in f32.
@@ -66,6 +74,11 @@ class EtoNetworkImpl : public torch::nn::Module {
   void SetThresholds(float coarse, float fine);
 
  private:
+  // Everything after the backbone.
+  NetworkOutput Match(const BackboneFeatures& f0, const BackboneFeatures& f1,
+                      std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
+                      StageClock& clock);
+
   EtoConfig config_;
   bool bf16_ = false;
   bool refine_all_ = false;
