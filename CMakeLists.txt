@@ -29,6 +29,7 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(SQLiteCpp REQUIRED)
 
 # ---------------------------------------------------------------------------------------
 # The library. Translation units that include torch are listed apart: they share one
@@ -73,6 +74,10 @@ set(ETO_SOURCES
   src/eto/eval/pairs.cc
   src/eto/eval/homography_eval.cc
   src/eto/eval/pose_eval.cc
+  src/eto/batch/pair_list.cc
+  src/eto/batch/match_database.cc
+  src/eto/batch/colmap_export.cc
+  src/eto/batch/match_pairs.cc
 )
 
 add_library(eto_torch_objects OBJECT ${ETO_TORCH_SOURCES})
@@ -88,7 +93,8 @@ set_target_properties(eto_lib PROPERTIES OUTPUT_NAME eto POSITION_INDEPENDENT_CO
 target_include_directories(eto_lib PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
 target_link_libraries(eto_lib PUBLIC
-  ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
+  ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  SQLiteCpp)
 target_compile_options(eto_lib PRIVATE -Wall -Wextra)
 
 # ---------------------------------------------------------------------------------------
@@ -102,6 +108,7 @@ add_executable(eto
   src/eto/cli/bench_command.cc
   src/eto/cli/train_command.cc
   src/eto/cli/plot_command.cc
+  src/eto/cli/match_pairs_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 # The model and bench commands include torch: share the library's precompiled header.
@@ -119,6 +126,7 @@ if(ETO_BUILD_TESTS)
     src/eto/testing/test_main.cc
     src/eto/testing/scratch.cc
     src/eto/testing/scene.cc
+    src/eto/testing/cli_run.cc
     src/eto/util/fs_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc
@@ -134,6 +142,7 @@ if(ETO_BUILD_TESTS)
     src/eto/data/homography_pairs_test.cc
     src/eto/data/ground_truth_test.cc
     src/eto/train/train_test.cc
+    src/eto/batch/batch_test.cc
   )
   target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)
   target_precompile_headers(eto_tests PRIVATE <torch/torch.h> <gtest/gtest.h>)

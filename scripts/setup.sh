@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian package eto needs to build, test and run. Idempotent; run as root
 # (or with sudo) on Debian 12. Does nothing when everything is already installed.
+#   scripts/setup.sh           what building and running eto needs
+#   scripts/setup.sh --tests   that, plus what the tests use (colmap, for the COLMAP export test)
 set -euo pipefail
 
 PACKAGES=(
@@ -10,8 +12,11 @@ PACKAGES=(
   libeigen3-dev
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
-  libsqlite3-dev
+  libsqlite3-dev libsqlitecpp-dev
 )
+if [ "${1:-}" = "--tests" ]; then
+  PACKAGES+=(colmap)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -4,34 +4,18 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include <cstdio>
 #include <nlohmann/json.hpp>
-#include <sys/wait.h>
 
 #include "eto/io/image_io.h"
+#include "eto/testing/cli_run.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/fs.h"
 
 namespace eto {
 namespace {
 
-struct CliRun {
-  int status = -1;
-  std::string output;  // stdout and stderr together
-};
-
-CliRun Eto(const std::string& args) {
-  CliRun r;
-  const std::string cmd = std::string(ETO_CLI_PATH) + " " + args + " 2>&1";
-  FILE* pipe = ::popen(cmd.c_str(), "r");
-  if (!pipe) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.output.append(buf, n);
-  const int raw = ::pclose(pipe);
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
-  return r;
-}
+using testing::CliRun;
+CliRun Eto(const std::string& args) { return testing::RunEto(args); }
 
 class Cli : public ::testing::Test {
  protected:

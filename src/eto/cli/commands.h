@@ -19,6 +19,8 @@ struct MatcherFlags {
 
 // Adds the matcher flags to `cmd`; `methods_help` explains what --method accepts there.
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help);
+// Adds --resize (its text goes to flags.resize; set flags.resize to the default first).
+void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags);
 // The options the flags describe, checked (throws InvalidInput).
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags);
 
@@ -29,5 +31,6 @@ void AddModelCommand(CLI::App& app);
 void AddBenchCommand(CLI::App& app);
 void AddTrainCommand(CLI::App& app);
 void AddPlotCommand(CLI::App& app);
+void AddMatchPairsCommand(CLI::App& app);
 
 }  // namespace eto::cli

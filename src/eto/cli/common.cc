@@ -28,6 +28,13 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
                   "eto: fine confidence threshold (default: the model's)");
 }
 
+void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags) {
+  cmd->add_option("--resize", flags.resize,
+                  "resize before matching: none, 640 (longer side), max:1600 (only shrink), "
+                  "640x480; matches are always in original pixels")
+      ->capture_default_str();
+}
+
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   MatcherOptions o = flags.options;
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   eto::cli::AddBenchCommand(app);
   eto::cli::AddTrainCommand(app);
   eto::cli::AddPlotCommand(app);
+  eto::cli::AddMatchPairsCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

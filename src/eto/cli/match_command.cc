@@ -47,10 +47,7 @@ void AddMatchCommand(CLI::App& app) {
   cmd->add_option("image0", args->image0, "first image")->required();
   cmd->add_option("image1", args->image1, "second image")->required();
   AddMatcherFlags(cmd, args->matcher, "matching method");
-  cmd->add_option("--resize", args->matcher.resize,
-                  "resize before matching: none, 640 (longer side), max:1600 (only shrink), "
-                  "640x480; matches are always in original pixels")
-      ->capture_default_str();
+  AddResizeFlag(cmd, args->matcher);
   cmd->add_option("--out,-o", args->out,
                   "write matches: .json (with metadata) or .txt (x0 y0 x1 y1 confidence per line)");
   cmd->add_option("--viz", args->viz, "write a picture of the matches (e.g. matches.png)");

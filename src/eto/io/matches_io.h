@@ -23,4 +23,7 @@ struct MatchInfo {
 // Coordinates are original pixels with pixel centres at integers.
 void WriteMatches(const std::string& path, const Matches& matches, const MatchInfo& info);
 
+// The JSON object of a .json matches file, as one line of text (no newline).
+std::string MatchesToJson(const Matches& matches, const MatchInfo& info);
+
 }  // namespace eto

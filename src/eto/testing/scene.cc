@@ -16,18 +16,27 @@ namespace {
 constexpr int kW = kSceneWidth, kH = kSceneHeight;
 const cv::Matx33d kK(150, 0, 79.5, 0, 150, 63.5, 0, 0, 1);
 
-void Render(const std::string& dir, const std::string& frame, const cv::Matx44d& pose,
-            const cv::Mat& texture) {
-  cv::Mat mapx(kH, kW, CV_32F), mapy(kH, kW, CV_32F), depth(kH, kW, CV_16U);
-  for (int y = 0; y < kH; ++y)
-    for (int x = 0; x < kW; ++x) {
-      const SceneHit h = CastRay(pose, x, y);
+// The colour and depth (mm) a camera sees, texture coordinates from the world point.
+cv::Mat RenderView(const cv::Matx44d& pose, const cv::Matx33d& K, cv::Size size,
+                   const cv::Mat& texture, cv::Mat* depth_mm = nullptr) {
+  cv::Mat mapx(size, CV_32F), mapy(size, CV_32F), depth(size, CV_16U);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const SceneHit h = CastRay(pose, x, y, K);
       mapx.at<float>(y, x) = static_cast<float>((h.X[0] + 3) * 80 + (h.X[2] < 4 ? 40 : 0));
       mapy.at<float>(y, x) = static_cast<float>((h.X[1] + 3) * 80);
       depth.at<uint16_t>(y, x) = static_cast<uint16_t>(std::lround(h.depth * 1000));
     }
   cv::Mat colour;
   cv::remap(texture, colour, mapx, mapy, cv::INTER_LINEAR);
+  if (depth_mm) *depth_mm = depth;
+  return colour;
+}
+
+void Render(const std::string& dir, const std::string& frame, const cv::Matx44d& pose,
+            const cv::Mat& texture) {
+  cv::Mat depth;
+  const cv::Mat colour = RenderView(pose, kK, {kW, kH}, texture, &depth);
   cv::imwrite(dir + "/color/" + frame + ".png", colour);
   cv::imwrite(dir + "/depth/" + frame + ".png", depth);
   std::string text;
@@ -39,10 +48,10 @@ void Render(const std::string& dir, const std::string& frame, const cv::Matx44d&
 
 cv::Matx33d SceneIntrinsics() { return kK; }
 
-SceneHit CastRay(const cv::Matx44d& P, double u, double v) {
+SceneHit CastRay(const cv::Matx44d& P, double u, double v, const cv::Matx33d& K) {
   const cv::Matx33d R(P(0, 0), P(0, 1), P(0, 2), P(1, 0), P(1, 1), P(1, 2), P(2, 0), P(2, 1), P(2, 2));
   const cv::Vec3d c(P(0, 3), P(1, 3), P(2, 3));
-  const cv::Vec3d d = R * (kK.inv() * cv::Vec3d(u, v, 1));  // camera ray with z = 1
+  const cv::Vec3d d = R * (K.inv() * cv::Vec3d(u, v, 1));  // camera ray with z = 1
   SceneHit best{1e9, {}};
   for (double zp : {3.0, 6.0}) {
     const double s = (zp - c[2]) / d[2];
@@ -69,6 +78,22 @@ cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene)
   Render(dir, "10", pose1, texture);
   WriteFileAtomic(root + "/pairs.txt", "# scene frame0 frame1\n" + scene + " 0 10\n");
   return pose1;
+}
+
+void WriteMultiViewScene(const std::string& dir, int views, int width, int height) {
+  std::filesystem::create_directories(dir);
+  const double f = 1.1 * width;
+  const cv::Matx33d K(f, 0, (width - 1) / 2.0, 0, f, (height - 1) / 2.0, 0, 0, 1);
+  const cv::Mat texture = MakeTexturedImage({1200, 1000}, 11);
+  for (int i = 0; i < views; ++i) {
+    // Along x from -0.8 to 0.8, each camera turned to look at the wall's centre.
+    const double x = views > 1 ? -0.8 + 1.6 * i / (views - 1) : 0.0;
+    const double a = std::atan2(-x, 6.0);
+    const cv::Matx44d pose(std::cos(a), 0, std::sin(a), x, 0, 1, 0, 0.03 * i, -std::sin(a), 0,
+                           std::cos(a), 0, 0, 0, 0, 1);
+    cv::imwrite(fmt::format("{}/view_{:02d}.png", dir, i),
+                RenderView(pose, K, {width, height}, texture));
+  }
 }
 
 }  // namespace eto::testing

@@ -17,11 +17,17 @@ struct SceneHit {
   double depth;  // camera-frame z of the first surface hit
   cv::Vec3d X;   // world point
 };
-// Casts the ray through pixel (u, v) of a camera with pose cam_to_world.
-SceneHit CastRay(const cv::Matx44d& cam_to_world, double u, double v);
+// Casts the ray through pixel (u, v) of a camera with pose cam_to_world and intrinsics K.
+SceneHit CastRay(const cv::Matx44d& cam_to_world, double u, double v,
+                 const cv::Matx33d& K = SceneIntrinsics());
 
 // Writes ROOT/<scene>/{color,depth,pose,intrinsic} for two views (frames "0" and "10") and
 // ROOT/pairs.txt listing the pair. Returns pose1 (pose0 is the identity).
 cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene);
+
+// Writes `views` photographs of the same scene (width x height, focal 1.1 * width) from
+// cameras spread along a horizontal arc facing it, as DIR/view_00.png, view_01.png, ...
+// For structure-from-motion tests.
+void WriteMultiViewScene(const std::string& dir, int views, int width = 480, int height = 360);
 
 }  // namespace eto::testing

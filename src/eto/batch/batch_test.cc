@@ -1,0 +1,359 @@
+// Batch matching: pair lists and shards, the database, resuming after kill -9, merging
+// shards, COLMAP tables read back and reconstructed by the real `colmap mapper`.
+#include <SQLiteCpp/SQLiteCpp.h>
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+#include <thread>
+
+#include "eto/batch/colmap_export.h"
+#include "eto/batch/colmap_schema.h"
+#include "eto/batch/match_database.h"
+#include "eto/batch/match_pairs.h"
+#include "eto/batch/pair_list.h"
+#include "eto/testing/cli_run.h"
+#include "eto/testing/scene.h"
+#include "eto/testing/scratch.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::batch {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunEto;
+using testing::RunShell;
+
+std::vector<std::string> Names(int n) {
+  std::vector<std::string> v;
+  for (int i = 0; i < n; ++i) v.push_back(fmt::format("img{:02d}.png", i));
+  return v;
+}
+
+TEST(PairList, ExhaustiveSequentialAndFile) {
+  const auto names = Names(5);
+  EXPECT_EQ(ExhaustivePairs(names).size(), 10u);
+  const auto seq = SequentialPairs(names, 2);
+  ASSERT_EQ(seq.size(), 7u);  // 2 + 2 + 2 + 1
+  EXPECT_EQ(seq[0], (ImagePair{"img00.png", "img01.png"}));
+  EXPECT_THROW(SequentialPairs(names, 0), InvalidInput);
+
+  const std::string dir = testing::ScratchDir();
+  WriteFileAtomic(
+      dir + "/p.txt",
+      "# comment\nimg00.png img01.png 0 0\n\nimg01.png img00.png\nimg02.png img04.png\n");
+  const auto listed = ReadPairList(dir + "/p.txt", names);
+  ASSERT_EQ(listed.size(), 2u);  // the reversed duplicate is dropped
+  EXPECT_EQ(listed[1], (ImagePair{"img02.png", "img04.png"}));
+  for (const std::string bad : {"img00.png\n", "img00.png nope.png\n", "img03.png img03.png\n"}) {
+    WriteFileAtomic(dir + "/bad.txt", "img00.png img01.png\n" + bad);
+    try {
+      ReadPairList(dir + "/bad.txt", names);
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const InvalidInput& e) {
+      EXPECT_NE(std::string(e.what()).find("bad.txt:2"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(ReadPairList(dir + "/missing.txt", names), InvalidInput);
+}
+
+TEST(PairList, ListImagesRecursiveSortedAndErrors) {
+  const std::string dir = testing::ScratchDir();
+  fs::create_directories(dir + "/sub");
+  for (const char* n : {"b.JPG", "a.png", "sub/c.tif", "notes.txt"})
+    WriteFileAtomic(dir + "/" + n, "x");
+  EXPECT_EQ(ListImages(dir), (std::vector<std::string>{"a.png", "b.JPG", "sub/c.tif"}));
+  EXPECT_THROW(ListImages(dir + "/missing"), InvalidInput);
+  EXPECT_THROW(ListImages(dir + "/sub/c.tif"), InvalidInput);
+  fs::create_directories(dir + "/empty");
+  EXPECT_THROW(ListImages(dir + "/empty"), InvalidInput);
+}
+
+TEST(PairList, ShardsPartitionThePairs) {
+  const auto pairs = ExhaustivePairs(Names(20));
+  size_t total = 0;
+  std::set<std::pair<std::string, std::string>> seen;
+  for (int i = 1; i <= 3; ++i) {
+    const auto part = SelectShard(pairs, Shard::Parse(fmt::format("{}/3", i)));
+    EXPECT_GT(part.size(), pairs.size() / 6);  // roughly balanced
+    total += part.size();
+    for (const auto& p : part) seen.insert({p.name0, p.name1});
+  }
+  EXPECT_EQ(total, pairs.size());
+  EXPECT_EQ(seen.size(), pairs.size());
+  // Membership does not depend on the pair's orientation.
+  const Shard s = Shard::Parse("2/3");
+  for (const auto& p : pairs) EXPECT_EQ(s.Contains(p), s.Contains({p.name1, p.name0}));
+  for (const char* bad : {"0/3", "4/3", "1", "a/b", "1/0", "1/2x"})
+    EXPECT_THROW(Shard::Parse(bad), InvalidInput) << bad;
+}
+
+TEST(KeypointMerger, MergesWithinTheRadiusOnly) {
+  KeypointMerger m(2.0);
+  EXPECT_EQ(m.Add({10, 10}), 0u);
+  EXPECT_EQ(m.Add({11.5f, 10.5f}), 0u);  // within 2 px of keypoint 0
+  EXPECT_EQ(m.Add({13, 10}), 1u);        // 3 px away: a new keypoint
+  EXPECT_EQ(m.Add({12.4f, 10}), 1u);     // nearer to keypoint 1
+  EXPECT_EQ(m.Add({-5, -5}), 2u);
+  EXPECT_EQ(m.keypoints().size(), 3u);
+  EXPECT_EQ(m.keypoints()[0], cv::Point2f(10, 10));  // keypoints stay where they started
+  KeypointMerger exact(0.0);
+  EXPECT_EQ(exact.Add({1, 1}), 0u);
+  EXPECT_EQ(exact.Add({1, 1}), 0u);
+  EXPECT_EQ(exact.Add({1.01f, 1}), 1u);
+}
+
+Matches SomeMatches(int n, float dx) {
+  Matches m;
+  for (int i = 0; i < n; ++i)
+    m.Add({10.f + 7 * i, 20.f + (i * 37) % 200}, {10.f + 7 * i + dx, 20.f + (i * 37) % 200},
+          0.5f + 0.01f * i);
+  return m;
+}
+
+TEST(MatchDatabase, StoresPairsAndRefusesAnotherMatcher) {
+  const std::string dir = testing::ScratchDir();
+  {
+    MatchDatabase db(dir + "/m.db");
+    db.CheckMatcher("method=sift");
+    db.AddImage({"a.png", 640, 480});
+    db.AddImage({"b.png", 320, 240});
+    db.AddPair({"a.png", "b.png"}, SomeMatches(30, 4.f));
+  }
+  MatchDatabase db(dir + "/m.db");
+  EXPECT_NO_THROW(db.CheckMatcher("method=sift"));
+  EXPECT_THROW(db.CheckMatcher("method=orb"), InvalidInput);
+  ASSERT_EQ(db.PairCount(), 1u);
+  db.ForEachPair([&](const ImagePair& p, const Matches& m) {
+    EXPECT_EQ(p.name1, "b.png");
+    const Matches want = SomeMatches(30, 4.f);
+    EXPECT_EQ(m.keypoints1, want.keypoints1);
+    EXPECT_EQ(m.confidence, want.confidence);
+  });
+  EXPECT_EQ(db.Images()[1].width, 320);
+  WriteFileAtomic(dir + "/junk.db", std::string(5000, 'j'));
+  EXPECT_THROW(MatchDatabase(dir + "/junk.db"), InvalidInput);
+  EXPECT_THROW(MatchDatabase(dir + "/no/such/folder/x.db"), InvalidInput);
+  EXPECT_THROW(DecodeMatches("abc", 3, 1), InvalidInput);
+}
+
+TEST(ColmapExport, TablesFollowColmapsConventions) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  db.AddImage({"a.png", 640, 480});
+  db.AddImage({"b.png", 640, 480});
+  db.AddImage({"c.png", 640, 480});
+  // A pure translation (consistent with a fundamental matrix), stored as (c, a) to test the
+  // swap into COLMAP's id order, with one duplicate target that must not survive.
+  Matches m = SomeMatches(40, 5.f);
+  m.Add({500, 400}, m.keypoints1[0] + cv::Point2f(0.5f, 0), 0.1f);
+  db.AddPair({"c.png", "a.png"}, m);
+  db.AddPair({"a.png", "b.png"}, SomeMatches(40, 5.f));
+  ColmapOptions o;
+  const ColmapSummary s = WriteColmapTables(db, o);
+  EXPECT_EQ(s.images, 3u);
+  EXPECT_EQ(s.pairs, 2u);
+  EXPECT_EQ(s.verified_pairs, 2u);
+  // Image a's keypoints: the sources of (a, b) and the targets of (c, a) lie 5 px apart, so
+  // they stay apart: 40 + 40 (+ the duplicate target merged into its neighbour).
+  SQLite::Database sql(dir + "/m.db");
+  EXPECT_EQ(sql.execAndGet("SELECT rows FROM keypoints WHERE image_id = 1").getInt(), 80);
+  {  // (statements in a scope: an unfinished one would pin the reader's snapshot)
+    SQLite::Statement kp(sql, "SELECT data FROM keypoints WHERE image_id = 3");
+    ASSERT_TRUE(kp.executeStep());
+    const float* xy = static_cast<const float*>(kp.getColumn(0).getBlob());
+    EXPECT_FLOAT_EQ(xy[0], 10.5f);  // eto's (10, 20) is COLMAP's (10.5, 20.5)
+    EXPECT_FLOAT_EQ(xy[1], 20.5f);
+    // Pair (a=1, c=3): id 1 * 2147483647 + 3, first column indexes image 1 (a).
+    SQLite::Statement mt(sql, "SELECT pair_id, rows, data FROM matches ORDER BY pair_id");
+    ASSERT_TRUE(mt.executeStep());
+    EXPECT_EQ(mt.getColumn(0).getInt64(), ColmapPairId(1, 2));
+    ASSERT_TRUE(mt.executeStep());
+    EXPECT_EQ(mt.getColumn(0).getInt64(), int64_t{2147483647} + 3);
+    EXPECT_EQ(mt.getColumn(1).getInt(), 40);  // one-to-one: the duplicate target is dropped
+    SQLite::Statement tv(sql, "SELECT rows, config, length(F) FROM two_view_geometries");
+    while (tv.executeStep()) {
+      EXPECT_GE(tv.getColumn(0).getInt(), 35);
+      EXPECT_EQ(tv.getColumn(1).getInt(), kColmapUncalibrated);
+      EXPECT_EQ(tv.getColumn(2).getInt(), 72);
+    }
+  }
+  EXPECT_EQ(sql.execAndGet("SELECT COUNT(*) FROM cameras").getInt(), 3);
+  // Idempotent: a second write gives the same tables.
+  const ColmapSummary again = WriteColmapTables(db, o);
+  EXPECT_EQ(again.keypoints, s.keypoints);
+  o.single_camera = true;
+  WriteColmapTables(db, o);
+  EXPECT_EQ(sql.execAndGet("SELECT COUNT(*) FROM cameras").getInt(), 1);
+  db.AddImage({"d.png", 320, 240});
+  EXPECT_THROW(WriteColmapTables(db, o), InvalidInput);
+}
+
+TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {
+  const auto make = [](int side) {
+    auto f = std::make_shared<ImageFeatures>();
+    f->resized.image = cv::Mat(side, side, CV_8U);
+    return f;
+  };
+  FeatureCache cache(250);
+  cache.Insert("a", make(10));  // 100 bytes
+  cache.Insert("b", make(10));
+  EXPECT_NE(cache.Find("a"), nullptr);  // a is now the most recent
+  cache.Insert("c", make(10));          // over budget: b goes
+  EXPECT_EQ(cache.Find("b"), nullptr);
+  EXPECT_NE(cache.Find("a"), nullptr);
+  EXPECT_EQ(cache.size(), 2u);
+  cache.Insert("big", make(100));  // larger than the budget: kept alone
+  EXPECT_EQ(cache.size(), 1u);
+  EXPECT_NE(cache.Find("big"), nullptr);
+}
+
+// The eto_pairs rows of a database, for comparisons.
+std::map<std::string, std::string> PairRows(const std::string& path) {
+  SQLite::Database db(path);
+  SQLite::Statement q(db, "SELECT name0, name1, data FROM eto_pairs");
+  std::map<std::string, std::string> rows;
+  while (q.executeStep()) {
+    const auto blob = q.getColumn(2);
+    rows[q.getColumn(0).getString() + " " + q.getColumn(1).getString()] =
+        std::string(static_cast<const char*>(blob.getBlob()), blob.getBytes());
+  }
+  return rows;
+}
+
+class MatchPairsCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::string(testing::ScratchDir());
+    testing::WriteMultiViewScene(*dir_ + "/images", kViews);
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static constexpr int kViews = 6;
+  static std::string* dir_;
+  std::string Images() const { return *dir_ + "/images"; }
+};
+std::string* MatchPairsCli::dir_ = nullptr;
+
+TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
+  const std::string d = testing::ScratchDir();
+  const std::string common =
+      fmt::format("--threads 1 match-pairs --images {} --exhaustive", Images());
+  const auto full = RunEto(fmt::format("{} --out {}/full.db", common, d));
+  ASSERT_EQ(full.status, 0) << full.output;
+  const auto want = PairRows(d + "/full.db");
+  ASSERT_EQ(want.size(), 15u);
+
+  // Start a run, kill -9 it as soon as some pairs are stored, then run again.
+  const auto started = RunShell(
+      fmt::format("{} {} --out {}/killed.db > /dev/null 2>&1 & echo $!", ETO_CLI_PATH, common, d));
+  const int pid = std::stoi(started.output);
+  size_t stored_at_kill = 0;
+  for (int i = 0; i < 2000 && stored_at_kill == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (!fs::exists(d + "/killed.db")) continue;
+    try {
+      stored_at_kill = PairRows(d + "/killed.db").size();
+    } catch (const std::exception&) {  // the schema may not be there yet
+    }
+  }
+  ::kill(pid, SIGKILL);
+  RunShell(fmt::format("while kill -0 {} 2>/dev/null; do sleep 0.01; done", pid));
+  const size_t after_kill = PairRows(d + "/killed.db").size();
+  EXPECT_GE(after_kill, stored_at_kill);
+  const auto resumed = RunEto(fmt::format("{} --out {}/killed.db", common, d));
+  ASSERT_EQ(resumed.status, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find(fmt::format("{} already stored", after_kill)), std::string::npos)
+      << resumed.output;
+  EXPECT_EQ(PairRows(d + "/killed.db"), want);
+  // A different matcher on the same database is refused.
+  const auto other = RunEto(fmt::format("{} --out {}/killed.db --method orb", common, d));
+  EXPECT_EQ(other.status, 2);
+  EXPECT_NE(other.output.find("use the same options"), std::string::npos) << other.output;
+}
+
+TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
+  const std::string d = testing::ScratchDir();
+  const std::string common =
+      fmt::format("--threads 1 match-pairs --images {} --sequential 2", Images());
+  ASSERT_EQ(RunEto(fmt::format("{} --out {}/all.db", common, d)).status, 0);
+  std::string inputs;
+  for (int i = 1; i <= 3; ++i) {
+    const auto r = RunEto(fmt::format("{} --shard {}/3 --out {}/s{}.db", common, i, d, i));
+    ASSERT_EQ(r.status, 0) << r.output;
+    inputs += fmt::format(" {}/s{}.db", d, i);
+  }
+  const auto merged = RunEto(fmt::format("merge --out {}/merged.db{}", d, inputs));
+  ASSERT_EQ(merged.status, 0) << merged.output;
+  EXPECT_EQ(PairRows(d + "/merged.db"), PairRows(d + "/all.db"));
+  {
+    SQLite::Database a(d + "/all.db"), m(d + "/merged.db");
+    EXPECT_EQ(a.execAndGet("SELECT SUM(rows) FROM keypoints").getInt64(),
+              m.execAndGet("SELECT SUM(rows) FROM keypoints").getInt64());
+  }
+  // The plain export: one JSON object per line.
+  const auto ex = RunEto(fmt::format("export-matches {0}/merged.db --out {0}/m.jsonl", d));
+  ASSERT_EQ(ex.status, 0) << ex.output;
+  std::istringstream lines(ReadFile(d + "/m.jsonl", "export"));
+  std::string line;
+  int n = 0;
+  while (std::getline(lines, line)) {
+    const auto j = nlohmann::json::parse(line);
+    EXPECT_EQ(j["size0"][0], 480);
+    EXPECT_EQ(j["num_matches"].get<size_t>(), j["matches"].size());
+    ++n;
+  }
+  EXPECT_EQ(n, 9);  // 6 images, 2 successors each: 5 + 4
+  // Bad inputs fail with a message, not a crash.
+  EXPECT_EQ(RunEto(fmt::format("export-matches {0}/none.db --out {0}/x.jsonl", d)).status, 2);
+  EXPECT_EQ(RunEto(fmt::format("merge --out {0}/x.db {0}/none.db", d)).status, 2);
+  EXPECT_EQ(RunEto(fmt::format("{} --pairs {}/none.txt --out {}/x.db",
+                               common.substr(0, common.find(" --seq")), d, d))
+                .status,
+            2);
+  EXPECT_EQ(RunEto(fmt::format("{} --exhaustive --out {}/y.db", common, d)).status, 2);
+}
+
+TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {
+  ASSERT_EQ(RunShell("command -v colmap").status, 0)
+      << "colmap is not installed: run scripts/setup.sh --tests (as root)";
+  const std::string d = testing::ScratchDir();
+  const auto r = RunEto(fmt::format(
+      "--threads 1 match-pairs --images {} --exhaustive --out {}/database.db --single-camera",
+      Images(), d));
+  ASSERT_EQ(r.status, 0) << r.output;
+  fs::create_directories(d + "/sparse");
+  const auto mapper = RunShell(fmt::format(
+      "QT_QPA_PLATFORM=offscreen colmap mapper --database_path {0}/database.db --image_path {1} "
+      "--output_path {0}/sparse --Mapper.num_threads 1",
+      d, Images()));
+  ASSERT_EQ(mapper.status, 0) << mapper.output;
+  const auto conv = RunShell(fmt::format(
+      "QT_QPA_PLATFORM=offscreen colmap model_converter --input_path {0}/sparse/0 --output_path "
+      "{0}/sparse/0 --output_type TXT",
+      d));
+  ASSERT_EQ(conv.status, 0) << conv.output;
+  // images.txt: 4 comment lines, then two lines per registered image.
+  std::istringstream images(ReadFile(d + "/sparse/0/images.txt", "images.txt"));
+  std::string line;
+  int registered = 0, points2d_lines = 0;
+  while (std::getline(images, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (++points2d_lines % 2 == 1) ++registered;
+  }
+  EXPECT_EQ(registered, kViews) << mapper.output;
+  std::ifstream points(d + "/sparse/0/points3D.txt");
+  int n3d = 0;
+  while (std::getline(points, line))
+    if (!line.empty() && line[0] != '#') ++n3d;
+  EXPECT_GT(n3d, 100);
+}
+
+}  // namespace
+}  // namespace eto::batch

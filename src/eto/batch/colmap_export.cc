@@ -1,0 +1,245 @@
+#include "eto/batch/colmap_export.h"
+
+#include <SQLiteCpp/Statement.h>
+#include <SQLiteCpp/Transaction.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <numeric>
+#include <opencv2/calib3d.hpp>
+
+#include "eto/batch/colmap_schema.h"
+#include "eto/util/check.h"
+
+namespace eto::batch {
+
+namespace {
+
+template <typename T>
+void BindVector(SQLite::Statement& q, int index, const std::vector<T>& v) {
+  q.bind(index, v.data(), static_cast<int>(v.size() * sizeof(T)));
+}
+
+std::vector<uint32_t> ReadIds(const SQLite::Column& c) {
+  std::vector<uint32_t> ids(static_cast<size_t>(c.getBytes()) / sizeof(uint32_t));
+  if (!ids.empty()) std::memcpy(ids.data(), c.getBlob(), ids.size() * sizeof(uint32_t));
+  return ids;
+}
+
+}  // namespace
+
+void ColmapOptions::Check() const {
+  ETO_REQUIRE(merge_radius_px >= 0 && merge_radius_px <= 50,
+              "merge radius must be in [0, 50] px, got {}", merge_radius_px);
+  ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
+  ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
+              "verification confidence must be in (0, 1), got {}", ransac_confidence);
+  ETO_REQUIRE(min_inliers >= 8, "min inliers must be >= 8, got {}", min_inliers);
+}
+
+KeypointMerger::KeypointMerger(double radius) : radius_(radius) {}
+
+uint32_t KeypointMerger::Add(const cv::Point2f& p) {
+  const double cell = std::max(radius_, 1e-3);
+  const int64_t cx = static_cast<int64_t>(std::floor(p.x / cell));
+  const int64_t cy = static_cast<int64_t>(std::floor(p.y / cell));
+  if (radius_ > 0) {
+    double best = radius_ * radius_;
+    int64_t found = -1;
+    for (int64_t dx = -1; dx <= 1; ++dx) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        const auto it = grid_.find(CellKey(cx + dx, cy + dy));
+        if (it == grid_.end()) continue;
+        for (uint32_t k : it->second) {
+          const double ex = keypoints_[k].x - p.x, ey = keypoints_[k].y - p.y;
+          const double d = ex * ex + ey * ey;
+          if (d <= best && (found < 0 || d < best || k < found)) {
+            best = d;
+            found = k;
+          }
+        }
+      }
+    }
+    if (found >= 0) return static_cast<uint32_t>(found);
+  } else {
+    // Radius 0: only identical positions merge.
+    const auto it = grid_.find(CellKey(cx, cy));
+    if (it != grid_.end())
+      for (uint32_t k : it->second)
+        if (keypoints_[k] == p) return k;
+  }
+  const auto id = static_cast<uint32_t>(keypoints_.size());
+  keypoints_.push_back(p);
+  grid_[CellKey(cx, cy)].push_back(id);
+  return id;
+}
+
+ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
+  o.Check();
+  auto& sql = db.sql();
+  const auto images = db.Images();
+  std::map<std::string, int64_t> id_of;
+  for (size_t i = 0; i < images.size(); ++i) id_of[images[i].name] = static_cast<int64_t>(i + 1);
+  if (o.single_camera && !images.empty()) {
+    for (const auto& im : images)
+      ETO_REQUIRE(im.width == images[0].width && im.height == images[0].height,
+                  "one camera for all images needs one image size, but '{}' is {}x{} and '{}' "
+                  "is {}x{}",
+                  images[0].name, images[0].width, images[0].height, im.name, im.width, im.height);
+  }
+
+  ColmapSummary summary;
+  SQLite::Transaction t(sql);
+  sql.exec(
+      "DELETE FROM two_view_geometries; DELETE FROM matches; DELETE FROM descriptors; "
+      "DELETE FROM keypoints; DELETE FROM images; DELETE FROM cameras; "
+      "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
+
+  // Cameras and images.
+  SQLite::Statement camera(sql,
+                           "INSERT INTO cameras (camera_id, model, width, height, params, "
+                           "prior_focal_length) VALUES (?, ?, ?, ?, ?, 0)");
+  SQLite::Statement image(sql, "INSERT INTO images (image_id, name, camera_id) VALUES (?, ?, ?)");
+  for (size_t i = 0; i < images.size(); ++i) {
+    const auto& im = images[i];
+    const int64_t id = static_cast<int64_t>(i + 1);
+    const int64_t camera_id = o.single_camera ? 1 : id;
+    if (!o.single_camera || i == 0) {
+      // SIMPLE_RADIAL: f, cx, cy, k; COLMAP's principal point of a w x h image is (w/2, h/2).
+      const std::vector<double> params = {1.2 * std::max(im.width, im.height), im.width / 2.0,
+                                          im.height / 2.0, 0.0};
+      camera.bind(1, camera_id);
+      camera.bind(2, kColmapSimpleRadial);
+      camera.bind(3, im.width);
+      camera.bind(4, im.height);
+      BindVector(camera, 5, params);
+      camera.exec();
+      camera.reset();
+    }
+    image.bind(1, id);
+    image.bind(2, im.name);
+    image.bind(3, camera_id);
+    image.exec();
+    image.reset();
+  }
+  summary.images = images.size();
+
+  // Keypoints, one image at a time; each pair side's keypoint ids go to a temporary table.
+  sql.exec(
+      "CREATE TEMP TABLE IF NOT EXISTS eto_assign (name0 TEXT, name1 TEXT, side INTEGER, "
+      "ids BLOB, PRIMARY KEY (name0, name1, side)); DELETE FROM temp.eto_assign;");
+  SQLite::Statement assign(sql, "INSERT INTO temp.eto_assign VALUES (?, ?, ?, ?)");
+  SQLite::Statement keypoints(sql, "INSERT INTO keypoints VALUES (?, ?, 2, ?)");
+  for (const auto& im : images) {
+    KeypointMerger merger(o.merge_radius_px);
+    db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
+      for (int side = 0; side < 2; ++side) {
+        if ((side == 0 ? pair.name0 : pair.name1) != im.name) continue;
+        const auto& points = side == 0 ? m.keypoints0 : m.keypoints1;
+        std::vector<uint32_t> ids;
+        ids.reserve(points.size());
+        for (const auto& p : points) ids.push_back(merger.Add(p));
+        assign.bind(1, pair.name0);
+        assign.bind(2, pair.name1);
+        assign.bind(3, side);
+        BindVector(assign, 4, ids);
+        assign.exec();
+        assign.reset();
+      }
+    });
+    std::vector<float> xy;
+    xy.reserve(merger.keypoints().size() * 2);
+    for (const auto& p : merger.keypoints()) {
+      xy.push_back(static_cast<float>(p.x + kColmapPixelOffset));
+      xy.push_back(static_cast<float>(p.y + kColmapPixelOffset));
+    }
+    keypoints.bind(1, id_of.at(im.name));
+    keypoints.bind(2, static_cast<int64_t>(merger.keypoints().size()));
+    BindVector(keypoints, 3, xy);
+    keypoints.exec();
+    keypoints.reset();
+    summary.keypoints += merger.keypoints().size();
+  }
+
+  // Matches (one-to-one, the most confident first) and their verification.
+  SQLite::Statement ids_of(sql,
+                           "SELECT side, ids FROM temp.eto_assign WHERE name0 = ? AND name1 = ? "
+                           "ORDER BY side");
+  SQLite::Statement match(sql, "INSERT INTO matches VALUES (?, ?, 2, ?)");
+  SQLite::Statement geometry(sql,
+                             "INSERT INTO two_view_geometries (pair_id, rows, cols, data, config, "
+                             "F) VALUES (?, ?, 2, ?, ?, ?)");
+  db.ForEachPair([&](const ImagePair& pair, const Matches& m) {
+    ids_of.bind(1, pair.name0);
+    ids_of.bind(2, pair.name1);
+    std::vector<uint32_t> ids[2];
+    while (ids_of.executeStep()) ids[ids_of.getColumn(0).getInt()] = ReadIds(ids_of.getColumn(1));
+    ids_of.reset();
+    ETO_CHECK(ids[0].size() == m.size() && ids[1].size() == m.size(),
+              "keypoint ids missing for pair {} {}", pair.name0, pair.name1);
+    const int64_t id0 = id_of.at(pair.name0), id1 = id_of.at(pair.name1);
+    const bool swap = id0 > id1;
+
+    std::vector<size_t> order(m.size());
+    std::iota(order.begin(), order.end(), size_t{0});
+    std::stable_sort(order.begin(), order.end(),
+                     [&](size_t a, size_t b) { return m.confidence[a] > m.confidence[b]; });
+    std::vector<bool> used0(ids[0].empty() ? 0
+                                           : *std::max_element(ids[0].begin(), ids[0].end()) + 1);
+    std::vector<bool> used1(ids[1].empty() ? 0
+                                           : *std::max_element(ids[1].begin(), ids[1].end()) + 1);
+    std::vector<uint32_t> rows;
+    std::vector<cv::Point2f> p0, p1;
+    for (size_t i : order) {
+      const uint32_t k0 = ids[0][i], k1 = ids[1][i];
+      if (used0[k0] || used1[k1]) continue;
+      used0[k0] = used1[k1] = true;
+      rows.push_back(swap ? k1 : k0);
+      rows.push_back(swap ? k0 : k1);
+      p0.push_back(m.keypoints0[i]);
+      p1.push_back(m.keypoints1[i]);
+    }
+    const int64_t pair_id = ColmapPairId(id0, id1);
+    match.bind(1, pair_id);
+    match.bind(2, static_cast<int64_t>(rows.size() / 2));
+    BindVector(match, 3, rows);
+    match.exec();
+    match.reset();
+    ++summary.pairs;
+
+    if (static_cast<int>(p0.size()) < o.min_inliers) return;
+    cv::Mat mask;
+    cv::Mat F = cv::findFundamentalMat(swap ? p1 : p0, swap ? p0 : p1, cv::FM_RANSAC, o.ransac_px,
+                                       o.ransac_confidence, mask);
+    if (F.rows != 3 || F.cols != 3) return;  // degenerate, or several solutions
+    std::vector<uint32_t> inliers;
+    for (int i = 0; i < mask.rows; ++i) {
+      if (!mask.at<uchar>(i)) continue;
+      inliers.push_back(rows[2 * i]);
+      inliers.push_back(rows[2 * i + 1]);
+    }
+    if (static_cast<int>(inliers.size() / 2) < o.min_inliers) return;
+    // F in COLMAP's pixels (eto's shifted by +0.5: F_c = T^-T F T^-1, T the shift), stored
+    // column-major like COLMAP's Eigen matrices.
+    const cv::Matx33d T(1, 0, kColmapPixelOffset, 0, 1, kColmapPixelOffset, 0, 0, 1);
+    const cv::Matx33d Fc = T.inv().t() * cv::Matx33d(F) * T.inv();
+    std::vector<double> f_col(9);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) f_col[c * 3 + r] = Fc(r, c);
+    geometry.bind(1, pair_id);
+    geometry.bind(2, static_cast<int64_t>(inliers.size() / 2));
+    BindVector(geometry, 3, inliers);
+    geometry.bind(4, kColmapUncalibrated);
+    BindVector(geometry, 5, f_col);
+    geometry.exec();
+    geometry.reset();
+    ++summary.verified_pairs;
+  });
+  sql.exec("DELETE FROM temp.eto_assign");
+  t.commit();
+  return summary;
+}
+
+}  // namespace eto::batch

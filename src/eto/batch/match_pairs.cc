@@ -1,0 +1,103 @@
+#include "eto/batch/match_pairs.h"
+
+#include <chrono>
+#include <filesystem>
+#include <set>
+
+#include "eto/io/image_io.h"
+#include "eto/util/check.h"
+#include "eto/util/progress.h"
+
+namespace eto::batch {
+
+std::shared_ptr<const ImageFeatures> FeatureCache::Find(const std::string& name) {
+  const auto it = index_.find(name);
+  if (it == index_.end()) {
+    ++misses_;
+    return nullptr;
+  }
+  ++hits_;
+  entries_.splice(entries_.begin(), entries_, it->second);
+  return it->second->second;
+}
+
+void FeatureCache::Insert(const std::string& name, std::shared_ptr<const ImageFeatures> f) {
+  if (const auto it = index_.find(name); it != index_.end()) {
+    bytes_ -= it->second->second->Bytes();
+    entries_.erase(it->second);
+    index_.erase(it);
+  }
+  bytes_ += f->Bytes();
+  entries_.emplace_front(name, std::move(f));
+  index_[name] = entries_.begin();
+  while (entries_.size() > 1 && bytes_ > max_bytes_) {
+    bytes_ -= entries_.back().second->Bytes();
+    index_.erase(entries_.back().first);
+    entries_.pop_back();
+  }
+}
+
+std::string MatcherSignature(const MatcherOptions& o) {
+  std::string s = fmt::format("method={} resize={}", o.method, o.resize.ToString());
+  if (o.method == "eto") {
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(o.model_path, ec);
+    s += fmt::format(" model={} ({} bytes) dtype={} coarse_threshold={} fine_threshold={}",
+                     std::filesystem::path(o.model_path).filename().string(), ec ? 0 : size,
+                     o.dtype, o.coarse_threshold, o.fine_threshold);
+  } else {
+    s += fmt::format(" max_features={} ratio={} orb_ratio={} cross_check={}", o.max_features,
+                     o.ratio, o.orb_ratio, o.cross_check);
+  }
+  return s;
+}
+
+MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
+                             MatchDatabase& db, const MatchPairsOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  MatchPairsSummary summary;
+  summary.requested = pairs.size();
+  const auto stored = db.StoredPairs();
+  std::vector<ImagePair> todo;
+  for (const auto& p : pairs) {
+    if (stored.count({p.name0, p.name1}))
+      ++summary.skipped;
+    else
+      todo.push_back(p);
+  }
+
+  FeatureCache cache(options.cache_bytes);
+  std::set<std::string> recorded;
+  for (const auto& im : db.Images()) recorded.insert(im.name);
+  const auto features_of = [&](const std::string& name) {
+    if (auto f = cache.Find(name)) return f;
+    const std::string path = (std::filesystem::path(options.images_dir) / name).string();
+    const cv::Mat image = LoadImage(path);
+    auto f = matcher.Extract(image);
+    if (!recorded.count(name)) {
+      db.AddImage({name, image.cols, image.rows});
+      recorded.insert(name);
+    }
+    cache.Insert(name, f);
+    return f;
+  };
+
+  std::unique_ptr<ProgressBar> bar;
+  if (options.progress) bar = std::make_unique<ProgressBar>(todo.size(), "match-pairs");
+  for (size_t i = 0; i < todo.size(); ++i) {
+    const auto f0 = features_of(todo[i].name0);
+    const auto f1 = features_of(todo[i].name1);
+    const Matches m = matcher.MatchFeatures(*f0, *f1);
+    db.AddPair(todo[i], m);
+    ++summary.matched;
+    summary.matches += m.size();
+    if (bar) bar->Update(i + 1, fmt::format("{} matches", m.size()));
+  }
+  if (bar) bar->Finish();
+  summary.cache_hits = cache.hits();
+  summary.cache_misses = cache.misses();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace eto::batch

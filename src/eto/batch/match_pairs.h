@@ -1,0 +1,63 @@
+// Batch matching: many pairs of a folder of images into a MatchDatabase, with per-image work
+// cached, results written as it goes, resumable after a kill, and shardable.
+#pragma once
+
+#include <cstddef>
+#include <list>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "eto/batch/match_database.h"
+#include "eto/batch/pair_list.h"
+#include "eto/core/matcher.h"
+
+namespace eto::batch {
+
+// A least-recently-used cache of per-image features, bounded in bytes (an entry larger than
+// the whole budget is still kept alone, so a pair can always be matched).
+class FeatureCache {
+ public:
+  explicit FeatureCache(size_t max_bytes) : max_bytes_(max_bytes) {}
+  std::shared_ptr<const ImageFeatures> Find(const std::string& name);
+  void Insert(const std::string& name, std::shared_ptr<const ImageFeatures> features);
+  size_t bytes() const { return bytes_; }
+  size_t size() const { return entries_.size(); }
+  size_t hits() const { return hits_; }
+  size_t misses() const { return misses_; }
+
+ private:
+  using Entry = std::pair<std::string, std::shared_ptr<const ImageFeatures>>;
+  size_t max_bytes_, bytes_ = 0, hits_ = 0, misses_ = 0;
+  std::list<Entry> entries_;  // most recent first
+  std::unordered_map<std::string, std::list<Entry>::iterator> index_;
+};
+
+struct MatchPairsOptions {
+  std::string images_dir;
+  // Bytes of per-image features kept between pairs.
+  size_t cache_bytes = size_t{1} << 30;
+  bool progress = true;
+};
+
+struct MatchPairsSummary {
+  size_t requested = 0;  // pairs asked for (after sharding)
+  size_t skipped = 0;    // already in the database
+  size_t matched = 0;    // matched by this run
+  size_t matches = 0;    // correspondences written by this run
+  double seconds = 0;
+  size_t cache_hits = 0, cache_misses = 0;
+};
+
+// A text that identifies how `options` make matches (method, model file, resize, thresholds,
+// ...); a database keeps one so that a resumed run cannot mix two matchers.
+std::string MatcherSignature(const MatcherOptions& options);
+
+// Matches every pair of `pairs` not yet in `db`, committing each pair as it finishes.
+// Image names are relative to options.images_dir. Throws InvalidInput naming the image when
+// one cannot be read (pairs finished before stay stored; a rerun resumes).
+MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
+                             MatchDatabase& db, const MatchPairsOptions& options);
+
+}  // namespace eto::batch

@@ -1,0 +1,122 @@
+#include "eto/batch/pair_list.h"
+
+#include <algorithm>
+#include <cctype>
+#include <filesystem>
+#include <set>
+#include <sstream>
+#include <unordered_set>
+
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::batch {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+bool IsImageFile(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  static const std::set<std::string> kExtensions = {".jpg",  ".jpeg", ".png", ".bmp", ".tif",
+                                                    ".tiff", ".webp", ".ppm", ".pgm", ".pnm"};
+  return kExtensions.count(ext) > 0;
+}
+
+// FNV-1a, 64 bit: stable across platforms and runs (std::hash is not).
+uint64_t Fnv1a(const std::string& text) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+}  // namespace
+
+std::vector<std::string> ListImages(const std::string& dir) {
+  std::error_code ec;
+  ETO_REQUIRE(fs::is_directory(dir, ec), "images folder '{}' does not exist or is not a folder",
+              dir);
+  std::vector<std::string> names;
+  fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec);
+  ETO_REQUIRE(!ec, "cannot read images folder '{}': {}", dir, ec.message());
+  for (const fs::recursive_directory_iterator end; it != end; it.increment(ec)) {
+    ETO_REQUIRE(!ec, "cannot read images folder '{}': {}", dir, ec.message());
+    if (!it->is_regular_file(ec) || !IsImageFile(it->path())) continue;
+    names.push_back(fs::relative(it->path(), dir).generic_string());
+  }
+  ETO_REQUIRE(!names.empty(),
+              "images folder '{}' holds no image (jpg, png, bmp, tif, webp, ppm, pgm)", dir);
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names) {
+  std::vector<ImagePair> pairs;
+  for (size_t i = 0; i < names.size(); ++i)
+    for (size_t j = i + 1; j < names.size(); ++j) pairs.push_back({names[i], names[j]});
+  return pairs;
+}
+
+std::vector<ImagePair> SequentialPairs(const std::vector<std::string>& names, int k) {
+  ETO_REQUIRE(k >= 1, "--sequential needs K >= 1, got {}", k);
+  std::vector<ImagePair> pairs;
+  for (size_t i = 0; i < names.size(); ++i)
+    for (size_t j = i + 1; j < names.size() && j <= i + static_cast<size_t>(k); ++j)
+      pairs.push_back({names[i], names[j]});
+  return pairs;
+}
+
+std::vector<ImagePair> ReadPairList(const std::string& path,
+                                    const std::vector<std::string>& known) {
+  const std::string text = ReadFile(path, "pairs file");
+  const std::unordered_set<std::string> names(known.begin(), known.end());
+  std::set<std::pair<std::string, std::string>> seen;
+  std::vector<ImagePair> pairs;
+  std::istringstream lines(text);
+  std::string line;
+  for (int number = 1; std::getline(lines, line); ++number) {
+    std::istringstream tokens(line);
+    std::string a, b;
+    if (!(tokens >> a) || a[0] == '#') continue;
+    ETO_REQUIRE(static_cast<bool>(tokens >> b), "{}:{}: expected two image names, got '{}'", path,
+                number, line);
+    for (const auto* n : {&a, &b})
+      ETO_REQUIRE(names.count(*n), "{}:{}: image '{}' is not in the images folder", path, number,
+                  *n);
+    ETO_REQUIRE(a != b, "{}:{}: a pair of '{}' with itself", path, number, a);
+    if (!seen.insert(std::minmax(a, b)).second) continue;
+    pairs.push_back({a, b});
+  }
+  ETO_REQUIRE(!pairs.empty(), "pairs file '{}' lists no pair", path);
+  return pairs;
+}
+
+Shard Shard::Parse(const std::string& text) {
+  Shard s;
+  char slash = 0;
+  std::istringstream in(text);
+  const bool ok = (in >> s.index >> slash >> s.count) && slash == '/' && in.peek() == EOF;
+  ETO_REQUIRE(ok && s.count >= 1 && s.index >= 1 && s.index <= s.count,
+              "--shard must be I/N with 1 <= I <= N (e.g. 3/8), got '{}'", text);
+  return s;
+}
+
+bool Shard::Contains(const ImagePair& pair) const {
+  if (count == 1) return true;
+  const auto [a, b] = std::minmax(pair.name0, pair.name1);
+  return static_cast<int>(Fnv1a(a + '\n' + b) % static_cast<uint64_t>(count)) == index - 1;
+}
+
+std::vector<ImagePair> SelectShard(const std::vector<ImagePair>& pairs, const Shard& shard) {
+  std::vector<ImagePair> out;
+  for (const auto& p : pairs)
+    if (shard.Contains(p)) out.push_back(p);
+  return out;
+}
+
+}  // namespace eto::batch

@@ -1,0 +1,194 @@
+// eto match-pairs --images DIR (--pairs FILE | --exhaustive | --sequential K) --out DB
+//                 [--shard I/N] [--method NAME] ...
+// eto merge --out DB SHARD_DB...
+// eto export-matches DB --out FILE.jsonl
+#include <SQLiteCpp/Exception.h>
+#include <fmt/format.h>
+
+#include <map>
+#include <memory>
+
+#include "eto/batch/colmap_export.h"
+#include "eto/batch/match_database.h"
+#include "eto/batch/match_pairs.h"
+#include "eto/batch/pair_list.h"
+#include "eto/cli/commands.h"
+#include "eto/io/matches_io.h"
+#include "eto/matchers/factory.h"
+#include "eto/util/check.h"
+#include "eto/util/fs.h"
+
+namespace eto::cli {
+
+namespace {
+
+using namespace eto::batch;
+
+struct ColmapFlags {
+  ColmapOptions options;
+  bool skip = false;
+};
+
+void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
+  cmd->add_option("--merge-radius", f.options.merge_radius_px,
+                  "COLMAP keypoints: matches of an image closer than this (px) share one")
+      ->capture_default_str();
+  cmd->add_flag("--single-camera", f.options.single_camera,
+                "COLMAP: one camera for all images (they must share one size)");
+  cmd->add_option("--verify-px", f.options.ransac_px,
+                  "COLMAP two_view_geometries: fundamental-matrix RANSAC threshold (px)")
+      ->capture_default_str();
+  cmd->add_option("--min-inliers", f.options.min_inliers,
+                  "COLMAP two_view_geometries: inliers a verified pair needs")
+      ->capture_default_str();
+  cmd->add_flag("--no-colmap", f.skip, "do not (re)write the COLMAP tables");
+}
+
+void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
+  if (flags.skip) return;
+  const ColmapSummary s = WriteColmapTables(db, flags.options);
+  fmt::print("COLMAP tables: {} images, {} keypoints, {} pairs, {} verified\n", s.images,
+             s.keypoints, s.pairs, s.verified_pairs);
+}
+
+// SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
+template <typename F>
+void WithDatabaseErrors(const std::string& path, F&& run) {
+  try {
+    run();
+  } catch (const SQLite::Exception& e) {
+    throw InvalidInput(fmt::format("database '{}': {}", path, e.what()));
+  }
+}
+
+struct MatchPairsArgs {
+  std::string images, pairs, out, shard = "1/1";
+  bool exhaustive = false;
+  int sequential = 0;
+  double cache_mb = 1024;
+  MatcherFlags matcher;
+  ColmapFlags colmap;
+};
+
+void RunMatchPairs(const MatchPairsArgs& a) {
+  const int sources = !a.pairs.empty() + a.exhaustive + (a.sequential > 0);
+  ETO_REQUIRE(sources == 1, "give exactly one of --pairs FILE, --exhaustive, --sequential K");
+  ETO_REQUIRE(a.cache_mb >= 0, "--cache-mb must be >= 0");
+  const MatcherOptions options = MatcherFromFlags(a.matcher);
+  a.colmap.options.Check();
+  const Shard shard = Shard::Parse(a.shard);
+  const auto names = ListImages(a.images);
+  const auto all = !a.pairs.empty() ? ReadPairList(a.pairs, names)
+                   : a.exhaustive   ? ExhaustivePairs(names)
+                                    : SequentialPairs(names, a.sequential);
+  const auto pairs = SelectShard(all, shard);
+  WithDatabaseErrors(a.out, [&] {
+    MatchDatabase db(a.out);
+    db.CheckMatcher(MatcherSignature(options));
+    auto matcher = CreateMatcher(options);
+    MatchPairsOptions run;
+    run.images_dir = a.images;
+    run.cache_bytes = static_cast<size_t>(a.cache_mb * 1024 * 1024);
+    const MatchPairsSummary s = MatchPairs(*matcher, pairs, db, run);
+    fmt::print(
+        "{} pairs{} ({} images): {} matched now ({} matches, {:.1f} s, {:.1f} ms/pair), "
+        "{} already stored; feature cache {} hits / {} misses; database {}\n",
+        s.requested, shard.IsWhole() ? "" : fmt::format(" in shard {}", a.shard), names.size(),
+        s.matched, s.matches, s.seconds, s.matched ? 1000 * s.seconds / s.matched : 0.0, s.skipped,
+        s.cache_hits, s.cache_misses, a.out);
+    // A shard holds part of the pairs: its COLMAP tables come from `eto merge`.
+    if (shard.IsWhole()) WriteColmap(db, a.colmap);
+  });
+}
+
+struct MergeArgs {
+  std::string out;
+  std::vector<std::string> inputs;
+  ColmapFlags colmap;
+};
+
+void RunMerge(const MergeArgs& a) {
+  a.colmap.options.Check();
+  WithDatabaseErrors(a.out, [&] {
+    MatchDatabase db(a.out);
+    for (const auto& in : a.inputs) {
+      ETO_REQUIRE(in != a.out, "'{}' is both an input and the output", in);
+      db.MergeFrom(in);
+    }
+    fmt::print("{} pairs from {} databases in {}\n", db.PairCount(), a.inputs.size(), a.out);
+    WriteColmap(db, a.colmap);
+  });
+}
+
+struct ExportArgs {
+  std::string db, out;
+};
+
+void RunExport(const ExportArgs& a) {
+  std::error_code ec;
+  ETO_REQUIRE(std::filesystem::is_regular_file(a.db, ec), "database '{}' does not exist", a.db);
+  WithDatabaseErrors(a.db, [&] {
+    MatchDatabase db(a.db);
+    std::map<std::string, cv::Size> sizes;
+    for (const auto& im : db.Images()) sizes[im.name] = {im.width, im.height};
+    const std::string method = db.Matcher();
+    std::string text;
+    size_t n = 0;
+    db.ForEachPair([&](const ImagePair& p, const Matches& m) {
+      text += MatchesToJson(
+          m, MatchInfo{p.name0, p.name1, method, sizes[p.name0], sizes[p.name1], 0.0});
+      text += '\n';
+      ++n;
+    });
+    WriteFileAtomic(a.out, text);
+    fmt::print("{} pairs written to {}\n", n, a.out);
+  });
+}
+
+}  // namespace
+
+void AddMatchPairsCommand(CLI::App& app) {
+  auto args = std::make_shared<MatchPairsArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "match-pairs",
+      "Match many pairs of a folder of images into a database (COLMAP's format plus eto's "
+      "raw matches); resumes where a killed run stopped");
+  cmd->add_option("--images", args->images, "folder of images (searched recursively)")->required();
+  cmd->add_option("--pairs", args->pairs,
+                  "pair list: 'name0 name1' per line, names relative to --images");
+  cmd->add_flag("--exhaustive", args->exhaustive, "every pair of images");
+  cmd->add_option("--sequential", args->sequential,
+                  "each image with the next K in name order (video)");
+  cmd->add_option("--out,-o", args->out, "database to create or resume (e.g. database.db)")
+      ->required();
+  cmd->add_option("--shard", args->shard,
+                  "process shard I of N (deterministic 1/N of the pairs); merge shards with "
+                  "`eto merge`")
+      ->capture_default_str();
+  cmd->add_option("--cache-mb", args->cache_mb, "memory for per-image features kept between pairs")
+      ->capture_default_str();
+  args->matcher.resize = args->matcher.options.resize.ToString();
+  AddMatcherFlags(cmd, args->matcher, "matching method");
+  AddResizeFlag(cmd, args->matcher);
+  AddColmapFlags(cmd, args->colmap);
+  cmd->callback([args] { RunMatchPairs(*args); });
+
+  auto merge = std::make_shared<MergeArgs>();
+  CLI::App* mcmd = app.add_subcommand(
+      "merge", "Combine match-pairs databases (e.g. shards) into one and write its COLMAP tables");
+  mcmd->add_option("--out,-o", merge->out, "database to write (created if missing)")->required();
+  mcmd->add_option("inputs", merge->inputs, "databases to merge")->required();
+  AddColmapFlags(mcmd, merge->colmap);
+  mcmd->callback([merge] { RunMerge(*merge); });
+
+  auto exp = std::make_shared<ExportArgs>();
+  CLI::App* ecmd = app.add_subcommand(
+      "export-matches",
+      "Write a database's matches as JSON lines: one object per pair, as `eto match --out "
+      "x.json` writes (see docs/MATCH_PAIRS.md)");
+  ecmd->add_option("database", exp->db, "database written by match-pairs or merge")->required();
+  ecmd->add_option("--out,-o", exp->out, "output file (e.g. matches.jsonl)")->required();
+  ecmd->callback([exp] { RunExport(*exp); });
+}
+
+}  // namespace eto::cli
