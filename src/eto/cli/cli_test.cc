@@ -82,9 +82,13 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
   std::string line = "a.png b.png";
   for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
   WriteFileAtomic(dir_ + "/pairs.txt", line + " synth\n");
-  CliRun r = Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method sift,orb --json {0}/r.json -q",
-                          dir_));
+  CliRun r = Eto(fmt::format(
+      "eval homography --pairs {0}/pairs.txt --method sift,orb --json {0}/r.json -q --plot {0}/c.png",
+      dir_));
   ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(LoadImage(dir_ + "/c.png").cols, 720);  // the error curves of both methods
+  EXPECT_EQ(Eto(fmt::format("eval homography --pairs {0}/pairs.txt --plot {0}/c.txt", dir_)).status,
+            2);
   EXPECT_NE(r.output.find("ALL"), std::string::npos) << r.output;
   const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/r.json", "json"));
   ASSERT_TRUE(j.is_array());
@@ -124,6 +128,12 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/h.json", "json"))["method"], "eto");
+  // Batch matching with the network (backbone features cached per image).
+  r = Eto(fmt::format("match-pairs --images {0} --exhaustive --method eto --model {0}/m.etow "
+                      "--coarse-threshold 0 --out {0}/e.db",
+                      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("1 pairs (2 images): 1 matched now"), std::string::npos) << r.output;
   // Without a model, or with a broken one: a clear message.
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto", dir_));
   EXPECT_EQ(r.status, 2);

@@ -1,14 +1,20 @@
 // eto eval homography --pairs FILE [--method NAME[,NAME...]] [--resize 640] [--ransac-px T] [--json OUT]
 // eto eval pose       --pairs FILE [--method NAME[,NAME...]] [--resize 640x480] [--ransac-px T] [--json OUT]
+// Both take --plot FILE.png: the cumulative error curves of the methods in one picture.
 #include <fmt/format.h>
 
+#include <cmath>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "eto/cli/commands.h"
 #include "eto/eval/homography_eval.h"
+#include "eto/eval/metrics.h"
 #include "eto/eval/pose_eval.h"
+#include "eto/io/image_io.h"
+#include "eto/io/plot.h"
 #include "eto/matchers/factory.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -18,7 +24,7 @@ namespace eto::cli {
 namespace {
 
 struct EvalArgs {
-  std::string pairs, images, json, resize, estimator = "ransac";
+  std::string pairs, images, json, plot, resize, estimator = "ransac";
   double ransac_px = 0.0;
   int warmup = 1;
   bool quiet = false;
@@ -35,10 +41,27 @@ std::vector<std::string> SplitMethods(const std::string& list) {
   return out;
 }
 
-// Runs `evaluate(matcher)` for each method of --method and writes --json: the report
-// object for one method, an array of them for several.
+// The curve of --plot: % of pairs whose error is at most x, for x in [0, max_x].
+Series CumulativeCurve(const std::string& name, const std::vector<double>& errors, double max_x) {
+  Series s{name, {}, {}};
+  for (int i = 0; i <= 200; ++i) {
+    const double x = max_x * i / 200.0;
+    s.x.push_back(x);
+    s.y.push_back(100.0 * FractionBelow(errors, std::nextafter(x, 1e300)));
+  }
+  return s;
+}
+
+// Runs `evaluate(matcher, curves)` for each method of --method; writes --json (the report
+// object for one method, an array of them for several) and --plot (the curves each
+// evaluation added, in one panel).
 template <typename Evaluate>
-void RunForEachMethod(const EvalArgs& args, Evaluate evaluate) {
+void RunForEachMethod(const EvalArgs& args, const PlotOptions& plot, Evaluate evaluate) {
+  if (!args.plot.empty()) {
+    const std::string ext = std::filesystem::path(args.plot).extension().string();
+    ETO_REQUIRE(ext == ".png" || ext == ".jpg", "--plot needs a .png or .jpg file, got '{}'",
+                args.plot);
+  }
   MatcherOptions base = MatcherFromFlags(args.matcher);
   base.resize = ResizeOptions{};  // the protocol resizes; the matcher must not do it again
   std::vector<MatcherOptions> methods;
@@ -49,12 +72,17 @@ void RunForEachMethod(const EvalArgs& args, Evaluate evaluate) {
     methods.push_back(o);
   }
   nlohmann::json all = nlohmann::json::array();
+  std::vector<Series> curves;
   for (const auto& o : methods) {
     auto matcher = CreateMatcher(o);
-    all.push_back(evaluate(*matcher));
+    all.push_back(evaluate(*matcher, curves));
   }
   if (!args.json.empty())
     WriteFileAtomic(args.json, (all.size() == 1 ? all[0] : all).dump(2) + "\n");
+  if (!args.plot.empty()) {
+    SaveImage(args.plot, LinePlot(curves, plot));
+    fmt::print("error curves drawn in {}\n", args.plot);
+  }
 }
 
 void AddCommonFlags(CLI::App* cmd, EvalArgs& args, const std::string& resize_help) {
@@ -72,6 +100,8 @@ void AddCommonFlags(CLI::App* cmd, EvalArgs& args, const std::string& resize_hel
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--json", args.json, "write the report as JSON (numbers in percent)");
+  cmd->add_option("--plot", args.plot,
+                  "draw the cumulative error curves of the methods into FILE.png");
   cmd->add_flag("--quiet,-q", args.quiet, "no progress bar");
 }
 
@@ -83,9 +113,18 @@ void RunHomography(const EvalArgs& args) {
   options.warmup = args.warmup;
   options.Check();
   const auto pairs = ReadHomographyPairs(args.pairs, args.images);
-  RunForEachMethod(args, [&](Matcher& matcher) {
+  PlotOptions plot;
+  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
+                           std::filesystem::path(args.pairs).filename().string(), pairs.size(),
+                           args.resize, args.estimator, args.ransac_px);
+  plot.x_label = "mean corner error (px)";
+  plot.y_label = "% of pairs below";
+  RunForEachMethod(args, plot, [&](Matcher& matcher, std::vector<Series>& curves) {
     const HomographyEvalReport report = EvaluateHomography(matcher, pairs, options, !args.quiet);
     fmt::print("{}\n", FormatTable(report));
+    std::vector<double> errors;
+    for (const auto& r : report.per_pair) errors.push_back(r.corner_error);
+    curves.push_back(CumulativeCurve(report.method, errors, 10.0));
     return ToJson(report);
   });
 }
@@ -98,9 +137,18 @@ void RunPose(const EvalArgs& args) {
   options.warmup = args.warmup;
   options.Check();
   const auto pairs = ReadPosePairs(args.pairs, args.images);
-  RunForEachMethod(args, [&](Matcher& matcher) {
+  PlotOptions plot;
+  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
+                           std::filesystem::path(args.pairs).filename().string(), pairs.size(),
+                           args.resize, args.estimator, args.ransac_px);
+  plot.x_label = "pose error: max(rotation, translation) (degrees)";
+  plot.y_label = "% of pairs below";
+  RunForEachMethod(args, plot, [&](Matcher& matcher, std::vector<Series>& curves) {
     const PoseEvalReport report = EvaluatePose(matcher, pairs, options, !args.quiet);
     fmt::print("{}\n", FormatTable(report));
+    std::vector<double> errors;
+    for (const auto& r : report.per_pair) errors.push_back(r.pose_error);
+    curves.push_back(CumulativeCurve(report.method, errors, 20.0));
     return ToJson(report);
   });
 }

@@ -66,7 +66,7 @@ cv::Mat LinePlot(const std::vector<Series>& series, const PlotOptions& o) {
   for (double y = std::ceil(y0 / ys) * ys; y <= y1 + 1e-9; y += ys) {
     const int v = static_cast<int>(area.y + area.height - (y - y0) / (y1 - y0) * area.height);
     cv::line(img, {area.x, v}, {area.x + area.width, v}, cv::Scalar::all(225), 1);
-    const double label = o.log_y ? std::pow(10.0, y) : y;
+    const double label = o.log_y ? std::pow(10.0, y) : (std::abs(y) < 1e-9 * ys ? 0.0 : y);
     cv::putText(img, fmt::format("{:.3g}", label), {4, v + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
                 cv::Scalar::all(0), 1, cv::LINE_AA);
   }

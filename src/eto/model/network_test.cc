@@ -258,3 +258,31 @@ TEST(ImageToTensor, NormalisesRgbAndGray) {
 
 }  // namespace
 }  // namespace eto::model
+
+namespace eto::model {
+namespace {
+
+// Batch matching caches each image's backbone features: matching from them must equal the
+// one-call forward (which runs both images through the backbone as one batch).
+TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
+  torch::manual_seed(9);
+  EtoConfig c = Tiny("full");
+  c.coarse_threshold = 0.f;
+  c.fine_threshold = 0.f;
+  EtoNetwork net(c);
+  net->eval();
+  torch::InferenceMode guard;
+  const auto a = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 3), c.in_channels,
+                               torch::kCPU);
+  const auto b = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 4), c.in_channels,
+                               torch::kCPU);
+  const NetworkOutput one = net->forward(a, b, {64, 90}, {60, 96});
+  const NetworkOutput two = net->forward_features(net->features(a), net->features(b), {64, 90},
+                                                  {60, 96});
+  EXPECT_TRUE(torch::equal(one.keep, two.keep));
+  EXPECT_TRUE(torch::allclose(one.P_t, two.P_t, 1e-4, 1e-4));
+  EXPECT_TRUE(torch::allclose(one.coarse_conf, two.coarse_conf, 1e-5, 1e-5));
+}
+
+}  // namespace
+}  // namespace eto::model
