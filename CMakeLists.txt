@@ -127,6 +127,7 @@ if(ETO_BUILD_TESTS)
     src/eto/testing/scratch.cc
     src/eto/testing/scene.cc
     src/eto/testing/cli_run.cc
+    src/eto/testing/mutate.cc
     src/eto/util/fs_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc

@@ -8,6 +8,7 @@
 #include <csignal>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -19,6 +20,7 @@
 #include "eto/batch/match_pairs.h"
 #include "eto/batch/pair_list.h"
 #include "eto/testing/cli_run.h"
+#include "eto/testing/mutate.h"
 #include "eto/testing/scene.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
@@ -62,6 +64,21 @@ TEST(PairList, ExhaustiveSequentialAndFile) {
     }
   }
   EXPECT_THROW(ReadPairList(dir + "/missing.txt", names), InvalidInput);
+}
+
+TEST(PairList, SurvivesMutatedFiles) {
+  const auto names = Names(5);
+  const std::string dir = testing::ScratchDir();
+  std::mt19937 rng(3);
+  for (int i = 0; i < 2000; ++i) {
+    WriteFileAtomic(dir + "/p.txt",
+                    testing::Mutate("img00.png img01.png\n# x\nimg02.png img03.png 1 2\n", rng));
+    try {
+      for (const auto& p : ReadPairList(dir + "/p.txt", names)) ASSERT_NE(p.name0, p.name1);
+    } catch (const InvalidInput& e) {
+      ASSERT_NE(std::string(e.what()).find("p.txt"), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(PairList, ListImagesRecursiveSortedAndErrors) {

@@ -9,6 +9,7 @@
 
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
+#include "eto/util/hash.h"
 
 namespace eto::batch {
 
@@ -23,16 +24,6 @@ bool IsImageFile(const fs::path& p) {
   static const std::set<std::string> kExtensions = {".jpg",  ".jpeg", ".png", ".bmp", ".tif",
                                                     ".tiff", ".webp", ".ppm", ".pgm", ".pnm"};
   return kExtensions.count(ext) > 0;
-}
-
-// FNV-1a, 64 bit: stable across platforms and runs (std::hash is not).
-uint64_t Fnv1a(const std::string& text) {
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : text) {
-    h ^= c;
-    h *= 1099511628211ull;
-  }
-  return h;
 }
 
 }  // namespace

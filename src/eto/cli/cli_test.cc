@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -159,6 +160,30 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
     EXPECT_TRUE(v["stages"].contains("backbone"));
   }
   EXPECT_TRUE(b["variants"][0]["stages"].contains("segmentation"));
+}
+
+// A 12000 x 9000 photograph is matched within bounded memory: the max-side policy shrinks it
+// right after decoding (the decoded 8-bit image itself is the peak).
+TEST_F(Cli, HugeImageIsMatchedWithinBoundedMemory) {
+  cv::Mat huge;
+  cv::resize(testing::MakeTexturedImage({1200, 900}, 8), huge, {12000, 9000}, 0, 0,
+             cv::INTER_LINEAR);
+  ASSERT_TRUE(cv::imwrite(dir_ + "/huge.jpg", huge, {cv::IMWRITE_JPEG_QUALITY, 80}));
+  huge.release();
+  const auto r = testing::RunEtoMeasured(
+      fmt::format("--threads 1 match {0}/huge.jpg {0}/a.png --method orb --out {0}/h.json", dir_),
+      "OPENCV_IO_MAX_IMAGE_PIXELS=1073741824");
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/h.json", "json"));
+  EXPECT_EQ(j["size0"][0], 12000);
+  EXPECT_GT(j["num_matches"].get<int>(), 0);
+  // 12000 x 9000 x 3 bytes = 324 MB decoded; the rest (1600-px working copy, features) is small.
+  const double peak_mb = r.peak_rss_kb / 1024.0;
+  RecordProperty("peak_rss_mb", static_cast<int>(peak_mb));
+  std::printf("huge image: peak RSS %.0f MB\n", peak_mb);
+  EXPECT_LT(peak_mb, 1200.0);
+  // Keypoints of the huge image are in its own pixels.
+  for (const auto& m : j["matches"]) ASSERT_LE(m[0].get<double>(), 12000 - 0.5);
 }
 
 }  // namespace

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
+#include "eto/testing/mutate.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -82,6 +85,32 @@ TEST(Pairs, MalformedLinesNameFileAndLine) {
   notR.replace(notR.find("1 0 0 0.5"), 9, "2 0 0 0.5");
   ExpectParseError(notR, true, "not a rotation");
   EXPECT_THROW(ReadPosePairs("/nonexistent/pairs.txt"), InvalidInput);
+}
+
+// Thousands of mutated pair files through both readers: parsed, or InvalidInput with the
+// file named; never another exception or a crash.
+TEST(Pairs, SurviveMutatedFiles) {
+  const std::string dir = testing::ScratchDir();
+  const std::string homography =
+      "# c\nv/a.png v/b.png 0.9 0.1 5 -0.1 1.1 3 1e-5 0 1 g\nv/a.png v/c.png 1 0 0 0 1 0 0 0 1\n";
+  const std::string pose = std::string(kPoseLine) + kPoseLine;
+  std::mt19937 rng(5);
+  int ok = 0, rejected = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const bool is_pose = i % 2 == 1;
+    const std::string path = dir + "/p.txt";
+    WriteFileAtomic(path, testing::Mutate(is_pose ? pose : homography, rng));
+    try {
+      if (is_pose) ReadPosePairs(path);
+      else ReadHomographyPairs(path);
+      ++ok;
+    } catch (const InvalidInput& e) {
+      ASSERT_NE(std::string(e.what()).find("p.txt"), std::string::npos) << e.what();
+      ++rejected;
+    }
+  }
+  EXPECT_GT(ok, 100);
+  EXPECT_GT(rejected, 100);
 }
 
 }  // namespace

@@ -3,9 +3,12 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <fstream>
+#include <random>
 
+#include "eto/testing/mutate.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -109,6 +112,44 @@ TEST(SaveImage, WritesAtomicallyAndReportsBadPaths) {
   EXPECT_THROW(SaveImage(dir + "/missing/out.png", image), InvalidInput);
   EXPECT_THROW(SaveImage(dir + "/noext", image), InvalidInput);
   EXPECT_THROW(SaveImage(dir + "/out.png", cv::Mat()), InvalidInput);
+}
+
+// Thousands of mutated files of every format through the loader: each one loads as an
+// 8-bit image or fails with InvalidInput naming the file; nothing crashes or hangs.
+TEST(LoadImage, SurvivesThousandsOfMutatedFiles) {
+  const std::string dir = testing::ScratchDir();
+  const cv::Mat colour = testing::MakeTexturedImage({48, 40}, 3);
+  cv::Mat gray16, rgba;
+  cv::cvtColor(colour, gray16, cv::COLOR_BGR2GRAY);
+  gray16.convertTo(gray16, CV_16U, 257);
+  cv::cvtColor(colour, rgba, cv::COLOR_BGR2BGRA);
+  std::vector<std::pair<std::string, std::string>> seeds;  // extension, bytes
+  for (const auto& [ext, image] : std::vector<std::pair<std::string, cv::Mat>>{
+           {".png", colour}, {".jpg", colour}, {".bmp", colour}, {".tif", colour},
+           {".webp", colour}, {".pgm", gray16}, {".png", gray16}, {".png", rgba}}) {
+    std::vector<uchar> bytes;
+    ASSERT_TRUE(cv::imencode(ext, image, bytes)) << ext;
+    seeds.emplace_back(ext, std::string(bytes.begin(), bytes.end()));
+  }
+  std::mt19937 rng(7);
+  int loaded = 0, rejected = 0;
+  for (int i = 0; i < 2400; ++i) {
+    const auto& [ext, bytes] = seeds[i % seeds.size()];
+    const std::string path = dir + "/fuzz" + ext;
+    WriteFileAtomic(path, testing::Mutate(bytes, rng, 64));
+    try {
+      const cv::Mat m = LoadImage(path);
+      ASSERT_FALSE(m.empty());
+      ASSERT_EQ(m.depth(), CV_8U);
+      ASSERT_TRUE(m.channels() == 1 || m.channels() == 3);
+      ++loaded;
+    } catch (const InvalidInput& e) {
+      ASSERT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+      ++rejected;
+    }
+  }
+  EXPECT_GT(loaded, 100);
+  EXPECT_GT(rejected, 100);
 }
 
 }  // namespace

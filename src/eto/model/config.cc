@@ -40,18 +40,23 @@ void EtoConfig::Check() const {
               blocks.size());
   for (int w : widths) ETO_REQUIRE(w >= 4 && w <= 4096, "config: width {} out of [4, 4096]", w);
   for (int b : blocks) ETO_REQUIRE(b >= 1 && b <= 16, "config: block count {} out of [1, 16]", b);
-  ETO_REQUIRE(d_model >= 8 && heads >= 1 && d_model % heads == 0,
-              "config: d_model ({}) must be >= 8 and divisible by heads ({})", d_model, heads);
+  ETO_REQUIRE(d_model >= 8 && d_model <= 2048 && heads >= 1 && heads <= 64 && d_model % heads == 0,
+              "config: d_model ({}) must be in [8, 2048] and divisible by heads ({}, at most 64)",
+              d_model, heads);
   ETO_REQUIRE(layers >= 0 && layers <= 32, "config: layers must be in [0, 32], got {}", layers);
-  ETO_REQUIRE(m2_dim >= 4 && m3_dim >= 4 && m3_dim % fine_heads == 0,
-              "config: m2_dim/m3_dim must be >= 4 and m3_dim divisible by fine_heads");
+  ETO_REQUIRE(m2_dim >= 4 && m2_dim <= 1024 && m3_dim >= 4 && m3_dim <= 1024 &&
+                  fine_heads >= 1 && m3_dim % fine_heads == 0,
+              "config: m2_dim/m3_dim must be in [4, 1024] and m3_dim divisible by fine_heads");
   ETO_REQUIRE(corr_groups >= 1 && d_model % corr_groups == 0,
               "config: d_model ({}) must be divisible by corr_groups ({})", d_model, corr_groups);
-  ETO_REQUIRE(corr_window >= 1 && corr_window % 2 == 1, "config: corr_window must be odd");
-  ETO_REQUIRE(fine_window >= 3 && fine_window % 2 == 1, "config: fine_window must be odd, >= 3");
-  ETO_REQUIRE(basic_window >= 3 && basic_window % 2 == 1,
-              "config: basic_window must be odd, >= 3");
-  ETO_REQUIRE(head_hidden >= 8 && seg_dim >= 4, "config: head_hidden >= 8 and seg_dim >= 4");
+  ETO_REQUIRE(corr_window >= 1 && corr_window <= 15 && corr_window % 2 == 1,
+              "config: corr_window must be odd, at most 15");
+  ETO_REQUIRE(fine_window >= 3 && fine_window <= 15 && fine_window % 2 == 1,
+              "config: fine_window must be odd, in [3, 15]");
+  ETO_REQUIRE(basic_window >= 3 && basic_window <= 15 && basic_window % 2 == 1,
+              "config: basic_window must be odd, in [3, 15]");
+  ETO_REQUIRE(head_hidden >= 8 && head_hidden <= 4096 && seg_dim >= 4 && seg_dim <= 1024,
+              "config: head_hidden in [8, 4096] and seg_dim in [4, 1024]");
   ETO_REQUIRE(coarse_threshold >= 0 && coarse_threshold < 1 && fine_threshold >= 0 &&
                   fine_threshold < 1 && base8_threshold >= 0 && base8_threshold < 1,
               "config: thresholds must lie in [0, 1)");

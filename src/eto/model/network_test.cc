@@ -5,10 +5,14 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
+#include <random>
+
 #include "eto/model/eto_matcher.h"
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
+#include "eto/testing/mutate.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -215,6 +219,42 @@ TEST_F(WeightsTest, MismatchesAndCorruptionAreReportedClearly) {
   } catch (const InvalidInput& e) {
     EXPECT_NE(std::string(e.what()).find("format version 9"), std::string::npos) << e.what();
   }
+  // One flipped bit in the tensor data: caught by the checksum, not loaded as another model.
+  std::string flipped = bytes;
+  flipped[flipped.size() - 100] ^= 4;
+  WriteFileAtomic(dir_ + "/flipped.etow", flipped);
+  try {
+    LoadWeights(dir_ + "/flipped.etow");
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("checksum"), std::string::npos) << e.what();
+  }
+}
+
+// Mutated weight files (mostly in the header, where sizes and the config live): each loads
+// or fails with InvalidInput; none crashes, hangs or allocates without bound.
+TEST_F(WeightsTest, SurvivesMutatedFiles) {
+  torch::manual_seed(4);
+  EtoNetwork net(Tiny("full"));
+  const std::string path = dir_ + "/m.etow";
+  SaveWeights(path, net);
+  const std::string bytes = ReadFile(path, "w");
+  uint64_t header = 0;
+  std::memcpy(&header, bytes.data() + 12, 8);
+  std::mt19937 rng(11);
+  int loaded = 0, rejected = 0;
+  for (int i = 0; i < 1500; ++i) {
+    WriteFileAtomic(dir_ + "/f.etow", eto::testing::Mutate(bytes, rng, 20 + header));
+    try {
+      LoadWeights(dir_ + "/f.etow");
+      ++loaded;
+    } catch (const InvalidInput& e) {
+      ASSERT_NE(std::string(e.what()).find("f.etow"), std::string::npos) << e.what();
+      ++rejected;
+    }
+  }
+  EXPECT_GT(rejected, 1000);
+  EXPECT_GE(loaded, 0);  // header edits that keep it valid (e.g. the meta) may load
 }
 
 TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {

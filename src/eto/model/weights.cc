@@ -7,6 +7,7 @@
 
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
+#include "eto/util/hash.h"
 
 namespace eto::model {
 
@@ -54,6 +55,15 @@ Parsed Parse(const std::string& path, bool header_only) {
       !p.header["tensors"].is_array())
     throw bad("the header lacks 'config' or 'tensors'");
   p.data_start = kPrefix + length;
+  // Files written since the checksum was added carry one over the tensor data: a flipped
+  // bit anywhere in the weights is reported instead of silently giving a different model.
+  if (!header_only && p.header.contains("data_fnv1a")) {
+    const std::string want = p.header["data_fnv1a"].is_string() ? p.header["data_fnv1a"].get<std::string>() : "";
+    const std::string got = fmt::format(
+        "{:016x}", Fnv1a(p.bytes.data() + p.data_start, p.bytes.size() - p.data_start));
+    if (want != got)
+      throw bad("the tensor data does not match its checksum (the file is corrupt or truncated)");
+  }
   if (header_only) p.bytes.clear();
   return p;
 }
@@ -140,7 +150,8 @@ void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::j
   const std::string header =
       nlohmann::json{{"config", ToJson(network->config())},
                      {"meta", meta.is_null() ? nlohmann::json::object() : meta},
-                     {"tensors", tensors}}
+                     {"tensors", tensors},
+                     {"data_fnv1a", fmt::format("{:016x}", Fnv1a(data.data(), data.size()))}}
           .dump();
   std::string file(kMagic, 8);
   const uint32_t version = kWeightsFormatVersion;
