@@ -8,6 +8,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+include(GNUInstallDirs)
 # The CLI lands at build/eto, the tests at build/eto_tests.
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
@@ -91,7 +92,8 @@ target_precompile_headers(eto_torch_objects PRIVATE <torch/torch.h>)
 add_library(eto_lib STATIC ${ETO_SOURCES} $<TARGET_OBJECTS:eto_torch_objects>)
 set_target_properties(eto_lib PROPERTIES OUTPUT_NAME eto POSITION_INDEPENDENT_CODE ON)
 target_include_directories(eto_lib PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(eto_lib PUBLIC
   ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
   SQLiteCpp)
@@ -116,6 +118,27 @@ set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_comma
   src/eto/cli/train_command.cc
   PROPERTIES COMPILE_OPTIONS "${TORCH_CXX_FLAGS}")
 target_compile_options(eto PRIVATE -Wall -Wextra)
+
+# ---------------------------------------------------------------------------------------
+# The package: `cmake --install build --prefix P` gives P/lib/libeto.a, P/include/eto/...,
+# P/bin/eto, P/share/eto/models, and P/lib/cmake/eto so that `find_package(eto)` provides
+# the target eto::eto (see examples/).
+set_target_properties(eto_lib PROPERTIES EXPORT_NAME eto)
+install(TARGETS eto_lib EXPORT etoTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS eto RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY src/eto DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+  FILES_MATCHING PATTERN "*.h"
+  PATTERN "testing" EXCLUDE PATTERN "cli" EXCLUDE)
+install(EXPORT etoTargets NAMESPACE eto:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/eto)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/etoConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/etoConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/eto)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/etoConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/etoConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/etoConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/eto)
 
 # ---------------------------------------------------------------------------------------
 # One test binary (each libtorch process spends ~0.6 s starting).
@@ -144,11 +167,14 @@ if(ETO_BUILD_TESTS)
     src/eto/data/ground_truth_test.cc
     src/eto/train/train_test.cc
     src/eto/batch/batch_test.cc
+    cmake/package_test.cc
   )
   target_link_libraries(eto_tests PRIVATE eto_lib GTest::gtest)
   target_precompile_headers(eto_tests PRIVATE <torch/torch.h> <gtest/gtest.h>)
   target_compile_definitions(eto_tests PRIVATE
     ETO_CLI_PATH="$<TARGET_FILE:eto>"
+    ETO_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+    ETO_BUILD_DIR="${CMAKE_CURRENT_BINARY_DIR}"
     ETO_OPENCV_DATA="/usr/share/doc/opencv-doc/examples/data")
   add_dependencies(eto_tests eto)
   add_test(NAME eto_tests COMMAND eto_tests)

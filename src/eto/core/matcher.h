@@ -10,6 +10,7 @@
 
 #include "eto/core/matches.h"
 #include "eto/image/image.h"
+#include "eto/util/error.h"
 
 namespace eto {
 

@@ -1,30 +1,9 @@
-// Error types and contract checks used across eto.
-//
-// Two kinds of failure:
-//  * InvalidInput: the user gave something eto cannot use (a missing file, a malformed pair
-//    line, a bad option). The message says what was wrong and what to do; the CLI prints it
-//    and exits with status 2.
-//  * Error: anything else eto cannot recover from (an internal contract violation).
+// Contract checks used across eto (the error types are in eto/util/error.h).
 #pragma once
 
 #include <fmt/format.h>
 
-#include <stdexcept>
-#include <string>
-
-namespace eto {
-
-class Error : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-class InvalidInput : public Error {
- public:
-  using Error::Error;
-};
-
-}  // namespace eto
+#include "eto/util/error.h"
 
 // ETO_CHECK(cond, "fmt {}", args...): throws eto::Error with file:line when cond is false.
 #define ETO_CHECK(cond, ...)                                                          \
