@@ -52,6 +52,17 @@ Series CumulativeCurve(const std::string& name, const std::vector<double>& error
   return s;
 }
 
+// The axes and title of --plot.
+PlotOptions ErrorPlot(const EvalArgs& args, size_t pairs, const std::string& x_label) {
+  PlotOptions plot;
+  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
+                           std::filesystem::path(args.pairs).filename().string(), pairs,
+                           args.resize, args.estimator, args.ransac_px);
+  plot.x_label = x_label;
+  plot.y_label = "% of pairs below";
+  return plot;
+}
+
 // Runs `evaluate(matcher, curves)` for each method of --method; writes --json (the report
 // object for one method, an array of them for several) and --plot (the curves each
 // evaluation added, in one panel).
@@ -113,12 +124,7 @@ void RunHomography(const EvalArgs& args) {
   options.warmup = args.warmup;
   options.Check();
   const auto pairs = ReadHomographyPairs(args.pairs, args.images);
-  PlotOptions plot;
-  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
-                           std::filesystem::path(args.pairs).filename().string(), pairs.size(),
-                           args.resize, args.estimator, args.ransac_px);
-  plot.x_label = "mean corner error (px)";
-  plot.y_label = "% of pairs below";
+  const PlotOptions plot = ErrorPlot(args, pairs.size(), "mean corner error (px)");
   RunForEachMethod(args, plot, [&](Matcher& matcher, std::vector<Series>& curves) {
     const HomographyEvalReport report = EvaluateHomography(matcher, pairs, options, !args.quiet);
     fmt::print("{}\n", FormatTable(report));
@@ -137,12 +143,8 @@ void RunPose(const EvalArgs& args) {
   options.warmup = args.warmup;
   options.Check();
   const auto pairs = ReadPosePairs(args.pairs, args.images);
-  PlotOptions plot;
-  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
-                           std::filesystem::path(args.pairs).filename().string(), pairs.size(),
-                           args.resize, args.estimator, args.ransac_px);
-  plot.x_label = "pose error: max(rotation, translation) (degrees)";
-  plot.y_label = "% of pairs below";
+  const PlotOptions plot =
+      ErrorPlot(args, pairs.size(), "pose error: max(rotation, translation) (degrees)");
   RunForEachMethod(args, plot, [&](Matcher& matcher, std::vector<Series>& curves) {
     const PoseEvalReport report = EvaluatePose(matcher, pairs, options, !args.quiet);
     fmt::print("{}\n", FormatTable(report));

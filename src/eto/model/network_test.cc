@@ -257,13 +257,19 @@ TEST_F(WeightsTest, SurvivesMutatedFiles) {
   EXPECT_GE(loaded, 0);  // header edits that keep it valid (e.g. the meta) may load
 }
 
-TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {
-  torch::manual_seed(5);
+// A tiny network in eval mode that keeps every candidate (thresholds 0).
+EtoNetwork KeepAllNetwork(uint64_t seed) {
+  torch::manual_seed(seed);
   EtoConfig c = Tiny("full");
   c.coarse_threshold = 0.f;
   c.fine_threshold = 0.f;
   EtoNetwork net(c);
   net->eval();
+  return net;
+}
+
+TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {
+  EtoNetwork net = KeepAllNetwork(5);
   const cv::Mat a = eto::testing::MakeTexturedImage({100, 70}, 1);
   const cv::Mat b = eto::testing::MakeTexturedImage({90, 81}, 2);
   const Matches m1 = MatchWithNetwork(net, a, b, torch::kCPU, false);
@@ -296,21 +302,11 @@ TEST(ImageToTensor, NormalisesRgbAndGray) {
   EXPECT_NEAR(g[0][0][1][1].item<float>(), (1.0 - 0.45) / 0.225, 1e-5);
 }
 
-}  // namespace
-}  // namespace eto::model
-
-namespace eto::model {
-namespace {
-
 // Batch matching caches each image's backbone features: matching from them must equal the
 // one-call forward (which runs both images through the backbone as one batch).
 TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
-  torch::manual_seed(9);
-  EtoConfig c = Tiny("full");
-  c.coarse_threshold = 0.f;
-  c.fine_threshold = 0.f;
-  EtoNetwork net(c);
-  net->eval();
+  EtoNetwork net = KeepAllNetwork(9);
+  const EtoConfig& c = net->config();
   torch::InferenceMode guard;
   const auto a = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 3), c.in_channels,
                                torch::kCPU);
