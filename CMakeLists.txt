@@ -13,6 +13,9 @@ include(GNUInstallDirs)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 
 option(ETO_BUILD_TESTS "Build the test binary" ON)
+# OFF: the torch-only build (network, training from photo packs, benchmark) for machines
+# with a libtorch but no OpenCV, e.g. the GPU machine's PyTorch (cmake/TorchOnly.cmake).
+option(ETO_WITH_OPENCV "Build everything: matching, evaluation, batch matching, tests" ON)
 
 find_package(Torch REQUIRED)
 # A CUDA build of libtorch (e.g. the one inside PyTorch's Python package) brings torch_cuda;
@@ -25,17 +28,12 @@ else()
   set(ETO_WITH_CUDA OFF)
   message(STATUS "eto: CPU-only libtorch")
 endif()
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
-find_package(Eigen3 REQUIRED NO_MODULE)
-find_package(fmt REQUIRED)
-find_package(nlohmann_json 3 REQUIRED)
-find_package(CLI11 REQUIRED)
-find_package(SQLiteCpp REQUIRED)
 
 # ---------------------------------------------------------------------------------------
-# The library. Translation units that include torch are listed apart: they share one
-# precompiled header, and the rest of the code base compiles without torch.
-set(ETO_TORCH_SOURCES
+# Sources. Translation units that include torch are listed apart: they share one
+# precompiled header, and the rest of the code base compiles without torch. The "core"
+# lists need neither OpenCV nor SQLite (the torch-only build is made of them).
+set(ETO_TORCH_CORE_SOURCES
   src/eto/util/runtime.cc
   src/eto/model/config.cc
   src/eto/model/layers.cc
@@ -49,17 +47,38 @@ set(ETO_TORCH_SOURCES
   src/eto/model/network.cc
   src/eto/model/image_tensor.cc
   src/eto/model/weights.cc
-  src/eto/model/eto_matcher.cc
   src/eto/data/homography_pairs.cc
   src/eto/data/ground_truth.cc
-  src/eto/data/depth_pairs.cc
   src/eto/train/losses.cc
   src/eto/train/trainer.cc
-  src/eto/train/distributed.cc
 )
-set(ETO_SOURCES
+set(ETO_CORE_SOURCES
   src/eto/util/fs.cc
   src/eto/util/progress.cc
+  src/eto/eval/metrics.cc
+)
+if(NOT ETO_WITH_OPENCV)
+  include(cmake/TorchOnly.cmake)
+  return()
+endif()
+
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(SQLiteCpp REQUIRED)
+
+# ---------------------------------------------------------------------------------------
+# The library.
+set(ETO_TORCH_SOURCES ${ETO_TORCH_CORE_SOURCES}
+  src/eto/model/eto_matcher.cc
+  src/eto/data/photo_folder.cc
+  src/eto/data/depth_pairs.cc
+  src/eto/train/validation.cc
+  src/eto/train/distributed.cc
+)
+set(ETO_SOURCES ${ETO_CORE_SOURCES}
   src/eto/image/image.cc
   src/eto/image/synthetic.cc
   src/eto/geometry/homography.cc
@@ -71,7 +90,6 @@ set(ETO_SOURCES
   src/eto/io/matches_io.cc
   src/eto/io/visualize.cc
   src/eto/io/plot.cc
-  src/eto/eval/metrics.cc
   src/eto/eval/pairs.cc
   src/eto/eval/homography_eval.cc
   src/eto/eval/pose_eval.cc
@@ -84,8 +102,9 @@ set(ETO_SOURCES
 add_library(eto_torch_objects OBJECT ${ETO_TORCH_SOURCES})
 target_include_directories(eto_torch_objects PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(eto_torch_objects PUBLIC
-  ${TORCH_LIBRARIES} ${OpenCV_LIBS} fmt::fmt nlohmann_json::nlohmann_json)
+  ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_options(eto_torch_objects PRIVATE -Wall -Wextra ${TORCH_CXX_FLAGS})
+target_compile_definitions(eto_torch_objects PUBLIC ETO_WITH_OPENCV)
 set_target_properties(eto_torch_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_precompile_headers(eto_torch_objects PRIVATE <torch/torch.h>)
 
@@ -98,6 +117,7 @@ target_link_libraries(eto_lib PUBLIC
   ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
   SQLiteCpp)
 target_compile_options(eto_lib PRIVATE -Wall -Wextra)
+target_compile_definitions(eto_lib PUBLIC ETO_WITH_OPENCV)
 
 # ---------------------------------------------------------------------------------------
 # The command-line tool.

@@ -9,8 +9,8 @@
 
 #include "eto/cli/commands.h"
 #include "eto/eval/metrics.h"
-#include "eto/image/synthetic.h"
-#include "eto/model/eto_matcher.h"
+#include "eto/model/grid.h"
+#include "eto/model/image_tensor.h"
 #include "eto/model/layers.h"
 #include "eto/model/weights.h"
 #include "eto/util/check.h"
@@ -33,29 +33,71 @@ struct BenchArgs {
 const char* kStages[] = {"backbone", "transformer", "hypotheses", "decoder", "segmentation",
                          "refinement"};
 
+// The benchmark pair, made with torch alone (the same in the OpenCV and the torch-only
+// build): a multi-scale random texture and a copy of it seen through a fixed homography,
+// normalised network inputs [1, C, h, w] with h, w padded up to multiples of 32.
+std::pair<torch::Tensor, torch::Tensor> MakeBenchPair(int w, int h, int channels,
+                                                      const torch::Device& device) {
+  namespace F = torch::nn::functional;
+  auto gen = at::detail::createCPUGenerator(1);
+  torch::Tensor texture = torch::zeros({1, channels, h, w});
+  for (int cell : {64, 16, 4}) {
+    const auto coarse = torch::rand({1, channels, h / cell + 2, w / cell + 2}, gen);
+    texture += F::interpolate(coarse, F::InterpolateFuncOptions()
+                                          .size(std::vector<int64_t>{h, w})
+                                          .mode(torch::kBilinear)
+                                          .align_corners(false)) / 3.0;
+  }
+  // x1 = H x0 with H = [0.95 -0.05 0.03w; 0.05 0.95 0.02h; 1e-5 0 1]; sample image 0 at H^-1.
+  const auto H = torch::tensor({{0.95, -0.05, 0.03 * w}, {0.05, 0.95, 0.02 * h}, {1e-5, 0.0, 1.0}},
+                               torch::kDouble);
+  const auto Hi = torch::linalg::inv(H).to(torch::kFloat);
+  const auto ys = torch::arange(h, torch::kFloat), xs = torch::arange(w, torch::kFloat);
+  const auto g = torch::meshgrid({ys, xs}, "ij");
+  const auto pts = torch::stack({g[1], g[0], torch::ones_like(g[0])}, -1).view({-1, 3});
+  const auto src = torch::matmul(pts, Hi.t());
+  const auto u = (src.select(1, 0) / src.select(1, 2) + 0.5) / w * 2 - 1;
+  const auto v = (src.select(1, 1) / src.select(1, 2) + 0.5) / h * 2 - 1;
+  const auto grid = torch::stack({u, v}, -1).view({1, h, w, 2});
+  const auto warped = F::grid_sample(texture, grid, F::GridSampleFuncOptions().align_corners(false));
+  const auto pad = [&](const torch::Tensor& t) {
+    const int64_t ph = (h + model::kSizeMultiple - 1) / model::kSizeMultiple * model::kSizeMultiple;
+    const int64_t pw = (w + model::kSizeMultiple - 1) / model::kSizeMultiple * model::kSizeMultiple;
+    return F::pad(model::NormaliseImages(t), F::PadFuncOptions({0, pw - w, 0, ph - h})).to(device);
+  };
+  return {pad(texture), pad(warped)};
+}
+
 nlohmann::json BenchOne(const std::string& name, model::EtoNetwork network, const BenchArgs& a,
-                        const cv::Mat& image0, const cv::Mat& image1) {
+                        const torch::Tensor& image0, const torch::Tensor& image1,
+                        std::array<int64_t, 2> valid) {
   const torch::Device device(a.device);
   network->SetThresholds(a.coarse_threshold, a.fine_threshold);
   network->SetRefineAll(a.refine_all);
   network->eval();
   model::FuseBatchNorms(*network);
   network->to(device);
-  const bool bf16 = a.dtype == "bf16";
+  network->SetBf16(a.dtype == "bf16");
+  torch::InferenceMode guard;
+  // One pair, as the matcher runs it: inputs on the device, the kept matches back on the CPU.
+  const auto run = [&](model::StageTimes* times) {
+    const auto out = network->forward(image0, image1, valid, valid, times);
+    return out.keep.sum().item<int64_t>();  // synchronises with the device
+  };
   double gflops = 0;
-  size_t matches = 0;
+  int64_t matches = 0;
   {
     model::FlopCount flops;
-    matches = model::MatchWithNetwork(network, image0, image1, device, bf16).size();
+    matches = run(nullptr);
     gflops = flops.total() / 1e9;
   }
-  for (int i = 0; i < a.warmup; ++i) model::MatchWithNetwork(network, image0, image1, device, bf16);
+  for (int i = 0; i < a.warmup; ++i) run(nullptr);
   std::vector<double> total;
   std::map<std::string, std::vector<double>> stages;
   for (int i = 0; i < a.iters; ++i) {
     model::StageTimes times;
     Timer timer;
-    model::MatchWithNetwork(network, image0, image1, device, bf16, &times);
+    run(&times);
     total.push_back(timer.ElapsedMs());
     for (const auto& [stage, ms] : times) stages[stage].push_back(ms);
   }
@@ -73,17 +115,18 @@ nlohmann::json BenchOne(const std::string& name, model::EtoNetwork network, cons
 }
 
 void RunBench(const BenchArgs& a) {
-  const ResizeOptions size = ResizeOptions::Parse(a.size);
-  ETO_REQUIRE(size.mode == ResizeOptions::Mode::kFixed, "--size must be WxH, e.g. 640x480");
+  struct {
+    int width = 0, height = 0;
+  } size;
+  char x = 0, rest = 0;
+  ETO_REQUIRE(std::sscanf(a.size.c_str(), "%d%c%d%c", &size.width, &x, &size.height, &rest) == 3 &&
+                  x == 'x' && size.width >= 32 && size.height >= 32 && size.width <= 8192 &&
+                  size.height <= 8192,
+              "--size must be WxH with sides in [32, 8192], e.g. 640x480; got '{}'", a.size);
   ETO_REQUIRE(a.dtype == "f32" || a.dtype == "bf16", "--dtype must be f32 or bf16");
   ETO_REQUIRE(a.iters >= 1 && a.warmup >= 0, "--iters must be >= 1 and --warmup >= 0");
   ETO_REQUIRE(a.device == "cpu" || torch::cuda::is_available(),
               "--device {}: this build or machine has no CUDA", a.device);
-  // A textured image and a warped copy of it.
-  const cv::Size s(size.width, size.height);
-  const cv::Mat image0 = MakeTexturedImage(s, 1);
-  const cv::Matx33d H(0.95, -0.05, 0.03 * s.width, 0.05, 0.95, 0.02 * s.height, 1e-5, 0, 1);
-  const cv::Mat image1 = WarpImage(image0, H, s);
 
   std::vector<std::pair<std::string, model::EtoNetwork>> nets;
   if (!a.model.empty()) {
@@ -116,13 +159,16 @@ void RunBench(const BenchArgs& a) {
              "ms", "backbone", "transf", "hypoth", "decoder", "segment", "refine", "params",
              "GFLOPs", "matches");
   for (auto& [name, net] : nets) {
-    const nlohmann::json r = BenchOne(name, net, a, image0, image1);
+    const auto [image0, image1] =
+        MakeBenchPair(size.width, size.height, net->config().in_channels, torch::Device(a.device));
+    const nlohmann::json r =
+        BenchOne(name, net, a, image0, image1, {size.height, size.width});
     std::string line = fmt::format("{:<12} {:>9.1f}", name, r["median_ms"].get<double>());
     for (const char* s : kStages)
       line += r["stages"].contains(s) ? fmt::format(" {:>9.1f}", r["stages"][s].get<double>())
                                       : fmt::format(" {:>9}", "-");
     line += fmt::format(" {:>7.2f}M {:>7.1f} {:>7}", r["params"].get<int64_t>() / 1e6,
-                        r["gflops"].get<double>(), r["matches"].get<size_t>());
+                        r["gflops"].get<double>(), r["matches"].get<int64_t>());
     fmt::print("{}\n", line);
     std::fflush(stdout);
     rows.push_back(r);

@@ -6,10 +6,18 @@
 
 #include <string>
 
+#ifdef ETO_WITH_OPENCV
 #include "eto/core/matcher.h"
+#endif
 
 namespace eto::cli {
 
+// The commands of the torch-only build (no OpenCV: the GPU machine's build).
+void AddModelCommand(CLI::App& app);
+void AddBenchCommand(CLI::App& app);
+void AddTrainCommand(CLI::App& app);
+
+#ifdef ETO_WITH_OPENCV
 // Flags shared by every command that creates a matcher (--method, --max-features, ...).
 // `resize` is the text of --resize, parsed by MatcherFromFlags.
 struct MatcherFlags {
@@ -27,10 +35,10 @@ MatcherOptions MatcherFromFlags(const MatcherFlags& flags);
 void AddMatchCommand(CLI::App& app);
 void AddEvalCommand(CLI::App& app);
 void AddMethodsCommand(CLI::App& app);
-void AddModelCommand(CLI::App& app);
-void AddBenchCommand(CLI::App& app);
-void AddTrainCommand(CLI::App& app);
 void AddPlotCommand(CLI::App& app);
 void AddMatchPairsCommand(CLI::App& app);
+// eto pack-photos: a folder of photos into a photo pack (eto/data/homography_pairs.h).
+void AddPackPhotosCommand(CLI::App& app);
+#endif
 
 }  // namespace eto::cli

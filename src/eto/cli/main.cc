@@ -14,14 +14,17 @@ int main(int argc, char** argv) {
   int threads = 0;
   app.add_option("--threads", threads, "CPU threads (0: one per core)")->check(CLI::Range(0, 1024));
   app.parse_complete_callback([&] { eto::InitRuntime(threads); });
+#ifdef ETO_WITH_OPENCV
   eto::cli::AddMatchCommand(app);
   eto::cli::AddEvalCommand(app);
   eto::cli::AddMethodsCommand(app);
+  eto::cli::AddMatchPairsCommand(app);
+  eto::cli::AddPlotCommand(app);
+  eto::cli::AddPackPhotosCommand(app);
+#endif
   eto::cli::AddModelCommand(app);
   eto::cli::AddBenchCommand(app);
   eto::cli::AddTrainCommand(app);
-  eto::cli::AddPlotCommand(app);
-  eto::cli::AddMatchPairsCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,11 +1,14 @@
 // eto train --config FILE --out DIR [--resume] [--stop-after N]
 // eto export CHECKPOINT --out FILE
+// eto pack-photos --photos DIR --out FILE.etop (OpenCV build)
 #include <fmt/format.h>
 
+#include <filesystem>
 #include <memory>
 
 #include "eto/cli/commands.h"
 #include "eto/train/trainer.h"
+#include "eto/util/check.h"
 
 namespace eto::cli {
 
@@ -59,3 +62,75 @@ void AddTrainCommand(CLI::App& app) {
 }
 
 }  // namespace eto::cli
+
+#ifdef ETO_WITH_OPENCV
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "eto/util/fs.h"
+
+namespace eto::cli {
+
+// eto pack-photos --photos DIR --out FILE.etop [--channels 3] [--cache-side 480]
+//                 [--validation-every 20]
+void AddPackPhotosCommand(CLI::App& app) {
+  struct Args {
+    std::string photos, out, jpeg_dir;
+    int channels = 3, cache_side = 480, validation_every = 20, jpeg_quality = 85;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand(
+      "pack-photos",
+      "Decode a folder of training photos into a photo pack (.etop: raw pixels and the "
+      "training / validation split), the data source of the torch-only GPU build");
+  cmd->add_option("--photos", a->photos, "folder of photos")->required();
+  cmd->add_option("--out,-o", a->out, "pack to write (FILE.etop)");
+  cmd->add_option("--jpeg-dir", a->jpeg_dir,
+                  "instead, write the stored photos as DIR/train/*.jpg and DIR/validation/*.jpg "
+                  "(compact, for carrying to a machine without OpenCV: see docs/GPU.md)");
+  cmd->add_option("--jpeg-quality", a->jpeg_quality, "JPEG quality of --jpeg-dir")
+      ->capture_default_str();
+  cmd->add_option("--channels", a->channels, "3 (RGB) or 1 (gray): the network's input")
+      ->capture_default_str();
+  cmd->add_option("--cache-side", a->cache_side, "shorter side of the stored photos (px)")
+      ->capture_default_str();
+  cmd->add_option("--validation-every", a->validation_every,
+                  "every n-th photo is held apart for validation")
+      ->capture_default_str();
+  cmd->callback([a] {
+    ETO_REQUIRE(a->out.empty() != a->jpeg_dir.empty(), "give one of --out FILE.etop, --jpeg-dir DIR");
+    ETO_REQUIRE(a->out.empty() || std::filesystem::path(a->out).extension() == ".etop",
+                "--out must end in .etop, got '{}'", a->out);
+    ETO_REQUIRE(a->jpeg_quality >= 10 && a->jpeg_quality <= 100, "--jpeg-quality in [10, 100]");
+    const data::PhotoCollection photos(a->photos, a->channels, a->cache_side,
+                                       a->validation_every);
+    if (!a->out.empty()) {
+      photos.SavePack(a->out);
+      fmt::print("{} training and {} validation photos packed into {}\n", photos.train_size(),
+                 photos.validation_size(), a->out);
+      return;
+    }
+    size_t bytes = 0;
+    for (const bool validation : {false, true}) {
+      const std::string dir = a->jpeg_dir + (validation ? "/validation" : "/train");
+      std::filesystem::create_directories(dir);
+      const size_t n = validation ? photos.validation_size() : photos.train_size();
+      for (size_t i = 0; i < n; ++i) {
+        const torch::Tensor t = (validation ? photos.validation(i) : photos.train(i))
+                                    .permute({1, 2, 0}).contiguous();
+        cv::Mat image(static_cast<int>(t.size(0)), static_cast<int>(t.size(1)),
+                      CV_8UC(static_cast<int>(t.size(2))), t.data_ptr());
+        if (image.channels() == 3) cv::cvtColor(image, image, cv::COLOR_RGB2BGR);
+        std::vector<uchar> jpg;
+        cv::imencode(".jpg", image, jpg, {cv::IMWRITE_JPEG_QUALITY, a->jpeg_quality});
+        WriteFileAtomic(fmt::format("{}/{:05d}.jpg", dir, i), std::string(jpg.begin(), jpg.end()));
+        bytes += jpg.size();
+      }
+    }
+    fmt::print("{} training and {} validation photos as JPEG in {} ({:.1f} MB)\n",
+               photos.train_size(), photos.validation_size(), a->jpeg_dir, bytes / 1e6);
+  });
+}
+
+}  // namespace eto::cli
+#endif

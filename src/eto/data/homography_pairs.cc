@@ -1,16 +1,16 @@
 #include "eto/data/homography_pairs.h"
 
-#include <opencv2/calib3d.hpp>
-#include <opencv2/imgproc.hpp>
+#include <Eigen/Dense>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <random>
 
-#include "eto/io/image_io.h"
-#include "eto/model/image_tensor.h"
 #include "eto/util/check.h"
+#include "eto/util/fs.h"
 
 namespace eto::data {
 
@@ -30,17 +30,36 @@ uint64_t Mix(uint64_t seed, uint64_t index) {
   return z ^ (z >> 31);
 }
 
-cv::Matx33d Translation(double x, double y) { return {1, 0, x, 0, 1, y, 0, 0, 1}; }
+using Mat3 = Eigen::Matrix3d;
+
+Mat3 Translation(double x, double y) { return (Mat3() << 1, 0, x, 0, 1, y, 0, 0, 1).finished(); }
+
+// The homography taking the 4 points src to dst (the 8x8 DLT with H33 = 1).
+Mat3 FourPointHomography(const std::array<Eigen::Vector2d, 4>& src,
+                         const std::array<Eigen::Vector2d, 4>& dst) {
+  Eigen::Matrix<double, 8, 8> A;
+  Eigen::Matrix<double, 8, 1> b;
+  for (int i = 0; i < 4; ++i) {
+    const double x = src[i].x(), y = src[i].y(), u = dst[i].x(), v = dst[i].y();
+    A.row(2 * i) << x, y, 1, 0, 0, 0, -u * x, -u * y;
+    A.row(2 * i + 1) << 0, 0, 0, x, y, 1, -v * x, -v * y;
+    b(2 * i) = u;
+    b(2 * i + 1) = v;
+  }
+  const Eigen::Matrix<double, 8, 1> h = A.fullPivLu().solve(b);
+  return (Mat3() << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), 1).finished();
+}
 
 // Fraction of a grid of image-1 points whose pre-image under H lies inside image 0.
 }  // namespace
 
-double Overlap(const cv::Matx33d& H, int w, int h) {
-  const cv::Matx33d Hi = H.inv();
+double Overlap(const Eigen::Matrix3d& H, int w, int h) {
+  const Mat3 Hi = H.inverse();
   int inside = 0, total = 0;
   for (int gy = 0; gy < 12; ++gy) {
     for (int gx = 0; gx < 12; ++gx) {
-      const cv::Vec3d p = Hi * cv::Vec3d((gx + 0.5) * w / 12.0 - 0.5, (gy + 0.5) * h / 12.0 - 0.5, 1);
+      const Eigen::Vector3d p =
+          Hi * Eigen::Vector3d((gx + 0.5) * w / 12.0 - 0.5, (gy + 0.5) * h / 12.0 - 0.5, 1);
       const double x = p[0] / p[2], y = p[1] / p[2];
       inside += p[2] > 0 && x >= -0.5 && x <= w - 0.5 && y >= -0.5 && y <= h - 0.5;
       ++total;
@@ -51,35 +70,41 @@ double Overlap(const cv::Matx33d& H, int w, int h) {
 
 namespace {
 
-cv::Matx33d SampleHomography(int w, int h, const HomographySamplerOptions& o,
-                             std::mt19937_64& rng) {
+Mat3 SampleHomography(int w, int h, const HomographySamplerOptions& o, std::mt19937_64& rng) {
   const double cx = (w - 1) / 2.0, cy = (h - 1) / 2.0, half = std::max(w, h) / 2.0;
   for (int attempt = 0; attempt < 50; ++attempt) {
     // Perspective: move the corners of the centred square [-1, 1]^2 by up to +-perspective/2.
-    std::vector<cv::Point2f> src = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}}, dst;
-    for (const auto& p : src)
-      dst.emplace_back(p.x + Uniform(rng, -0.5, 0.5) * o.perspective,
-                       p.y + Uniform(rng, -0.5, 0.5) * o.perspective);
-    const cv::Matx33d P(cv::getPerspectiveTransform(src, dst));
+    const std::array<Eigen::Vector2d, 4> src = {Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, -1),
+                                                Eigen::Vector2d(1, 1), Eigen::Vector2d(-1, 1)};
+    std::array<Eigen::Vector2d, 4> dst;
+    for (int k = 0; k < 4; ++k) {
+      // y before x: the order in which the earlier code's arguments were evaluated (GCC,
+      // right to left), so that every (seed, index) still gives the pair it gave before.
+      const double dy = Uniform(rng, -0.5, 0.5) * o.perspective;
+      const double dx = Uniform(rng, -0.5, 0.5) * o.perspective;
+      dst[k] = src[k] + Eigen::Vector2d(dx, dy);
+    }
+    const Mat3 P = FourPointHomography(src, dst);
     const double s = std::exp(Uniform(rng, std::log(o.scale_min), std::log(o.scale_max)));
     double r = Uniform(rng, -o.rotation_deg, o.rotation_deg) * M_PI / 180.0;
     if (o.rotate90) r += M_PI / 2 * std::uniform_int_distribution<int>(0, 3)(rng);
-    const cv::Matx33d RS(s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r), s * std::cos(r), 0,
-                         0, 0, 1);
+    const Mat3 RS = (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r),
+                     s * std::cos(r), 0, 0, 0, 1).finished();
     const double tx = Uniform(rng, -o.translation, o.translation) * 2.0;
     const double ty = Uniform(rng, -o.translation, o.translation) * 2.0;
     // In coordinates centred on the image and scaled by half its longer side.
-    const cv::Matx33d N = cv::Matx33d(1 / half, 0, 0, 0, 1 / half, 0, 0, 0, 1) * Translation(-cx, -cy);
-    const cv::Matx33d Hn = Translation(tx, ty) * RS * P;
-    cv::Matx33d H = N.inv() * Hn * N;
-    H *= 1.0 / H(2, 2);
+    const Mat3 N = (Mat3() << 1 / half, 0, 0, 0, 1 / half, 0, 0, 0, 1).finished() *
+                   Translation(-cx, -cy);
+    const Mat3 Hn = Translation(tx, ty) * RS * P;
+    Mat3 H = N.inverse() * Hn * N;
+    H /= H(2, 2);
     if (Overlap(H, w, h) >= o.min_overlap) return H;
   }
-  return cv::Matx33d::eye();  // every draw failed the overlap rule: no warp at all
+  return Mat3::Identity();  // every draw failed the overlap rule: no warp at all
 }
 
 // Samples photo [1, C, ph, pw] (float) at M x for every pixel x of a w x h image: [C, h, w].
-torch::Tensor Warp(const torch::Tensor& photo, const cv::Matx33d& M, int w, int h) {
+torch::Tensor Warp(const torch::Tensor& photo, const Mat3& M, int w, int h) {
   const auto opts = torch::TensorOptions().dtype(torch::kFloat).device(photo.device());
   const auto ys = torch::arange(h, opts), xs = torch::arange(w, opts);
   const auto grid = torch::meshgrid({ys, xs}, "ij");
@@ -148,49 +173,89 @@ void PairOptions::Check() const {
   photometric.Check();
 }
 
-cv::Matx33d RandomHomography(int width, int height, const HomographySamplerOptions& options,
-                             uint64_t seed) {
+Eigen::Matrix3d RandomHomography(int width, int height, const HomographySamplerOptions& options,
+                                 uint64_t seed) {
   options.Check();
   std::mt19937_64 rng(Mix(seed, 0));
   return SampleHomography(width, height, options, rng);
 }
 
-PhotoCollection::PhotoCollection(const std::string& folder, int in_channels, int cache_side,
+PhotoCollection::PhotoCollection(const std::string& source, int in_channels, int cache_side,
                                  int validation_every) {
-  std::error_code ec;
-  ETO_REQUIRE(fs::is_directory(folder, ec), "photo folder '{}' does not exist", folder);
-  ETO_REQUIRE(validation_every >= 2, "validation_every must be >= 2");
-  std::vector<std::string> files;
-  for (auto it = fs::recursive_directory_iterator(folder, ec); it != fs::recursive_directory_iterator();
-       it.increment(ec)) {
-    if (ec) break;
-    if (!it->is_regular_file()) continue;
-    std::string ext = it->path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    static const std::vector<std::string> kExt = {".jpg", ".jpeg", ".png", ".ppm", ".pgm",
-                                                  ".bmp", ".tif", ".tiff", ".webp"};
-    if (std::find(kExt.begin(), kExt.end(), ext) != kExt.end()) files.push_back(it->path().string());
-  }
-  std::sort(files.begin(), files.end());
-  ETO_REQUIRE(files.size() >= 2, "photo folder '{}' holds {} images; at least 2 are needed", folder,
-              files.size());
-  for (size_t i = 0; i < files.size(); ++i) {
-    cv::Mat image;
-    try {
-      image = LoadImage(files[i]);
-    } catch (const InvalidInput&) {
-      continue;  // unreadable photos are skipped, not fatal
-    }
-    const int shorter = std::min(image.cols, image.rows);
-    if (shorter > cache_side) {
-      const double s = static_cast<double>(cache_side) / shorter;
-      cv::resize(image, image, cv::Size(), s, s, cv::INTER_AREA);
-    }
-    (i % validation_every == 0 ? validation_ : train_).push_back(
-        model::ImageToChannels(image, in_channels));
-  }
+  ETO_REQUIRE(in_channels == 1 || in_channels == 3, "photos: in_channels must be 1 or 3");
+  if (fs::path(source).extension() == ".etop") LoadPack(source, in_channels);
+  else LoadFolder(source, in_channels, cache_side, validation_every);
   ETO_REQUIRE(!train_.empty() && !validation_.empty(),
-              "photo folder '{}': too few readable photos for a training / validation split", folder);
+              "photos '{}': too few readable photos for a training / validation split", source);
+}
+
+namespace {
+constexpr char kPackMagic[8] = {'E', 'T', 'O', 'P', 'H', 'O', 'T', 'O'};
+constexpr uint32_t kPackVersion = 1;
+}  // namespace
+
+void PhotoCollection::LoadPack(const std::string& path, int in_channels) {
+  const std::string bytes = ReadFile(path, "photo pack");
+  const auto bad = [&](const std::string& why) {
+    return InvalidInput(fmt::format("photo pack '{}' is not usable: {}", path, why));
+  };
+  if (bytes.size() < 20 || std::memcmp(bytes.data(), kPackMagic, 8) != 0)
+    throw bad("it does not start with ETOPHOTO");
+  uint32_t version = 0;
+  uint64_t length = 0;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&length, bytes.data() + 12, 8);
+  if (version != kPackVersion) throw bad(fmt::format("version {} (this eto reads 1)", version));
+  if (length > bytes.size() - 20) throw bad("the header is truncated");
+  nlohmann::json header;
+  try {
+    header = nlohmann::json::parse(bytes.begin() + 20, bytes.begin() + 20 + length);
+    const size_t start = 20 + length, data = bytes.size() - start;
+    for (const auto& p : header.at("photos")) {
+      const int64_t c = p.at("channels"), h = p.at("height"), w = p.at("width");
+      const uint64_t offset = p.at("offset");
+      const std::string split = p.at("split");
+      if (c != in_channels)
+        throw bad(fmt::format("it holds {}-channel photos, the network takes {}", c, in_channels));
+      if (h < 1 || w < 1 || h > 65536 || w > 65536 || (split != "train" && split != "validation"))
+        throw bad("a photo entry has a bad size or split");
+      const uint64_t n = static_cast<uint64_t>(c * h * w);
+      if (offset > data || n > data - offset) throw bad("a photo lies outside the file (truncated?)");
+      auto t = torch::empty({c, h, w}, torch::kUInt8);
+      std::memcpy(t.data_ptr(), bytes.data() + start + offset, n);
+      (split == "train" ? train_ : validation_).push_back(t);
+      (split == "train" ? train_names_ : validation_names_).push_back(p.value("name", ""));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw bad(fmt::format("malformed header ({})", e.what()));
+  }
+}
+
+void PhotoCollection::SavePack(const std::string& path) const {
+  nlohmann::json photos = nlohmann::json::array();
+  std::string data;
+  for (int split = 0; split < 2; ++split) {
+    const auto& list = split == 0 ? train_ : validation_;
+    const auto& names = split == 0 ? train_names_ : validation_names_;
+    for (size_t i = 0; i < list.size(); ++i) {
+      const auto t = list[i].contiguous();
+      photos.push_back({{"split", split == 0 ? "train" : "validation"},
+                        {"channels", t.size(0)},
+                        {"height", t.size(1)},
+                        {"width", t.size(2)},
+                        {"offset", data.size()},
+                        {"name", i < names.size() ? names[i] : ""}});
+      data.append(static_cast<const char*>(t.data_ptr()), t.numel());
+    }
+  }
+  const std::string header = nlohmann::json{{"photos", photos}}.dump();
+  std::string file(kPackMagic, 8);
+  const uint64_t length = header.size();
+  file.append(reinterpret_cast<const char*>(&kPackVersion), 4);
+  file.append(reinterpret_cast<const char*>(&length), 8);
+  file += header;
+  file += data;
+  WriteFileAtomic(path, file);
 }
 
 PairBatch MakePairs(const PhotoCollection& photos, bool validation,
@@ -210,11 +275,13 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
     const double a_max = std::min(pw / w, ph / h);
     const double a = a_max * Uniform(rng, 0.6, 1.0);
     const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
-    const cv::Matx33d M0(a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1);
-    const cv::Matx33d H = SampleHomography(w, h, o.homography, rng);
+    const Mat3 M0 =
+        (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
+    const Mat3 H = SampleHomography(w, h, o.homography, rng);
     im0.push_back(ApplyPhotometric(Warp(photo, M0, w, h), o.photometric, rng, gen));
-    im1.push_back(ApplyPhotometric(Warp(photo, M0 * H.inv(), w, h), o.photometric, rng, gen));
-    Hs.push_back(torch::from_blob(const_cast<double*>(H.val), {3, 3}, torch::kDouble)
+    im1.push_back(ApplyPhotometric(Warp(photo, M0 * H.inverse(), w, h), o.photometric, rng, gen));
+    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Hr = H;
+    Hs.push_back(torch::from_blob(const_cast<double*>(Hr.data()), {3, 3}, torch::kDouble)
                      .to(device, torch::kFloat));
   }
   return {torch::stack(im0), torch::stack(im1), torch::stack(Hs)};

@@ -2,12 +2,14 @@
 // photo, and the same photo seen through a random homography, each with photometric noise;
 // the homography is the dense ground truth.
 //
-// Decoding and the photo cache use OpenCV; sampling, warping and augmentation are torch ops
-// (they run on the GPU as well, given tensors there).
+// Sampling, warping and augmentation are torch ops (they run on the GPU as well, given
+// tensors there); photos come decoded from a folder (OpenCV, photo_folder.cc) or from a
+// photo pack (raw pixels, readable without OpenCV: the GPU build's data source).
 #pragma once
 
-#include <opencv2/core.hpp>
 #include <torch/torch.h>
+
+#include <Eigen/Core>
 
 #include <cstdint>
 #include <random>
@@ -54,24 +56,36 @@ struct PairBatch {
 // A random homography mapping image-0 pixels to image-1 pixels (both width x height),
 // determined by `seed`. At least min_overlap of image 1 shows image 0 (50 draws, then the
 // identity).
-cv::Matx33d RandomHomography(int width, int height, const HomographySamplerOptions& options,
-                             uint64_t seed);
+Eigen::Matrix3d RandomHomography(int width, int height, const HomographySamplerOptions& options,
+                                 uint64_t seed);
 
 // Photometric noise on an image [C, H, W] in [0, 1], drawn from rng (scalars) and gen (noise).
 torch::Tensor ApplyPhotometric(torch::Tensor image, const PhotometricOptions& options,
                                std::mt19937_64& rng, torch::Generator& gen);
 
 // Fraction of image 1 (w x h) whose pre-image under H lies inside image 0 (on a 12x12 grid).
-double Overlap(const cv::Matx33d& H, int w, int h);
+double Overlap(const Eigen::Matrix3d& H, int w, int h);
 
-// Photos from a folder (recursively: jpg, jpeg, png, ppm, pgm, bmp, tif, tiff, webp), decoded
-// once and cached in memory, downscaled so their shorter side is at most `cache_side`.
-// Split deterministically by file name into training and validation photos.
+// Photos held in memory as [C, h, w] uint8 tensors, split into training and validation.
+//
+// From a folder (recursively: jpg, jpeg, png, ppm, pgm, bmp, tif, tiff, webp; needs the
+// OpenCV build): decoded once, downscaled so their shorter side is at most `cache_side`,
+// every `validation_every`-th photo in sorted name order held apart for validation.
+//
+// From a photo pack (a file ending in .etop): the same photos as raw pixels, written by
+// `eto pack-photos` or scripts/gpu/pack_photos.py. Layout: the 8 bytes "ETOPHOTO", uint32
+// version (1), uint64 header length L, L bytes of JSON {"photos": [{"split": "train" |
+// "validation", "channels", "height", "width", "offset", "name"}, ...]}, then the pixels:
+// photo i is channels x height x width uint8 (planar, RGB or gray) at `offset` from the end of
+// the header. All integers little-endian.
 class PhotoCollection {
  public:
-  // validation_every: every n-th photo (in sorted order) is held apart for validation.
-  PhotoCollection(const std::string& folder, int in_channels, int cache_side,
+  // A folder or a pack (chosen by the .etop extension); a pack's own channel count must equal
+  // in_channels, and cache_side / validation_every apply to folders only.
+  PhotoCollection(const std::string& source, int in_channels, int cache_side,
                   int validation_every = 20);
+  // Writes the collection as a photo pack (atomically).
+  void SavePack(const std::string& path) const;
   size_t train_size() const { return train_.size(); }
   size_t validation_size() const { return validation_.size(); }
   // [C, h, w] uint8 tensor of a photo.
@@ -79,7 +93,11 @@ class PhotoCollection {
   const torch::Tensor& validation(size_t i) const { return validation_[i]; }
 
  private:
+  void LoadFolder(const std::string& folder, int in_channels, int cache_side,
+                  int validation_every);  // photo_folder.cc (OpenCV)
+  void LoadPack(const std::string& path, int in_channels);
   std::vector<torch::Tensor> train_, validation_;
+  std::vector<std::string> train_names_, validation_names_;
 };
 
 // Makes pair `index` of a stream identified by `seed`: the same (seed, index) always gives the

@@ -7,6 +7,7 @@
 #include "eto/model/hypothesis_geometry.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
+#include "eto/util/fs.h"
 
 namespace eto::data {
 namespace {
@@ -23,11 +24,11 @@ TEST(RandomHomography, DeterministicAndRespectsOverlap) {
   HomographySamplerOptions o;
   o.min_overlap = 0.5;
   for (uint64_t seed = 0; seed < 30; ++seed) {
-    const cv::Matx33d H = RandomHomography(256, 192, o, seed);
-    EXPECT_EQ(cv::norm(H - RandomHomography(256, 192, o, seed)), 0.0);
+    const Eigen::Matrix3d H = RandomHomography(256, 192, o, seed);
+    EXPECT_EQ((H - RandomHomography(256, 192, o, seed)).norm(), 0.0);
     EXPECT_GE(Overlap(H, 256, 192), 0.5) << seed;
   }
-  EXPECT_NE(cv::norm(RandomHomography(256, 192, o, 1) - RandomHomography(256, 192, o, 2)), 0.0);
+  EXPECT_NE((RandomHomography(256, 192, o, 1) - RandomHomography(256, 192, o, 2)).norm(), 0.0);
   o.scale_min = 0;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
@@ -66,6 +67,30 @@ TEST(MakePairs, DeterministicAndImage1IsImage0SeenThroughH) {
     ASSERT_GT(n, 20) << k;
     EXPECT_LT(diff / n, 0.08) << k;  // nearest-pixel lookup on a textured image
   }
+}
+
+// The photo pack (the GPU build's data source) holds exactly the folder's photos and split.
+TEST(PhotoCollection, PackRoundTripAndErrors) {
+  const std::string dir = PhotoFolder(5);
+  const PhotoCollection folder(dir, 3, 120, 2);
+  const std::string pack = testing::ScratchDir() + "/photos.etop";
+  folder.SavePack(pack);
+  const PhotoCollection packed(pack, 3, 0);
+  ASSERT_EQ(packed.train_size(), folder.train_size());
+  ASSERT_EQ(packed.validation_size(), folder.validation_size());
+  for (size_t i = 0; i < folder.train_size(); ++i)
+    EXPECT_TRUE(torch::equal(packed.train(i), folder.train(i)));
+  EXPECT_EQ(packed.validation(0).size(1), 120);  // shorter side cached at 120
+  PairOptions o;
+  o.width = o.height = 64;
+  EXPECT_TRUE(torch::equal(MakePairs(packed, false, {0, 1}, 5, o).image1,
+                           MakePairs(folder, false, {0, 1}, 5, o).image1));
+  EXPECT_THROW(PhotoCollection(pack, 1, 0), InvalidInput);  // 3-channel photos
+  std::string bytes = ReadFile(pack, "pack");
+  WriteFileAtomic(pack, bytes.substr(0, bytes.size() - 10));
+  EXPECT_THROW(PhotoCollection(pack, 3, 0), InvalidInput);
+  WriteFileAtomic(pack, "ETOPHOTO garbage");
+  EXPECT_THROW(PhotoCollection(pack, 3, 0), InvalidInput);
 }
 
 TEST(MakePairs, PhotometricAugmentationStaysInRange) {

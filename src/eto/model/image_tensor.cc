@@ -1,12 +1,15 @@
 #include "eto/model/image_tensor.h"
 
+#include "eto/util/check.h"
+#ifdef ETO_WITH_OPENCV
 #include <opencv2/imgproc.hpp>
 
 #include "eto/image/image.h"
-#include "eto/util/check.h"
+#endif
 
 namespace eto::model {
 
+#ifdef ETO_WITH_OPENCV
 torch::Tensor ImageToChannels(const cv::Mat& image, int in_channels) {
   ETO_CHECK(in_channels == 1 || in_channels == 3, "in_channels {}", in_channels);
   cv::Mat u8 = ToUint8(image);
@@ -27,6 +30,7 @@ torch::Tensor ImageToTensor(const cv::Mat& image, int in_channels, const torch::
   return NormaliseImages(
       ImageToChannels(image, in_channels).to(device, torch::kFloat).div_(255.0).unsqueeze(0));
 }
+#endif
 
 torch::Tensor NormaliseImages(const torch::Tensor& images) {
   if (images.size(1) == 3) {

@@ -9,16 +9,15 @@
 #include <fstream>
 #include <sstream>
 
-#include "eto/geometry/homography.h"
-#include "eto/data/depth_pairs.h"
 #include "eto/data/ground_truth.h"
-#include "eto/eval/metrics.h"
-#include "eto/model/eto_matcher.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 #include "eto/util/progress.h"
+#ifdef ETO_WITH_OPENCV
+#include "eto/data/depth_pairs.h"
+#endif
 
 namespace eto::train {
 
@@ -103,7 +102,7 @@ void TruncateLog(const std::string& path, int step) {
 }
 
 // The figure validation improves: 3-px corner accuracy, then 1-px point accuracy.
-double Score(const nlohmann::json& v) {
+[[maybe_unused]] double Score(const nlohmann::json& v) {
   return v.value("corner_acc_3", 0.0) * 1000.0 + v.value("point_acc_1px", 0.0);
 }
 
@@ -233,48 +232,6 @@ double LearningRate(const TrainConfig& c, int step) {
   return c.lr * (c.min_lr_ratio + (1 - c.min_lr_ratio) * 0.5 * (1 + std::cos(M_PI * t)));
 }
 
-nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& photos,
-                        const TrainConfig& c) {
-  const bool was_training = net->is_training();
-  net->eval();
-  torch::NoGradGuard no_grad;
-  const torch::Device device(c.device);
-  const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
-  std::vector<double> corner, point;
-  double matches = 0;
-  constexpr uint64_t kValidationSeed = 0x5EED;
-  for (int first = 0; first < c.validation_pairs; first += 4) {
-    std::vector<int64_t> idx;
-    for (int i = first; i < std::min(first + 4, c.validation_pairs); ++i) idx.push_back(i);
-    const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, c.pairs, device);
-    const auto out = net->forward(model::NormaliseImages(batch.image0),
-                                  model::NormaliseImages(batch.image1), size, size);
-    for (size_t b = 0; b < idx.size(); ++b) {
-      const Matches m = model::KeptMatches(out, static_cast<int64_t>(b));
-      const auto& p0 = m.keypoints0;
-      const auto& p1 = m.keypoints1;
-      const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();
-      const cv::Matx33d H_gt(Hd.data_ptr<double>());
-      matches += p0.size();
-      point.push_back(FractionBelow(TransferErrors(H_gt, p0, p1), 1.0));
-      const auto fit = EstimateHomography(p0, p1, HomographyOptions{});
-      corner.push_back(fit ? MeanCornerError(fit->H, H_gt, {c.pairs.width, c.pairs.height})
-                           : std::numeric_limits<double>::infinity());
-    }
-  }
-  if (was_training) net->train();
-  double mean_point = 0;
-  for (double p : point) mean_point += p;
-  const double n = static_cast<double>(corner.size());
-  return {{"pairs", corner.size()},
-          {"corner_acc_1", 100 * FractionBelow(corner, 1)},
-          {"corner_acc_3", 100 * FractionBelow(corner, 3)},
-          {"corner_acc_5", 100 * FractionBelow(corner, 5)},
-          {"median_corner_err_px", std::min(1e6, Median(corner))},
-          {"point_acc_1px", 100 * mean_point / n},
-          {"mean_matches", matches / n}};
-}
-
 TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume,
                    bool show_progress, int stop_after, const DistributedOptions& distributed) {
   c.Check();
@@ -339,9 +296,17 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
 
   const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                      c.validation_every);
+#ifdef ETO_WITH_OPENCV
   std::unique_ptr<data::ScanNetPairs> scannet;
   if (!c.scannet_pairs.empty())
     scannet = std::make_unique<data::ScanNetPairs>(c.scannet_root, c.scannet_pairs);
+#else
+  // The torch-only build reads neither images nor depth maps: only photo packs.
+  ETO_REQUIRE(c.scannet_pairs.empty(), "scannet_pairs needs the OpenCV build of eto");
+  const bool scannet = false;
+  std::fprintf(stderr, "eto train: this torch-only build has no validation (it needs OpenCV's "
+                         "RANSAC); checkpoints only\n");
+#endif
   const std::string log_path = out_dir + "/log.jsonl";
   if (!ckpt.empty()) TruncateLog(log_path, start);
   else WriteFileAtomic(log_path, "");
@@ -364,10 +329,12 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     torch::Tensor image0, image1;
     std::unique_ptr<data::GroundTruth> gt;
     if (scannet) {
+#ifdef ETO_WITH_OPENCV
       auto b = scannet->Load(idx, c.pairs, c.seed, device);
       image0 = b.image0;
       image1 = b.image1;
       gt = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
+#endif
     } else {
       auto b = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
       image0 = b.image0;
@@ -397,6 +364,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
                             {"steps_per_s", (done - start) / std::max(1e-9, elapsed)}};
       log << row.dump() << "\n" << std::flush;
     }
+#ifdef ETO_WITH_OPENCV
     if (done % c.validate_every == 0 || done == c.steps) {
       summary.last_validation = Validate(net, photos, c);
       SetTrainMode(net, stage);
@@ -410,6 +378,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
                             {"recipe", ToJson(c)}});
       }
     }
+#endif
     if (done % c.checkpoint_every == 0 || done == end) {
       SaveCheckpoint(out_dir, net, opt,
                      {{"step", done}, {"best_score", best_score}, {"stage", c.stage},

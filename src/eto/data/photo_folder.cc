@@ -1,0 +1,57 @@
+// PhotoCollection from a folder of image files: the part of the photo source that needs
+// OpenCV (decoding, area downscaling). Not compiled into the torch-only (GPU) build, which
+// reads photo packs instead.
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <filesystem>
+
+#include "eto/data/homography_pairs.h"
+#include "eto/io/image_io.h"
+#include "eto/model/image_tensor.h"
+#include "eto/util/check.h"
+
+namespace eto::data {
+
+void PhotoCollection::LoadFolder(const std::string& folder, int in_channels, int cache_side,
+                                 int validation_every) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  ETO_REQUIRE(fs::is_directory(folder, ec), "photo folder '{}' does not exist", folder);
+  ETO_REQUIRE(validation_every >= 2, "validation_every must be >= 2");
+  ETO_REQUIRE(cache_side >= 32, "cache_side must be >= 32");
+  std::vector<std::string> files;
+  for (auto it = fs::recursive_directory_iterator(folder, ec);
+       it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (ec) break;
+    if (!it->is_regular_file()) continue;
+    std::string ext = it->path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+    static const std::vector<std::string> kExt = {".jpg", ".jpeg", ".png", ".ppm", ".pgm",
+                                                  ".bmp", ".tif", ".tiff", ".webp"};
+    if (std::find(kExt.begin(), kExt.end(), ext) != kExt.end())
+      files.push_back(it->path().string());
+  }
+  std::sort(files.begin(), files.end());
+  ETO_REQUIRE(files.size() >= 2, "photo folder '{}' holds {} images; at least 2 are needed",
+              folder, files.size());
+  for (size_t i = 0; i < files.size(); ++i) {
+    cv::Mat image;
+    try {
+      image = LoadImage(files[i]);
+    } catch (const InvalidInput&) {
+      continue;  // unreadable photos are skipped, not fatal
+    }
+    const int shorter = std::min(image.cols, image.rows);
+    if (shorter > cache_side) {
+      const double s = static_cast<double>(cache_side) / shorter;
+      cv::resize(image, image, cv::Size(), s, s, cv::INTER_AREA);
+    }
+    const bool val = i % validation_every == 0;
+    (val ? validation_ : train_).push_back(model::ImageToChannels(image, in_channels));
+    (val ? validation_names_ : train_names_)
+        .push_back(fs::relative(files[i], folder).generic_string());
+  }
+}
+
+}  // namespace eto::data
