@@ -41,5 +41,6 @@ add_executable(eto
   src/eto/cli/train_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib)
+
 target_compile_options(eto PRIVATE -Wall -Wextra ${TORCH_CXX_FLAGS})
-target_precompile_headers(eto REUSE_FROM eto_lib)
+target_precompile_headers(eto PRIVATE <torch/torch.h>)

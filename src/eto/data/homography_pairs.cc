@@ -189,6 +189,16 @@ PhotoCollection::PhotoCollection(const std::string& source, int in_channels, int
               "photos '{}': too few readable photos for a training / validation split", source);
 }
 
+#ifndef ETO_WITH_OPENCV
+// The torch-only build decodes no image files (photo_folder.cc needs OpenCV).
+void PhotoCollection::LoadFolder(const std::string& folder, int, int, int) {
+  throw InvalidInput(fmt::format(
+      "'{}': this torch-only build reads photo packs (.etop) only; make one with "
+      "`eto pack-photos` (OpenCV build) or scripts/gpu/pack_photos.py",
+      folder));
+}
+#endif
+
 namespace {
 constexpr char kPackMagic[8] = {'E', 'T', 'O', 'P', 'H', 'O', 'T', 'O'};
 constexpr uint32_t kPackVersion = 1;
