@@ -54,6 +54,7 @@ set(ETO_TORCH_CORE_SOURCES
 )
 set(ETO_CORE_SOURCES
   src/eto/util/fs.cc
+  src/eto/util/framed_file.cc
   src/eto/util/progress.cc
   src/eto/eval/metrics.cc
 )

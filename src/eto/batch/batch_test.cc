@@ -19,6 +19,7 @@
 #include "eto/batch/match_database.h"
 #include "eto/batch/match_pairs.h"
 #include "eto/batch/pair_list.h"
+#include "eto/io/image_io.h"
 #include "eto/testing/cli_run.h"
 #include "eto/testing/mutate.h"
 #include "eto/testing/scene.h"
@@ -299,7 +300,8 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   const std::string d = testing::ScratchDir();
   const std::string common =
       fmt::format("--threads 1 match-pairs --images {} --sequential 2", Images());
-  ASSERT_EQ(RunEto(fmt::format("{} --out {}/all.db", common, d)).status, 0);
+  ASSERT_EQ(RunEto(fmt::format("{0} --out {1}/all.db --viz {1}/viz", common, d)).status, 0);
+  EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols, 480);  // both images side by side
   std::string inputs;
   for (int i = 1; i <= 3; ++i) {
     const auto r = RunEto(fmt::format("{} --shard {}/3 --out {}/s{}.db", common, i, d, i));

@@ -1,10 +1,12 @@
 #include "eto/batch/match_pairs.h"
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <set>
 
 #include "eto/io/image_io.h"
+#include "eto/io/visualize.h"
 #include "eto/util/check.h"
 #include "eto/util/progress.h"
 
@@ -37,6 +39,28 @@ void FeatureCache::Insert(const std::string& name, std::shared_ptr<const ImageFe
   }
 }
 
+namespace {
+
+// A picture of `m` (original pixels) drawn on the two images as the matcher saw them.
+void DrawPair(const std::string& dir, const ImagePair& pair, const ImageFeatures& f0,
+              const ImageFeatures& f1, const Matches& m) {
+  Matches seen;
+  seen.Reserve(m.size());
+  for (size_t i = 0; i < m.size(); ++i) {
+    const cv::Point2d p = f0.resized.transform.ToResized(m.keypoints0[i]);
+    const cv::Point2d q = f1.resized.transform.ToResized(m.keypoints1[i]);
+    seen.Add(cv::Point2f(p), cv::Point2f(q), m.confidence[i]);
+  }
+  std::string name = pair.name0 + "__" + pair.name1;
+  std::replace(name.begin(), name.end(), '/', '_');
+  const auto valid = [](const ImageFeatures& f) {
+    return f.resized.image(cv::Rect({0, 0}, f.resized.valid_size));
+  };
+  SaveImage(dir + "/" + name + ".png", DrawMatches(valid(f0), valid(f1), seen));
+}
+
+}  // namespace
+
 std::string MatcherSignature(const MatcherOptions& o) {
   std::string s = fmt::format("method={} resize={}", o.method, o.resize.ToString());
   if (o.method == "eto") {
@@ -66,6 +90,12 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
       todo.push_back(p);
   }
 
+  if (!options.viz_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(options.viz_dir, ec);
+    ETO_REQUIRE(std::filesystem::is_directory(options.viz_dir),
+                "cannot create the picture folder '{}'", options.viz_dir);
+  }
   FeatureCache cache(options.cache_bytes);
   std::set<std::string> recorded;
   for (const auto& im : db.Images()) recorded.insert(im.name);
@@ -89,6 +119,7 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     const auto f1 = features_of(todo[i].name1);
     const Matches m = matcher.MatchFeatures(*f0, *f1);
     db.AddPair(todo[i], m);
+    if (!options.viz_dir.empty()) DrawPair(options.viz_dir, todo[i], *f0, *f1, m);
     ++summary.matched;
     summary.matches += m.size();
     if (bar) bar->Update(i + 1, fmt::format("{} matches", m.size()));

@@ -39,6 +39,9 @@ struct MatchPairsOptions {
   // Bytes of per-image features kept between pairs.
   size_t cache_bytes = size_t{1} << 30;
   bool progress = true;
+  // When set, a picture of each pair's matches (on the images as the matcher saw them) is
+  // written there as NAME0__NAME1.png ('/' in names becomes '_'), e.g. a.jpg__b.jpg.png.
+  std::string viz_dir;
 };
 
 struct MatchPairsSummary {

@@ -142,7 +142,7 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   WriteFileAtomic(dir_ + "/bad.etow", "nope");
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/bad.etow", dir_));
   EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("eto weights signature"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("signature ETOWGHT"), std::string::npos) << r.output;
 
   r = Eto(fmt::format("bench --size 128x96 --preset tiny --variants full,base8-basic --iters 1 "
                       "--warmup 0 --json {0}/b.json",

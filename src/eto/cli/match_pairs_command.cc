@@ -62,7 +62,7 @@ void WithDatabaseErrors(const std::string& path, F&& run) {
 }
 
 struct MatchPairsArgs {
-  std::string images, pairs, out, shard = "1/1";
+  std::string images, pairs, out, shard = "1/1", viz;
   bool exhaustive = false;
   int sequential = 0;
   double cache_mb = 1024;
@@ -89,6 +89,7 @@ void RunMatchPairs(const MatchPairsArgs& a) {
     MatchPairsOptions run;
     run.images_dir = a.images;
     run.cache_bytes = static_cast<size_t>(a.cache_mb * 1024 * 1024);
+    run.viz_dir = a.viz;
     const MatchPairsSummary s = MatchPairs(*matcher, pairs, db, run);
     fmt::print(
         "{} pairs{} ({} images): {} matched now ({} matches, {:.1f} s, {:.1f} ms/pair), "
@@ -165,6 +166,7 @@ void AddMatchPairsCommand(CLI::App& app) {
                   "process shard I of N (deterministic 1/N of the pairs); merge shards with "
                   "`eto merge`")
       ->capture_default_str();
+  cmd->add_option("--viz", args->viz, "write a picture of each pair's matches into this folder");
   cmd->add_option("--cache-mb", args->cache_mb, "memory for per-image features kept between pairs")
       ->capture_default_str();
   args->matcher.resize = args->matcher.options.resize.ToString();

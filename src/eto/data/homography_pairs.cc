@@ -10,6 +10,7 @@
 #include <random>
 
 #include "eto/util/check.h"
+#include "eto/util/framed_file.h"
 #include "eto/util/fs.h"
 
 namespace eto::data {
@@ -206,21 +207,14 @@ constexpr uint32_t kPackVersion = 1;
 
 void PhotoCollection::LoadPack(const std::string& path, int in_channels) {
   const std::string bytes = ReadFile(path, "photo pack");
+  const Frame frame = ParseFrame(bytes, kPackMagic, kPackVersion, "photo pack", path);
   const auto bad = [&](const std::string& why) {
     return InvalidInput(fmt::format("photo pack '{}' is not usable: {}", path, why));
   };
-  if (bytes.size() < 20 || std::memcmp(bytes.data(), kPackMagic, 8) != 0)
-    throw bad("it does not start with ETOPHOTO");
-  uint32_t version = 0;
-  uint64_t length = 0;
-  std::memcpy(&version, bytes.data() + 8, 4);
-  std::memcpy(&length, bytes.data() + 12, 8);
-  if (version != kPackVersion) throw bad(fmt::format("version {} (this eto reads 1)", version));
-  if (length > bytes.size() - 20) throw bad("the header is truncated");
   nlohmann::json header;
   try {
-    header = nlohmann::json::parse(bytes.begin() + 20, bytes.begin() + 20 + length);
-    const size_t start = 20 + length, data = bytes.size() - start;
+    header = nlohmann::json::parse(frame.header);
+    const size_t start = frame.data_start, data = bytes.size() - start;
     for (const auto& p : header.at("photos")) {
       const int64_t c = p.at("channels"), h = p.at("height"), w = p.at("width");
       const uint64_t offset = p.at("offset");
@@ -259,13 +253,7 @@ void PhotoCollection::SavePack(const std::string& path) const {
     }
   }
   const std::string header = nlohmann::json{{"photos", photos}}.dump();
-  std::string file(kPackMagic, 8);
-  const uint64_t length = header.size();
-  file.append(reinterpret_cast<const char*>(&kPackVersion), 4);
-  file.append(reinterpret_cast<const char*>(&length), 8);
-  file += header;
-  file += data;
-  WriteFileAtomic(path, file);
+  WriteFileAtomic(path, FrameFile(kPackMagic, kPackVersion, header, data));
 }
 
 PairBatch MakePairs(const PhotoCollection& photos, bool validation,

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "eto/util/check.h"
+#include "eto/util/framed_file.h"
 #include "eto/util/fs.h"
 #include "eto/util/hash.h"
 
@@ -14,7 +15,6 @@ namespace eto::model {
 namespace {
 
 constexpr char kMagic[8] = {'E', 'T', 'O', 'W', 'G', 'H', 'T', '\0'};
-constexpr size_t kPrefix = 20;
 
 // All parameters and buffers by name.
 std::vector<std::pair<std::string, torch::Tensor>> NamedTensors(torch::nn::Module& m) {
@@ -36,25 +36,16 @@ Parsed Parse(const std::string& path, bool header_only) {
   const auto bad = [&](const std::string& why) {
     return InvalidInput(fmt::format("weights file '{}' is not usable: {}", path, why));
   };
-  if (p.bytes.size() < kPrefix || std::memcmp(p.bytes.data(), kMagic, 8) != 0)
-    throw bad("it does not start with the eto weights signature (is it an eto model file?)");
-  uint32_t version = 0;
-  uint64_t length = 0;
-  std::memcpy(&version, p.bytes.data() + 8, 4);
-  std::memcpy(&length, p.bytes.data() + 12, 8);
-  if (version != kWeightsFormatVersion)
-    throw bad(fmt::format("format version {} (this eto reads version {})", version,
-                          kWeightsFormatVersion));
-  if (length > p.bytes.size() - kPrefix) throw bad("the header is truncated");
+  const Frame frame = ParseFrame(p.bytes, kMagic, kWeightsFormatVersion, "weights file", path);
   try {
-    p.header = nlohmann::json::parse(p.bytes.begin() + kPrefix, p.bytes.begin() + kPrefix + length);
+    p.header = nlohmann::json::parse(frame.header);
   } catch (const nlohmann::json::exception& e) {
     throw bad(fmt::format("the header is not valid JSON ({})", e.what()));
   }
   if (!p.header.is_object() || !p.header.contains("config") || !p.header.contains("tensors") ||
       !p.header["tensors"].is_array())
     throw bad("the header lacks 'config' or 'tensors'");
-  p.data_start = kPrefix + length;
+  p.data_start = frame.data_start;
   // Files written since the checksum was added carry one over the tensor data: a flipped
   // bit anywhere in the weights is reported instead of silently giving a different model.
   if (!header_only && p.header.contains("data_fnv1a")) {
@@ -153,14 +144,7 @@ void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::j
                      {"tensors", tensors},
                      {"data_fnv1a", fmt::format("{:016x}", Fnv1a(data.data(), data.size()))}}
           .dump();
-  std::string file(kMagic, 8);
-  const uint32_t version = kWeightsFormatVersion;
-  const uint64_t length = header.size();
-  file.append(reinterpret_cast<const char*>(&version), 4);
-  file.append(reinterpret_cast<const char*>(&length), 8);
-  file += header;
-  file += data;
-  WriteFileAtomic(path, file);
+  WriteFileAtomic(path, FrameFile(kMagic, kWeightsFormatVersion, header, data));
 }
 
 EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta) {
