@@ -19,6 +19,8 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
   std::istringstream in(ReadFile(log_path, "training log"));
   Series loss{"loss", {}, {}}, exact{"cell exact", {}, {}}, near{"cell within 1", {}, {}};
   Series c3{"corner acc <3px", {}, {}}, c5{"corner acc <5px", {}, {}}, pt{"point acc <1px", {}, {}};
+  // The fine stage logs its own batch metrics instead of the coarse cell accuracy.
+  Series pick{"segmentation pick ok", {}, {}}, window{"truth in refine window", {}, {}};
   std::string line;
   int rows = 0;
   while (std::getline(in, line)) {
@@ -39,6 +41,14 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
         near.x.push_back(step);
         near.y.push_back(100 * m["cell_near"].get<double>());
       }
+      if (m.contains("seg_pick_ok")) {
+        pick.x.push_back(step);
+        pick.y.push_back(100 * m["seg_pick_ok"].get<double>());
+      }
+      if (m.contains("fine_in_window")) {
+        window.x.push_back(step);
+        window.y.push_back(100 * m["fine_in_window"].get<double>());
+      }
       ++rows;
     }
     if (j.contains("validation")) {
@@ -51,7 +61,10 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
   }
   ETO_REQUIRE(rows > 0, "training log '{}' has no training rows", log_path);
   const cv::Mat a = LinePlot({loss}, {"training loss", "step", "loss", true});
-  const cv::Mat b = LinePlot({exact, near}, {"coarse cell accuracy (training batches)", "step", "%"});
+  const cv::Mat b =
+      exact.x.empty() && !(pick.x.empty() && window.x.empty())
+          ? LinePlot({pick, window}, {"fine stage (training batches)", "step", "%"})
+          : LinePlot({exact, near}, {"coarse cell accuracy (training batches)", "step", "%"});
   const cv::Mat c = LinePlot({c3, c5, pt}, {"validation (held-apart photos)", "step", "%"});
   SaveImage(out, HConcat({a, b, c}));
   fmt::print("wrote {} ({} training rows, {} validations)\n", out, rows, c3.x.size());
