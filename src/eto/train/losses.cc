@@ -26,6 +26,56 @@ torch::Tensor Focal(const torch::Tensor& logits, const torch::Tensor& target, do
   return -(target * (1 - p).pow(gamma) * logp + (1 - target) * p.pow(gamma) * log1mp);
 }
 
+// L_r: L2 between the refined and the true target inside the window, and a BCE on the fine
+// confidence; gt_unit / unit_valid: the true targets of the refined sources.
+void AddRefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
+                       const torch::Tensor& unit_valid, const LossOptions& o, LossTerms& terms,
+                       torch::Tensor& total) {
+  const double half = (r.offsets.abs().max().item<double>());
+  const auto in_window =
+      ((gt_unit - r.centre).abs() <= half).all(-1) & unit_valid;   // [B, N2]
+  const auto err = (r.P_t - gt_unit).norm(2, -1);                  // [B, N2]
+  const auto l_rpos = MaskedMean((err / o.refine_scale_px).pow(2), in_window);
+  const auto positive = (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
+  const auto l_rconf = MaskedMean(
+      torch::nn::functional::binary_cross_entropy(
+          r.conf.clamp(1e-6, 1 - 1e-6), positive,
+          torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone)),
+      unit_valid);
+  total = total + o.w_refine_position * l_rpos + o.w_refine_confidence * l_rconf;
+  terms.parts["refine_position"] = o.w_refine_position * l_rpos.item<double>();
+  terms.parts["refine_confidence"] = o.w_refine_confidence * l_rconf.item<double>();
+  terms.metrics["fine_err_px"] = MaskedMean(err.detach(), in_window).item<double>();
+  terms.metrics["fine_in_window"] = MaskedMean(in_window.to(torch::kFloat), unit_valid).item<double>();
+}
+
+// The LoFTR-style base8 variants: the coarse loss is the negative log of the dual-softmax
+// confidence at the true 1/8 target cell of every source cell whose true target lies in
+// image 1 (LoFTR's cross-entropy form); the basic refinement gets the same L_r as above.
+LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& gt,
+                      std::array<int64_t, 2> size, bool coarse, bool fine, const LossOptions& o) {
+  LossTerms terms;
+  torch::Tensor total = torch::zeros({}, out.base8_conf.options());
+  const auto [gt_pt, valid] = gt.Map(out.P_s);  // [B, N0, 2], [B, N0]
+  if (coarse) {
+    const int64_t h1 = size[0] / model::kMiddleStride, w1 = size[1] / model::kMiddleStride;
+    const auto col = torch::floor((gt_pt.select(-1, 0) + 0.5) / model::kMiddleStride).to(torch::kLong);
+    const auto row = torch::floor((gt_pt.select(-1, 1) + 0.5) / model::kMiddleStride).to(torch::kLong);
+    const auto inside = valid & (col >= 0) & (col < w1) & (row >= 0) & (row < h1);
+    const auto index = (row.clamp(0, h1 - 1) * w1 + col.clamp(0, w1 - 1)).unsqueeze(-1);
+    const auto p = torch::gather(out.base8_conf, 2, index).squeeze(-1);
+    const auto l_cls = MaskedMean(-torch::log(p.clamp_min(1e-6)), inside);
+    total = total + o.w_classify * l_cls;
+    terms.parts["classify"] = o.w_classify * l_cls.item<double>();
+    const auto exact = (std::get<1>(out.base8_conf.max(2)).unsqueeze(-1) == index).squeeze(-1);
+    terms.metrics["cell_exact"] =
+        MaskedMean(exact.to(torch::kFloat), inside).item<double>();
+  }
+  if (fine && out.refined.P_t.defined()) AddRefinementLoss(out.refined, gt_pt, valid, o, terms, total);
+  terms.total = total;
+  return terms;
+}
+
 }  // namespace
 
 Stage ParseStage(const std::string& name) {
@@ -54,9 +104,8 @@ void LossOptions::Check() const {
 LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth& gt,
                         std::array<int64_t, 2> size, const model::EtoConfig& config, Stage stage,
                         const LossOptions& o) {
-  ETO_REQUIRE(config.coarse == model::CoarseKind::kBase32,
-              "training supports the base32 variants (full, uni-noseg, basic, base32-h, "
-              "base32-noh); base8 (LoFTR coarse) training is not implemented");
+  if (config.coarse == model::CoarseKind::kBase8)
+    return Base8Losses(out, gt, size, stage != Stage::kFine, stage != Stage::kCoarse, o);
   LossTerms terms;
   const auto& hyp = out.hypotheses;
   const auto& seg = out.segmented;
@@ -144,25 +193,8 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
                    has_positive).item<double>();
   }
 
-  if (fine && out.refined.P_t.defined()) {
-    const auto& r = out.refined;
-    const double half = (r.offsets.abs().max().item<double>());
-    const auto in_window =
-        ((gt_unit - r.centre).abs() <= half).all(-1) & unit_valid;   // [B, N2]
-    const auto err = (r.P_t - gt_unit).norm(2, -1);                  // [B, N2]
-    const auto l_rpos = MaskedMean((err / o.refine_scale_px).pow(2), in_window);
-    const auto positive = (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
-    const auto l_rconf = MaskedMean(
-        torch::nn::functional::binary_cross_entropy(
-            r.conf.clamp(1e-6, 1 - 1e-6), positive,
-            torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone)),
-        unit_valid);
-    total = total + o.w_refine_position * l_rpos + o.w_refine_confidence * l_rconf;
-    terms.parts["refine_position"] = o.w_refine_position * l_rpos.item<double>();
-    terms.parts["refine_confidence"] = o.w_refine_confidence * l_rconf.item<double>();
-    terms.metrics["fine_err_px"] = MaskedMean(err.detach(), in_window).item<double>();
-    terms.metrics["fine_in_window"] = MaskedMean(in_window.to(torch::kFloat), unit_valid).item<double>();
-  }
+  if (fine && out.refined.P_t.defined())
+    AddRefinementLoss(out.refined, gt_unit, unit_valid, o, terms, total);
   terms.total = total;
   return terms;
 }

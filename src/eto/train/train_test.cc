@@ -144,13 +144,24 @@ TEST(Losses, FallUnderGradientSteps) {
   }
 }
 
-TEST(Losses, Base8IsRejectedClearly) {
-  Fixture f("base8");
-  try {
-    ComputeLosses(f.Forward(), f.Gt(), f.size, f.net->config(), Stage::kCoarse, {});
-    FAIL();
-  } catch (const InvalidInput& e) {
-    EXPECT_NE(std::string(e.what()).find("not implemented"), std::string::npos);
+// The LoFTR-architecture baseline trains too: its dual-softmax loss and the basic
+// refinement's L_r fall under gradient steps.
+TEST(Losses, Base8BasicFallsUnderGradientSteps) {
+  for (const Stage stage : {Stage::kCoarse, Stage::kFine}) {
+    Fixture f("base8-basic");
+    f.net->train();
+    torch::optim::Adam opt(f.net->parameters(), torch::optim::AdamOptions(3e-3));
+    double first = 0, last = 0;
+    LossTerms t;
+    for (int i = 0; i < 40; ++i) {
+      t = ComputeLosses(f.Forward(), f.Gt(), f.size, f.net->config(), stage, {});
+      opt.zero_grad();
+      t.total.backward();
+      opt.step();
+      (i == 0 ? first : last) = t.total.item<double>();
+    }
+    EXPECT_TRUE(t.parts.count(stage == Stage::kCoarse ? "classify" : "refine_position"));
+    EXPECT_LT(last, 0.6 * first) << ToString(stage) << ": " << first << " -> " << last;
   }
 }
 
