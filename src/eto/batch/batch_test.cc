@@ -82,18 +82,6 @@ TEST(PairList, SurvivesMutatedFiles) {
   }
 }
 
-TEST(PairList, ListImagesRecursiveSortedAndErrors) {
-  const std::string dir = testing::ScratchDir();
-  fs::create_directories(dir + "/sub");
-  for (const char* n : {"b.JPG", "a.png", "sub/c.tif", "notes.txt"})
-    WriteFileAtomic(dir + "/" + n, "x");
-  EXPECT_EQ(ListImages(dir), (std::vector<std::string>{"a.png", "b.JPG", "sub/c.tif"}));
-  EXPECT_THROW(ListImages(dir + "/missing"), InvalidInput);
-  EXPECT_THROW(ListImages(dir + "/sub/c.tif"), InvalidInput);
-  fs::create_directories(dir + "/empty");
-  EXPECT_THROW(ListImages(dir + "/empty"), InvalidInput);
-}
-
 TEST(PairList, ShardsPartitionThePairs) {
   const auto pairs = ExhaustivePairs(Names(20));
   size_t total = 0;

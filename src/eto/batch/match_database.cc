@@ -163,12 +163,14 @@ void MatchDatabase::MergeFrom(const std::string& other_path) {
   std::error_code ec;
   ETO_REQUIRE(std::filesystem::is_regular_file(other_path, ec), "database '{}' does not exist",
               other_path);
-  const std::string other = MatchDatabase(other_path).Matcher();
-  if (!other.empty()) CheckMatcher(other);
   try {
+    // Attached, the input is only read (opening it as a MatchDatabase would write its schema).
     SQLite::Statement attach(*db_, "ATTACH DATABASE ? AS other");
     attach.bind(1, other_path);
     attach.exec();
+    SQLite::Statement matcher(*db_, "SELECT value FROM other.eto_meta WHERE key = 'matcher'");
+    if (matcher.executeStep()) CheckMatcher(matcher.getColumn(0).getString());
+    matcher.reset();
     {
       SQLite::Transaction t(*db_);
       db_->exec("INSERT OR REPLACE INTO eto_images SELECT * FROM other.eto_images");

@@ -1,8 +1,6 @@
 #include "eto/batch/pair_list.h"
 
 #include <algorithm>
-#include <cctype>
-#include <filesystem>
 #include <set>
 #include <sstream>
 #include <unordered_set>
@@ -12,39 +10,6 @@
 #include "eto/util/hash.h"
 
 namespace eto::batch {
-
-namespace fs = std::filesystem;
-
-namespace {
-
-bool IsImageFile(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  static const std::set<std::string> kExtensions = {".jpg",  ".jpeg", ".png", ".bmp", ".tif",
-                                                    ".tiff", ".webp", ".ppm", ".pgm", ".pnm"};
-  return kExtensions.count(ext) > 0;
-}
-
-}  // namespace
-
-std::vector<std::string> ListImages(const std::string& dir) {
-  std::error_code ec;
-  ETO_REQUIRE(fs::is_directory(dir, ec), "images folder '{}' does not exist or is not a folder",
-              dir);
-  std::vector<std::string> names;
-  fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec);
-  ETO_REQUIRE(!ec, "cannot read images folder '{}': {}", dir, ec.message());
-  for (const fs::recursive_directory_iterator end; it != end; it.increment(ec)) {
-    ETO_REQUIRE(!ec, "cannot read images folder '{}': {}", dir, ec.message());
-    if (!it->is_regular_file(ec) || !IsImageFile(it->path())) continue;
-    names.push_back(fs::relative(it->path(), dir).generic_string());
-  }
-  ETO_REQUIRE(!names.empty(),
-              "images folder '{}' holds no image (jpg, png, bmp, tif, webp, ppm, pgm)", dir);
-  std::sort(names.begin(), names.end());
-  return names;
-}
 
 std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names) {
   std::vector<ImagePair> pairs;

@@ -9,16 +9,11 @@
 namespace eto::batch {
 
 // Two images by name: paths relative to the images folder, '/'-separated (as COLMAP names
-// them).
+// them; eto::ListImages in eto/io/image_io.h lists a folder so).
 struct ImagePair {
   std::string name0, name1;
   bool operator==(const ImagePair& o) const { return name0 == o.name0 && name1 == o.name1; }
 };
-
-// The image files under `dir` (recursively; extensions jpg, jpeg, png, bmp, tif, tiff, webp,
-// ppm, pgm, pnm, any case), as sorted relative names. Throws InvalidInput when `dir` is not
-// a readable folder or holds no image.
-std::vector<std::string> ListImages(const std::string& dir);
 
 // Every unordered pair (i < j) of `names`, in order.
 std::vector<ImagePair> ExhaustivePairs(const std::vector<std::string>& names);

@@ -13,6 +13,7 @@
 #include "eto/batch/match_pairs.h"
 #include "eto/batch/pair_list.h"
 #include "eto/cli/commands.h"
+#include "eto/io/image_io.h"
 #include "eto/io/matches_io.h"
 #include "eto/matchers/factory.h"
 #include "eto/util/check.h"

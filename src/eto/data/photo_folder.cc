@@ -3,7 +3,6 @@
 // reads photo packs instead.
 #include <opencv2/imgproc.hpp>
 
-#include <algorithm>
 #include <filesystem>
 
 #include "eto/data/homography_pairs.h"
@@ -15,30 +14,15 @@ namespace eto::data {
 
 void PhotoCollection::LoadFolder(const std::string& folder, int in_channels, int cache_side,
                                  int validation_every) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  ETO_REQUIRE(fs::is_directory(folder, ec), "photo folder '{}' does not exist", folder);
   ETO_REQUIRE(validation_every >= 2, "validation_every must be >= 2");
   ETO_REQUIRE(cache_side >= 32, "cache_side must be >= 32");
-  std::vector<std::string> files;
-  for (auto it = fs::recursive_directory_iterator(folder, ec);
-       it != fs::recursive_directory_iterator(); it.increment(ec)) {
-    if (ec) break;
-    if (!it->is_regular_file()) continue;
-    std::string ext = it->path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-    static const std::vector<std::string> kExt = {".jpg", ".jpeg", ".png", ".ppm", ".pgm",
-                                                  ".bmp", ".tif", ".tiff", ".webp"};
-    if (std::find(kExt.begin(), kExt.end(), ext) != kExt.end())
-      files.push_back(it->path().string());
-  }
-  std::sort(files.begin(), files.end());
+  const std::vector<std::string> files = ListImages(folder, "photo folder");
   ETO_REQUIRE(files.size() >= 2, "photo folder '{}' holds {} images; at least 2 are needed",
               folder, files.size());
   for (size_t i = 0; i < files.size(); ++i) {
     cv::Mat image;
     try {
-      image = LoadImage(files[i]);
+      image = LoadImage((std::filesystem::path(folder) / files[i]).string());
     } catch (const InvalidInput&) {
       continue;  // unreadable photos are skipped, not fatal
     }
@@ -49,8 +33,7 @@ void PhotoCollection::LoadFolder(const std::string& folder, int in_channels, int
     }
     const bool val = i % validation_every == 0;
     (val ? validation_ : train_).push_back(model::ImageToChannels(image, in_channels));
-    (val ? validation_names_ : train_names_)
-        .push_back(fs::relative(files[i], folder).generic_string());
+    (val ? validation_names_ : train_names_).push_back(files[i]);
   }
 }
 

@@ -2,8 +2,11 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
+#include <cctype>
 #include <cstring>
 #include <filesystem>
+#include <set>
 
 #include "eto/image/image.h"
 #include "eto/util/check.h"
@@ -26,7 +29,34 @@ bool MayHaveAlpha(const std::string& bytes) {
   return tiff || webp;
 }
 
+bool IsImageFile(const std::filesystem::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  static const std::set<std::string> kExtensions = {".jpg",  ".jpeg", ".png", ".bmp", ".tif",
+                                                    ".tiff", ".webp", ".ppm", ".pgm", ".pnm"};
+  return kExtensions.count(ext) > 0;
+}
+
 }  // namespace
+
+std::vector<std::string> ListImages(const std::string& dir, const std::string& what) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  ETO_REQUIRE(fs::is_directory(dir, ec), "{} '{}' does not exist or is not a folder", what, dir);
+  std::vector<std::string> names;
+  fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec);
+  ETO_REQUIRE(!ec, "cannot read {} '{}': {}", what, dir, ec.message());
+  for (const fs::recursive_directory_iterator end; it != end; it.increment(ec)) {
+    ETO_REQUIRE(!ec, "cannot read {} '{}': {}", what, dir, ec.message());
+    if (!it->is_regular_file(ec) || !IsImageFile(it->path())) continue;
+    names.push_back(fs::relative(it->path(), dir).generic_string());
+  }
+  ETO_REQUIRE(!names.empty(), "{} '{}' holds no image (jpg, png, bmp, tif, webp, ppm, pgm)",
+              what, dir);
+  std::sort(names.begin(), names.end());
+  return names;
+}
 
 cv::Mat LoadImage(const std::string& path, int64_t max_pixels) {
   const std::string bytes = ReadFile(path, "image");

@@ -4,6 +4,7 @@
 #include <opencv2/core.hpp>
 
 #include <string>
+#include <vector>
 
 namespace eto {
 
@@ -16,5 +17,12 @@ cv::Mat LoadImage(const std::string& path, int64_t max_pixels = int64_t{1} << 30
 // Writes an image atomically (a temporary file in the same folder, then a rename), so a
 // reader never sees a half-written file. Throws InvalidInput when the folder is unwritable.
 void SaveImage(const std::string& path, const cv::Mat& image);
+
+// The image files under `dir` (recursively; extensions jpg, jpeg, png, bmp, tif, tiff, webp,
+// ppm, pgm, pnm, any case), as sorted relative names with '/' separators. `what` names the
+// folder in errors ("images folder", "photo folder"). Throws InvalidInput when `dir` is not
+// a readable folder or holds no image.
+std::vector<std::string> ListImages(const std::string& dir,
+                                    const std::string& what = "images folder");
 
 }  // namespace eto

@@ -5,6 +5,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <filesystem>
 #include <fstream>
 #include <random>
 
@@ -112,6 +113,18 @@ TEST(SaveImage, WritesAtomicallyAndReportsBadPaths) {
   EXPECT_THROW(SaveImage(dir + "/missing/out.png", image), InvalidInput);
   EXPECT_THROW(SaveImage(dir + "/noext", image), InvalidInput);
   EXPECT_THROW(SaveImage(dir + "/out.png", cv::Mat()), InvalidInput);
+}
+
+TEST(ListImages, RecursiveSortedAndErrors) {
+  const std::string dir = testing::ScratchDir();
+  std::filesystem::create_directories(dir + "/sub");
+  for (const char* n : {"b.JPG", "a.png", "sub/c.tif", "notes.txt"})
+    WriteFileAtomic(dir + "/" + n, "x");
+  EXPECT_EQ(ListImages(dir), (std::vector<std::string>{"a.png", "b.JPG", "sub/c.tif"}));
+  EXPECT_THROW(ListImages(dir + "/missing"), InvalidInput);
+  EXPECT_THROW(ListImages(dir + "/sub/c.tif"), InvalidInput);
+  std::filesystem::create_directories(dir + "/empty");
+  EXPECT_THROW(ListImages(dir + "/empty"), InvalidInput);
 }
 
 // Thousands of mutated files of every format through the loader: each one loads as an
