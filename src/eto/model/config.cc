@@ -16,18 +16,25 @@ struct Variant {
   bool homography;
   bool segmentation;
   RefinementKind refinement;
+  int mid_window;
 };
 
 // The rows of the paper's ablation (Table 5).
 constexpr Variant kVariants[] = {
-    {"full", CoarseKind::kBase32, true, true, RefinementKind::kUni},
-    {"uni-noseg", CoarseKind::kBase32, true, false, RefinementKind::kUni},
-    {"basic", CoarseKind::kBase32, true, false, RefinementKind::kBasic},
-    {"base32-h", CoarseKind::kBase32, true, false, RefinementKind::kNone},
-    {"base32-noh", CoarseKind::kBase32, false, false, RefinementKind::kNone},
-    {"base8", CoarseKind::kBase8, false, false, RefinementKind::kNone},
-    {"base8-basic", CoarseKind::kBase8, false, false, RefinementKind::kBasic},
+    {"full", CoarseKind::kBase32, true, true, RefinementKind::kUni, 0},
+    {"uni-noseg", CoarseKind::kBase32, true, false, RefinementKind::kUni, 0},
+    {"basic", CoarseKind::kBase32, true, false, RefinementKind::kBasic, 0},
+    {"base32-h", CoarseKind::kBase32, true, false, RefinementKind::kNone, 0},
+    {"base32-noh", CoarseKind::kBase32, false, false, RefinementKind::kNone, 0},
+    {"base8", CoarseKind::kBase8, false, false, RefinementKind::kNone, 0},
+    {"base8-basic", CoarseKind::kBase8, false, false, RefinementKind::kBasic, 0},
+    // Ours: full + the middle refinement on M2.
+    {"full-m2", CoarseKind::kBase32, true, true, RefinementKind::kUni, 7},
 };
+
+// Keys added after the first weights files were written, with the value that reproduces
+// the older networks when a file lacks them.
+const std::pair<const char*, int> kLaterKeys[] = {{"mid_window", 0}};
 
 }  // namespace
 
@@ -53,6 +60,10 @@ void EtoConfig::Check() const {
               "config: corr_window must be odd, at most 15");
   ETO_REQUIRE(fine_window >= 3 && fine_window <= 15 && fine_window % 2 == 1,
               "config: fine_window must be odd, in [3, 15]");
+  ETO_REQUIRE(mid_window == 0 || (mid_window >= 3 && mid_window <= 15 && mid_window % 2 == 1),
+              "config: mid_window must be 0 (off) or odd, in [3, 15]");
+  ETO_REQUIRE(mid_window == 0 || refinement == RefinementKind::kUni,
+              "config: the middle refinement (mid_window > 0) needs the uni-directional refinement");
   ETO_REQUIRE(basic_window >= 3 && basic_window <= 15 && basic_window % 2 == 1,
               "config: basic_window must be odd, in [3, 15]");
   ETO_REQUIRE(head_hidden >= 8 && head_hidden <= 4096 && seg_dim >= 4 && seg_dim <= 1024,
@@ -110,6 +121,7 @@ void EtoConfig::ApplyVariant(const std::string& name) {
       homography = v.homography;
       segmentation = v.segmentation;
       refinement = v.refinement;
+      mid_window = v.mid_window;
       return;
     }
   }
@@ -126,7 +138,7 @@ std::vector<std::string> EtoConfig::VariantNames() {
 std::string EtoConfig::VariantName() const {
   for (const Variant& v : kVariants)
     if (coarse == v.coarse && homography == v.homography && segmentation == v.segmentation &&
-        refinement == v.refinement)
+        refinement == v.refinement && mid_window == v.mid_window)
       return v.name;
   return "";
 }
@@ -140,7 +152,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(EtoConfig, coarse, homography, segmentation, 
                                    in_channels, widths, blocks, d_model, heads, layers,
                                    dual_softmax_temperature, base8_threshold, m2_dim, m3_dim,
                                    corr_groups, corr_window, head_hidden, seg_dim, fine_window,
-                                   basic_window, fine_heads, coarse_threshold, fine_threshold)
+                                   basic_window, fine_heads, mid_window, coarse_threshold,
+                                   fine_threshold)
 
 nlohmann::json ToJson(const EtoConfig& c) { return c; }
 
@@ -149,8 +162,11 @@ EtoConfig ConfigFromJson(const nlohmann::json& j) {
   const nlohmann::json reference = ToJson(EtoConfig{});
   for (const auto& [key, value] : j.items())
     ETO_REQUIRE(reference.contains(key), "model config: unknown key '{}'", key);
+  nlohmann::json filled = j;
+  for (const auto& [key, value] : kLaterKeys)
+    if (!filled.contains(key)) filled[key] = value;
   for (const auto& [key, value] : reference.items())
-    ETO_REQUIRE(j.contains(key), "model config: missing key '{}'", key);
+    ETO_REQUIRE(filled.contains(key), "model config: missing key '{}'", key);
   // The enum mapping turns unknown strings into the first value: check them first.
   const auto one_of = [&](const char* key, std::initializer_list<const char*> names) {
     const auto& v = j.at(key);
@@ -163,7 +179,7 @@ EtoConfig ConfigFromJson(const nlohmann::json& j) {
   one_of("refinement", {"none", "basic", "uni"});
   EtoConfig c;
   try {
-    c = j.get<EtoConfig>();
+    c = filled.get<EtoConfig>();
   } catch (const nlohmann::json::exception& e) {
     throw InvalidInput(fmt::format("model config: {}", e.what()));
   }

@@ -63,6 +63,11 @@ struct EtoConfig {
   int fine_window = 7;        // uni: target window at 1/2 (cells)
   int basic_window = 5;       // basic: windows at 1/2 on both images
   int fine_heads = 4;
+  // Middle refinement (ours, beyond the paper): before the M3 refinement, the same
+  // uni-directional cross-attention on M2 (1/8) in a mid_window x mid_window window of 1/8
+  // cells (7: +-24 px) moves each coarse target, so that the true one falls inside the M3
+  // window more often. 0 = off (the paper). Needs the uni-directional refinement.
+  int mid_window = 0;
 
   // --- inference thresholds --------------------------------------------------------------
   float coarse_threshold = 0.4f;  // keep matches whose hypothesis confidence exceeds this
@@ -75,7 +80,8 @@ struct EtoConfig {
   static EtoConfig Preset(const std::string& name);
   static std::vector<std::string> PresetNames();
   // Variant names (as `eto bench --variants`): "full", "uni-noseg", "basic", "base32-h",
-  // "base32-noh", "base8", "base8-basic". Applied on top of a preset's sizes.
+  // "base32-noh", "base8", "base8-basic" (the paper's ablation rows) and "full-m2" (full with
+  // the middle refinement, mid_window 7). Applied on top of a preset's sizes.
   void ApplyVariant(const std::string& name);
   static std::vector<std::string> VariantNames();
   // The variant name this config corresponds to ("" if none).

@@ -87,6 +87,9 @@ EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
   const bool needs_decoder = base32 || c.refinement != RefinementKind::kNone;
   if (needs_decoder) decoder_ = register_module("decoder", Decoder(c, base32 ? 32 : 8));
   if (c.refinement == RefinementKind::kUni) uni_ = register_module("refine_uni", UniRefinement(c));
+  if (c.mid_window > 0)
+    mid_ = register_module("refine_mid", UniRefinement(c.m2_dim, c.mid_window, c.fine_heads,
+                                                       Lattice::Middle(), false));
   if (c.refinement == RefinementKind::kBasic)
     basic_ = register_module("refine_basic", BasicRefinement(c));
 }
@@ -155,7 +158,7 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
   auto [m1_0, m1_1] = transformer_(project(c0), project(c1), grid0, grid1, tv0, tv1);
   clock.Mark("transformer");
 
-  torch::Tensor m3_0, m3_1;
+  torch::Tensor m3_0, m3_1, m2_0, m2_1;
   const bool refine = c.refinement != RefinementKind::kNone && !(base32 && coarse_only_);
   if (base32) {
     out.hypotheses = head_(m1_0, m1_1, grid0, grid1, tv1);
@@ -167,8 +170,13 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     DecodedFeatures d0;
     if (!coarse_only_) {
       d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
-      if (refine) m3_1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull).m3;
+      if (refine) {
+        const auto d1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull);
+        m3_1 = d1.m3;
+        m2_1 = d1.m2;
+      }
       m3_0 = d0.m3;
+      m2_0 = d0.m2;
       clock.Mark("decoder");
     }
     out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses);
@@ -205,14 +213,22 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
   const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
   const auto coarse_keep = InsideImage(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
   if (refine) {
-    // Uni: the query of unit n is cell n of the anchor-only source M3.
-    const auto queries = uni_ ? m3_0.flatten(2).transpose(1, 2) : torch::Tensor();  // [B, N2, C]
+    // Uni: the query of unit n is cell n of the anchor-only source M3 (and of M2 for the
+    // middle refinement).
+    const auto tokens = [](const torch::Tensor& m) { return m.flatten(2).transpose(1, 2); };
+    const auto queries = uni_ ? tokens(m3_0) : torch::Tensor();  // [B, N2, C]
+    const auto mid_queries = mid_ ? tokens(m2_0) : torch::Tensor();
     const auto run = [&](const torch::Tensor& idx) {
       const auto pick = [&](const torch::Tensor& t) {
         return idx.defined() ? t.index_select(1, idx) : t;
       };
-      return uni_ ? uni_(pick(queries), m3_1, pick(out.P_t_coarse))
-                  : basic_(m3_0, m3_1, pick(out.P_s), pick(out.P_t_coarse));
+      if (basic_) return basic_(m3_0, m3_1, pick(out.P_s), pick(out.P_t_coarse));
+      auto P_t = pick(out.P_t_coarse);
+      if (mid_) {
+        out.mid_refined = mid_(pick(mid_queries), m2_1, P_t);
+        P_t = out.mid_refined.P_t.detach();  // the M3 window only reads where it sits
+      }
+      return uni_(pick(queries), m3_1, P_t);
     };
     if (is_training() || B != 1) {
       out.refined = run({});

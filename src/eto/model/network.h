@@ -32,6 +32,9 @@ struct NetworkOutput {
   // (eval mode, B = 1) only the coarse matches that pass the coarse checks are refined, and
   // `refined` holds just those.
   Refined refined;
+  // The middle refinement's output (mid_window > 0), for the same matches as `refined`:
+  // its P_t is where the M3 refinement's window was centred.
+  Refined mid_refined;
 
   // One candidate match per source unit (1/8 cell): [B, N, 2] pixels, [B, N] scores.
   torch::Tensor P_s;          // source positions in image 0: the unit anchors (grid.h)
@@ -89,6 +92,7 @@ class EtoNetworkImpl : public torch::nn::Module {
   HypothesisHead head_{nullptr};
   Decoder decoder_{nullptr};
   Segmentation segmentation_{nullptr};
+  UniRefinement mid_{nullptr};  // middle refinement on M2 (mid_window > 0)
   UniRefinement uni_{nullptr};
   BasicRefinement basic_{nullptr};
 };

@@ -124,29 +124,66 @@ TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {
   EXPECT_DOUBLE_EQ(UnitAnchor(0), CellCentre(2, kFineStride));
 }
 
-TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
-  EtoConfig c = Tiny("full");  // m3_dim 8, 2 heads of 4 channels
-  UniRefinement refine(c);
+// Target features k(x, y) = [x, y, x^2 + y^2, 1] per head at every lattice point; a query
+// [a, b, -1/2, 0] / s^2 (times sqrt(4) for the attention's scaling) gives logits
+// -|p - (a, b)|^2 / (2 s^2) + const: a Gaussian around the true target, whose soft-argmax is
+// (a, b). Returns the refined target of one match whose coarse estimate is P_t.
+Refined RefineWithHandSetAttention(UniRefinement& refine, const Lattice& lattice, int64_t h,
+                                   int64_t w, double a, double b, double sigma,
+                                   std::array<float, 2> P_t) {
   torch::NoGradGuard ng;
   for (auto& p : refine->named_parameters()) p.value().zero_();
   for (auto& p : refine->named_parameters())
     if (p.key() == "q.weight" || p.key() == "kv.weight") p.value().copy_(torch::eye(8));
-  // Target features k(x, y) = [x, y, x^2 + y^2, 1] per head; a query [a, b, -1/2, 0] / s^2
-  // (times sqrt(4) for the attention's scaling) gives logits -|p - (a, b)|^2 / (2 s^2) + const:
-  // a Gaussian around the true target, whose soft-argmax is (a, b).
-  const int64_t h = 24, w = 24;  // M3 of a 48 x 48 image
-  const auto centres = GridCentres(h, w, kFineStride, torch::TensorOptions());  // [h*w, 2]
+  const auto centres = GridCentres(h, w, lattice.stride, torch::TensorOptions()) +
+                       (lattice.origin - CellCentre(0, lattice.stride));   // [h*w, 2]
   const auto x = centres.select(1, 0), y = centres.select(1, 1);
   const auto k4 = torch::stack({x, y, x * x + y * y, torch::ones_like(x)}, 0);  // [4, h*w]
-  const auto m3_1 = torch::cat({k4, k4}, 0).view({1, 8, h, w});
-  const double a = 23.3, b = 20.8, sigma = 2.0;
+  const auto target = torch::cat({k4, k4}, 0).view({1, 8, h, w});
   const auto q4 = torch::tensor({a, b, -0.5, 0.0}, torch::kFloat) * (2.0 / (sigma * sigma));
   const auto query = torch::cat({q4, q4}).view({1, 1, 8});
-  const auto P_t = torch::tensor({{{24.4f, 19.6f}}});  // coarse estimate, ~1 px off
-  const Refined r = refine(query, m3_1, P_t);
+  return refine(query, target, torch::tensor({{{P_t[0], P_t[1]}}}));
+}
+
+TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
+  EtoConfig c = Tiny("full");  // m3_dim 8, 2 heads of 4 channels
+  UniRefinement refine(c);
+  // M3 of a 48 x 48 image; the coarse estimate is ~1 px off.
+  const double a = 23.3, b = 20.8;
+  const Refined r = RefineWithHandSetAttention(refine, Lattice::Fine(), 24, 24, a, b, 2.0,
+                                               {24.4f, 19.6f});
   EXPECT_NEAR(r.centre[0][0][0].item<float>(), 24.5f, 1e-5);  // snapped to a 1/2 cell centre
   EXPECT_NEAR(r.P_t[0][0][0].item<float>(), a, 0.02);
   EXPECT_NEAR(r.P_t[0][0][1].item<float>(), b, 0.02);
+  EXPECT_TRUE(r.conf.defined());
+}
+
+// The middle refinement: the same block on the M2 lattice (unit anchors, 8 px apart) brings
+// a coarse target that is 17 px off back to the truth, from where the M3 window (+-6 px)
+// reaches it.
+TEST(UniRefinement, MiddleRefinementRecoversLargeShiftOnTheUnitLattice) {
+  UniRefinement refine(8, 7, 2, Lattice::Middle(), false);
+  const double a = 61.3, b = 50.6;
+  const Refined r = RefineWithHandSetAttention(refine, Lattice::Middle(), 16, 16, a, b, 4.0,
+                                               {75.0f, 41.0f});
+  // Snapped to the nearest unit anchor 8 i + 4.5.
+  EXPECT_NEAR(r.centre[0][0][0].item<float>(), 76.5f, 1e-5);
+  EXPECT_NEAR(r.centre[0][0][1].item<float>(), 44.5f, 1e-5);
+  EXPECT_NEAR(r.P_t[0][0][0].item<float>(), a, 0.3);
+  EXPECT_NEAR(r.P_t[0][0][1].item<float>(), b, 0.3);
+  EXPECT_FALSE(r.conf.defined());
+}
+
+TEST(EtoConfig, FilesWithoutLaterKeysLoadAsTheOlderNetwork) {
+  nlohmann::json j = ToJson(Tiny("full"));
+  j.erase("mid_window");
+  const EtoConfig c = ConfigFromJson(j);
+  EXPECT_EQ(c.mid_window, 0);
+  EXPECT_EQ(c.VariantName(), "full");
+  EtoConfig m2 = Tiny("full-m2");
+  EXPECT_EQ(m2.mid_window, 7);
+  m2.refinement = RefinementKind::kBasic;
+  EXPECT_THROW(m2.Check(), InvalidInput);
 }
 
 class WeightsTest : public ::testing::Test {
@@ -175,6 +212,32 @@ TEST_F(WeightsTest, RoundTripReproducesOutputsExactly) {
   FuseBatchNorms(*loaded);
   const auto o3 = loaded->forward(a, b, {64, 96}, {64, 96});
   EXPECT_TRUE(torch::allclose(o1.P_t, o3.P_t, 1e-3, 1e-3));
+}
+
+// A fine-tuning run can start a larger variant from a smaller model's file: the file's
+// tensors are copied, the new module's are reported; the reverse is refused.
+TEST_F(WeightsTest, InitFromWeightsFillsALargerVariant) {
+  torch::manual_seed(5);
+  EtoNetwork small(Tiny("full"));
+  const std::string path = dir_ + "/full.etow";
+  SaveWeights(path, small);
+  EtoNetwork larger(Tiny("full-m2"));
+  const auto fresh = InitFromWeights(path, larger);
+  ASSERT_FALSE(fresh.empty());
+  for (const auto& name : fresh) EXPECT_EQ(name.rfind("refine_mid.", 0), 0u) << name;
+  const auto params = larger->named_parameters();
+  for (const auto& p : small->named_parameters())
+    EXPECT_TRUE(torch::equal(p.value(), params[p.key()])) << p.key();
+  const std::string bigger = dir_ + "/m2.etow";
+  SaveWeights(bigger, larger);
+  EtoNetwork again(Tiny("full"));
+  try {
+    InitFromWeights(bigger, again);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("unexpected tensor 'refine_mid."), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST_F(WeightsTest, MismatchesAndCorruptionAreReportedClearly) {

@@ -14,14 +14,14 @@ torch::Tensor SampleWindows(const torch::Tensor& m3, const torch::Tensor& centre
   return SampleAtPixels(m3, points, kFineStride).view({B, N, K, m3.size(1)});
 }
 
-// Cells of a level-1/2 map f [B, C, h, w] at window positions around 1/2-cell centres
-// `centres` [B, N, 2]: [B, N, K, C], zeros outside the map. Exact gathers, no interpolation.
-torch::Tensor GatherWindows(const torch::Tensor& f, const torch::Tensor& centres,
-                            const torch::Tensor& offsets) {
+// Cells of a map f [B, C, h, w] of the lattice's level at window positions around lattice
+// points `centres` [B, N, 2]: [B, N, K, C], zeros outside the map. Exact gathers, no
+// interpolation.
+torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
+                            const torch::Tensor& centres, const torch::Tensor& offsets) {
   const int64_t B = f.size(0), C = f.size(1), h = f.size(2), w = f.size(3);
   const int64_t N = centres.size(1), K = offsets.size(0);
-  const double c0 = CellCentre(0, kFineStride);
-  const auto cells = torch::round((centres.unsqueeze(2) + offsets - c0) / kFineStride)
+  const auto cells = torch::round((centres.unsqueeze(2) + offsets - lattice.origin) / lattice.stride)
                          .to(torch::kLong);                       // [B, N, K, 2]
   const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);
   const auto inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h);
@@ -33,49 +33,57 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const torch::Tensor& centres
 
 }  // namespace
 
-torch::Tensor SnapToFineCell(const torch::Tensor& xy) {
-  const double c0 = CellCentre(0, kFineStride);
-  return torch::round((xy - c0) / kFineStride) * kFineStride + c0;
+torch::Tensor Lattice::Snap(const torch::Tensor& xy) const {
+  return torch::round((xy - origin) / stride) * stride + origin;
 }
 
-torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options) {
-  const auto r = (torch::arange(window, options) - window / 2) * kFineStride;
+torch::Tensor Lattice::WindowOffsets(int window, const torch::TensorOptions& options) const {
+  const auto r = (torch::arange(window, options) - window / 2) * stride;
   return torch::stack({r.repeat(window), r.repeat_interleave(window)}, -1);  // (x, y)
 }
 
+torch::Tensor SnapToFineCell(const torch::Tensor& xy) { return Lattice::Fine().Snap(xy); }
+
 UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
-    : window_(c.fine_window), heads_(c.fine_heads) {
-  const int C = c.m3_dim;
+    : UniRefinementImpl(c.m3_dim, c.fine_window, c.fine_heads, Lattice::Fine(), true) {}
+
+UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice,
+                                     bool confidence)
+    : window_(window), heads_(heads), lattice_(lattice) {
   q_ = register_module("q", torch::nn::Linear(C, C));
   kv_ = register_module("kv", torch::nn::Linear(C, C));
-  merge_ = register_module("merge", torch::nn::Linear(C, C));
-  conf_ = register_module("conf", torch::nn::Linear(2 * C, 1));
+  if (confidence) {  // the confidence reads the attended message: merge exists only for it
+    merge_ = register_module("merge", torch::nn::Linear(C, C));
+    conf_ = register_module("conf", torch::nn::Linear(2 * C, 1));
+  }
   window_embed_ = register_parameter("window_embed", torch::randn({window_ * window_, C}) * 0.02);
 }
 
-Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tensor& m3_1,
+Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tensor& target,
                                    const torch::Tensor& P_t) {
   Refined r;
   const int64_t B = P_t.size(0), N = P_t.size(1);
-  r.offsets = WindowOffsets(window_, P_t.options());
-  r.centre = SnapToFineCell(P_t);
-  const int64_t K = r.offsets.size(0), C = m3_1.size(1), D = C / heads_;
+  r.offsets = lattice_.WindowOffsets(window_, P_t.options());
+  r.centre = lattice_.Snap(P_t);
+  const int64_t K = r.offsets.size(0), C = target.size(1), D = C / heads_;
   // kv(f + e_k) = W f + (W e_k + b): project the target map once (every window cell is a
-  // map cell, since the window is centred on a 1/2 cell centre), then gather the windows.
-  const auto projected = torch::conv2d(m3_1, kv_->weight.view({C, C, 1, 1}));   // [B, C, h, w]
+  // map cell, since the window is centred on a lattice point), then gather the windows.
+  const auto projected = torch::conv2d(target, kv_->weight.view({C, C, 1, 1}));  // [B, C, h, w]
   FlopCount::Add(2.0 * projected.numel() * C);
-  const auto keys = GatherWindows(projected, r.centre, r.offsets) +
+  const auto keys = GatherWindows(projected, lattice_, r.centre, r.offsets) +
                     (torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias);  // [B, N, K, C]
   const auto q = CountedLinear(q_, query).view({B, N, heads_, 1, D});
   const auto kv = keys.view({B, N, K, heads_, D}).permute({0, 1, 3, 2, 4});
   const auto logits = torch::matmul(q, kv.transpose(-1, -2)).squeeze(-2) / std::sqrt(double(D));
   FlopCount::Add(4.0 * B * N * K * C);
   const auto attn = torch::softmax(logits, -1);                              // [B, N, h, K]
-  const auto message =
-      CountedLinear(merge_, torch::matmul(attn.unsqueeze(-2), kv).squeeze(-2).flatten(-2));
   r.weights = attn.mean(2);                                                  // [B, N, K]
   r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                    // soft-argmax
-  r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
+  if (conf_) {
+    const auto message =
+        CountedLinear(merge_, torch::matmul(attn.unsqueeze(-2), kv).squeeze(-2).flatten(-2));
+    r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
+  }
   return r;
 }
 
@@ -89,7 +97,7 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
                                      const torch::Tensor& P_s, const torch::Tensor& P_t) {
   Refined r;
   const int64_t B = P_s.size(0), N = P_s.size(1);
-  r.offsets = WindowOffsets(window_, P_s.options());
+  r.offsets = Lattice::Fine().WindowOffsets(window_, P_s.options());
   r.centre = SnapToFineCell(P_t);
   const int64_t K = r.offsets.size(0);
   // Source window centred exactly on P_s (bilinear), target window on the snapped P_t.

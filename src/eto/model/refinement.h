@@ -1,10 +1,13 @@
 // Refinement at M3 (1/2): the paper's uni-directional cross-attention (Sec. 3.5) and, for
 // the ablation, LoFTR's basic refinement (self + cross attention on windows of both images).
+// The same uni-directional block also runs on M2 (1/8) as our middle refinement
+// (EtoConfig::mid_window).
 #pragma once
 
 #include <torch/torch.h>
 
 #include "eto/model/config.h"
+#include "eto/model/grid.h"
 #include "eto/model/layers.h"
 #include "eto/model/transformer.h"
 
@@ -12,29 +15,46 @@ namespace eto::model {
 
 struct Refined {
   torch::Tensor P_t;      // [B, N, 2] refined target positions (pixels)
-  torch::Tensor conf;     // [B, N] fine confidence in (0, 1)
+  torch::Tensor conf;     // [B, N] fine confidence in (0, 1) (undefined: middle refinement)
   torch::Tensor centre;   // [B, N, 2] pixel centre of the target window
   torch::Tensor weights;  // [B, N, K] attention / heat map over the K window cells
   torch::Tensor offsets;  // [K, 2] pixel offsets of the window cells from the centre
 };
 
-// Nearest 1/2-cell centre of pixel positions [.., 2].
+// The points a refinement window may sit on: origin + stride * (i, j), one per cell of a
+// feature level of that stride. M3: the 1/2-cell centres; M2: the unit anchors (grid.h), so
+// that a unit's anchor is compared with target anchors.
+struct Lattice {
+  int stride;
+  double origin;
+  static Lattice Fine() { return {kFineStride, CellCentre(0, kFineStride)}; }
+  static Lattice Middle() { return {kMiddleStride, UnitAnchor(0)}; }
+  // Nearest lattice point of pixel positions [.., 2].
+  torch::Tensor Snap(const torch::Tensor& xy) const;
+  // Pixel offsets [window^2, 2] (x, y) of a window x window block of cells, row-major.
+  torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options) const;
+};
+
+// Nearest 1/2-cell centre of pixel positions [.., 2] (Lattice::Fine().Snap).
 torch::Tensor SnapToFineCell(const torch::Tensor& xy);
-// Pixel offsets [window^2, 2] (x, y) of a window x window block of 1/2 cells, row-major.
-torch::Tensor WindowOffsets(int window, const torch::TensorOptions& options);
 
 // One query per match: the source M3 feature at P_s attends to the target M3 features of a
 // 7x7 window around P_t (snapped to a 1/2 cell); K and V share one projection; a learned
 // positional encoding marks the window offsets. Output: the soft-argmax of the attention
-// over the window (-> refined P_t) and a fine confidence.
+// over the window (-> refined P_t) and a fine confidence. The middle refinement is the same
+// block on M2 with the Middle lattice and no confidence.
 class UniRefinementImpl : public torch::nn::Module {
  public:
+  // The paper's M3 refinement of `config`.
   explicit UniRefinementImpl(const EtoConfig& config);
-  // query [B, N, m3_dim]: source M3 at the matches' anchors; m3_1 the full target M3.
-  Refined forward(const torch::Tensor& query, const torch::Tensor& m3_1, const torch::Tensor& P_t);
+  UniRefinementImpl(int dim, int window, int heads, Lattice lattice, bool confidence);
+  // query [B, N, dim]: source features at the matches' anchors; target [B, dim, h, w]: the
+  // full target map of the lattice's level.
+  Refined forward(const torch::Tensor& query, const torch::Tensor& target, const torch::Tensor& P_t);
 
  private:
   int window_, heads_;
+  Lattice lattice_;
   torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
   torch::Tensor window_embed_;  // [K, m3_dim]
 };

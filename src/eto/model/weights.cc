@@ -67,7 +67,10 @@ EtoConfig ConfigOf(const Parsed& p, const std::string& path) {
   }
 }
 
-void Fill(const Parsed& p, const std::string& path, EtoNetwork& network) {
+// Copies the file's tensors into the network; returns the network's tensors the file lacks,
+// which are errors unless allow_missing.
+std::vector<std::string> Fill(const Parsed& p, const std::string& path, EtoNetwork& network,
+                              bool allow_missing = false) {
   std::map<std::string, torch::Tensor> wanted;
   for (auto& [name, t] : NamedTensors(*network)) wanted[name] = t;
   std::vector<std::string> problems;
@@ -110,8 +113,11 @@ void Fill(const Parsed& p, const std::string& path, EtoNetwork& network) {
       problems.push_back(fmt::format("a tensor entry is malformed ({})", e.what()));
     }
   }
+  std::vector<std::string> missing;
   for (const auto& [name, t] : wanted)
-    if (!seen.count(name)) problems.push_back(fmt::format("missing tensor '{}'", name));
+    if (!seen.count(name)) missing.push_back(name);
+  if (!allow_missing)
+    for (const auto& name : missing) problems.push_back(fmt::format("missing tensor '{}'", name));
   if (!problems.empty()) {
     const size_t shown = std::min<size_t>(problems.size(), 12);
     throw InvalidInput(fmt::format(
@@ -120,6 +126,7 @@ void Fill(const Parsed& p, const std::string& path, EtoNetwork& network) {
         fmt::join(problems.begin(), problems.begin() + shown, "; "),
         shown < problems.size() ? "; ..." : ""));
   }
+  return missing;
 }
 
 }  // namespace
@@ -162,6 +169,10 @@ void LoadWeightsInto(const std::string& path, EtoNetwork& network) {
               "weights file '{}' was made for another network config: {}", path,
               ToJson(file_config).dump());
   Fill(p, path, network);
+}
+
+std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network) {
+  return Fill(Parse(path, false), path, network, true);
 }
 
 EtoConfig ReadWeightsConfig(const std::string& path) {

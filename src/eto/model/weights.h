@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include <string>
+#include <vector>
 
 #include "eto/model/network.h"
 
@@ -31,6 +32,10 @@ EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta = nullptr);
 
 // Loads the file's tensors into an existing network of the same config.
 void LoadWeightsInto(const std::string& path, EtoNetwork& network);
+// Starts training from a file made for a smaller network: every tensor of the file must exist
+// in `network` with the same shape (InvalidInput otherwise); the network's tensors that the
+// file lacks keep their values and are returned by name.
+std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network);
 
 // The config stored in a weights file (reads only the header).
 EtoConfig ReadWeightsConfig(const std::string& path);

@@ -27,26 +27,36 @@ torch::Tensor Focal(const torch::Tensor& logits, const torch::Tensor& target, do
 }
 
 // L_r: L2 between the refined and the true target inside the window, and a BCE on the fine
-// confidence; gt_unit / unit_valid: the true targets of the refined sources.
+// confidence; gt_unit / unit_valid: the true targets of the refined sources. The middle
+// refinement (no confidence) gets the same position term under its own weight and scale;
+// its logged names start with "mid_".
 void AddRefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
-                       const torch::Tensor& unit_valid, const LossOptions& o, LossTerms& terms,
-                       torch::Tensor& total) {
+                       const torch::Tensor& unit_valid, const LossOptions& o, bool middle,
+                       LossTerms& terms, torch::Tensor& total) {
   const double half = (r.offsets.abs().max().item<double>());
   const auto in_window =
       ((gt_unit - r.centre).abs() <= half).all(-1) & unit_valid;   // [B, N2]
   const auto err = (r.P_t - gt_unit).norm(2, -1);                  // [B, N2]
-  const auto l_rpos = MaskedMean((err / o.refine_scale_px).pow(2), in_window);
-  const auto positive = (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
-  const auto l_rconf = MaskedMean(
-      torch::nn::functional::binary_cross_entropy(
-          r.conf.clamp(1e-6, 1 - 1e-6), positive,
-          torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone)),
-      unit_valid);
-  total = total + o.w_refine_position * l_rpos + o.w_refine_confidence * l_rconf;
-  terms.parts["refine_position"] = o.w_refine_position * l_rpos.item<double>();
-  terms.parts["refine_confidence"] = o.w_refine_confidence * l_rconf.item<double>();
-  terms.metrics["fine_err_px"] = MaskedMean(err.detach(), in_window).item<double>();
-  terms.metrics["fine_in_window"] = MaskedMean(in_window.to(torch::kFloat), unit_valid).item<double>();
+  const double scale = middle ? o.mid_scale_px : o.refine_scale_px;
+  const double w_pos = middle ? o.w_mid_position : o.w_refine_position;
+  const std::string prefix = middle ? "mid_" : "";
+  const auto l_rpos = MaskedMean((err / scale).pow(2), in_window);
+  total = total + w_pos * l_rpos;
+  terms.parts[middle ? "mid_position" : "refine_position"] = w_pos * l_rpos.item<double>();
+  if (r.conf.defined()) {
+    const auto positive =
+        (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
+    const auto l_rconf = MaskedMean(
+        torch::nn::functional::binary_cross_entropy(
+            r.conf.clamp(1e-6, 1 - 1e-6), positive,
+            torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone)),
+        unit_valid);
+    total = total + o.w_refine_confidence * l_rconf;
+    terms.parts[prefix + "refine_confidence"] = o.w_refine_confidence * l_rconf.item<double>();
+  }
+  terms.metrics[prefix + "fine_err_px"] = MaskedMean(err.detach(), in_window).item<double>();
+  terms.metrics[prefix + "fine_in_window"] =
+      MaskedMean(in_window.to(torch::kFloat), unit_valid).item<double>();
 }
 
 // The LoFTR-style base8 variants: the coarse loss is the negative log of the dual-softmax
@@ -71,7 +81,8 @@ LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& 
     terms.metrics["cell_exact"] =
         MaskedMean(exact.to(torch::kFloat), inside).item<double>();
   }
-  if (fine && out.refined.P_t.defined()) AddRefinementLoss(out.refined, gt_pt, valid, o, terms, total);
+  if (fine && out.refined.P_t.defined())
+    AddRefinementLoss(out.refined, gt_pt, valid, o, false, terms, total);
   terms.total = total;
   return terms;
 }
@@ -91,10 +102,11 @@ std::string ToString(Stage s) {
 
 void LossOptions::Check() const {
   ETO_REQUIRE(w_classify >= 0 && w_position >= 0 && w_confidence >= 0 && w_segmentation >= 0 &&
-                  w_refine_position >= 0 && w_refine_confidence >= 0,
+                  w_refine_position >= 0 && w_refine_confidence >= 0 && w_mid_position >= 0,
               "loss weights must be >= 0");
   ETO_REQUIRE(theta1_cells >= 0, "theta1_cells must be >= 0");
-  ETO_REQUIRE(position_scale_px > 0 && refine_scale_px > 0, "loss scales must be > 0");
+  ETO_REQUIRE(position_scale_px > 0 && refine_scale_px > 0 && mid_scale_px > 0,
+              "loss scales must be > 0");
   ETO_REQUIRE(trim >= 0 && trim < 1, "trim must be in [0, 1)");
   ETO_REQUIRE(seg_positive_px > 0 && seg_negative_px >= seg_positive_px,
               "need 0 < seg_positive_px <= seg_negative_px");
@@ -193,8 +205,10 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
                    has_positive).item<double>();
   }
 
+  if (fine && out.mid_refined.P_t.defined())
+    AddRefinementLoss(out.mid_refined, gt_unit, unit_valid, o, true, terms, total);
   if (fine && out.refined.P_t.defined())
-    AddRefinementLoss(out.refined, gt_unit, unit_valid, o, terms, total);
+    AddRefinementLoss(out.refined, gt_unit, unit_valid, o, false, terms, total);
   terms.total = total;
   return terms;
 }

@@ -9,6 +9,8 @@
 //        candidate with least error if under 3 px, negatives = those over 5 px.
 //   L_r  refinement: L2 between the refined and the true target inside the window, and a
 //        BCE on the fine confidence (positive: true target in the window and error < 1.6 px).
+//        The middle refinement (ours, EtoConfig::mid_window) gets the same L2 inside its
+//        own window, with its own weight and scale.
 #pragma once
 
 #include <torch/torch.h>
@@ -34,10 +36,11 @@ struct LossOptions {
   double w_classify = 100.0, w_position = 1.5, w_confidence = 20.0;
   double w_segmentation = 5.0;
   double w_refine_position = 100.0, w_refine_confidence = 10.0;
+  double w_mid_position = 100.0;  // ours: the middle refinement's L2
   // theta_1, in cells (Chebyshev distance between predicted and true target cell).
   int theta1_cells = 1;
   // Position errors are divided by these before squaring / weighting (pixels).
-  double position_scale_px = 8.0, refine_scale_px = 2.0;
+  double position_scale_px = 8.0, refine_scale_px = 2.0, mid_scale_px = 8.0;
   // Fraction of the largest correspondence errors dropped (outlier trimming).
   double trim = 0.1;
   double seg_positive_px = 3.0, seg_negative_px = 5.0, focal_gamma = 2.0;

@@ -165,6 +165,27 @@ TEST(Losses, Base8BasicFallsUnderGradientSteps) {
   }
 }
 
+// The middle refinement's L2 is in the fine stage and falls with the rest; the M3 window
+// then sits where the middle refinement put it.
+TEST(Losses, MiddleRefinementFallsUnderGradientSteps) {
+  Fixture f("full-m2");
+  f.net->train();
+  torch::optim::Adam opt(f.net->parameters(), torch::optim::AdamOptions(3e-3));
+  double first = 0, last = 0;
+  for (int i = 0; i < 40; ++i) {
+    const model::NetworkOutput out = f.Forward();
+    ASSERT_TRUE(out.mid_refined.P_t.defined());
+    EXPECT_TRUE(torch::allclose(out.refined.centre, model::SnapToFineCell(out.mid_refined.P_t)));
+    LossTerms t = ComputeLosses(out, f.Gt(), f.size, f.net->config(), Stage::kFine, {});
+    ASSERT_TRUE(t.parts.count("mid_position") && t.metrics.count("mid_fine_in_window"));
+    opt.zero_grad();
+    t.total.backward();
+    opt.step();
+    (i == 0 ? first : last) = t.parts.at("mid_position");
+  }
+  EXPECT_LT(last, 0.6 * first) << first << " -> " << last;
+}
+
 TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   const TrainConfig c = TinyRecipe();
   const std::string straight = testing::ScratchDir(), split = testing::ScratchDir();

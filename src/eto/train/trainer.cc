@@ -136,7 +136,8 @@ namespace eto::train {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confidence,
                                    w_segmentation, w_refine_position, w_refine_confidence,
-                                   theta1_cells, position_scale_px, refine_scale_px, trim,
+                                   w_mid_position, theta1_cells, position_scale_px,
+                                   refine_scale_px, mid_scale_px, trim,
                                    seg_positive_px, seg_negative_px, focal_gamma,
                                    fine_positive_px)
 
@@ -257,7 +258,16 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     start = state.at("step");
     best_score = state.value("best_score", -1.0);
   } else if (!c.init.empty()) {
-    net = model::LoadWeights(c.init);
+    // The init file's network, turned into the recipe's variant: modules that the file lacks
+    // (e.g. the middle refinement of full-m2 started from a full model) start from the seed.
+    model::EtoConfig mc = model::ReadWeightsConfig(c.init);
+    if (mc.VariantName() != c.variant) mc.ApplyVariant(c.variant);
+    torch::manual_seed(c.seed);
+    net = model::EtoNetwork(mc);
+    const auto fresh = model::InitFromWeights(c.init, net);
+    if (!fresh.empty() && distributed.rank == 0)
+      std::fprintf(stderr, "eto train: %zu tensors not in %s start from the seed (%s, ...)\n",
+                   fresh.size(), c.init.c_str(), fresh.front().c_str());
   } else {
     torch::manual_seed(c.seed);
     model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
