@@ -1,9 +1,14 @@
 #include "eto/data/depth_pairs.h"
 
+#include <fmt/ranges.h>
+
+#include <opencv2/hdf.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <sstream>
 
@@ -70,43 +75,140 @@ ScanNetPairs::ScanNetPairs(const std::string& root, const std::string& pairs_fil
   ETO_REQUIRE(!pairs_.empty(), "pair list '{}' lists no pairs", pairs_file);
 }
 
-DepthPairBatch ScanNetPairs::Load(const std::vector<int64_t>& indices, const PairOptions& o,
-                                  uint64_t seed, const torch::Device& device) const {
+DepthPairs::View ScanNetPairs::ReadView(size_t index, int k) const {
+  const Pair& pair = pairs_[index];
+  const std::string dir = root_ + "/" + pair.scene;
+  const std::string& frame = k == 0 ? pair.frame0 : pair.frame1;
+  View v;
+  v.colour = LoadImage(ColourPath(dir, frame));
+  const std::string depth_path = dir + "/depth/" + frame + ".png";
+  const cv::Mat depth = cv::imread(depth_path, cv::IMREAD_UNCHANGED);
+  ETO_REQUIRE(depth.type() == CV_16UC1, "'{}' must be a 16-bit single-channel PNG", depth_path);
+  depth.convertTo(v.depth, CV_32F, 1.0 / 1000.0);
+  const torch::Tensor K = ReadMatrix(dir + "/intrinsic/intrinsic_color.txt", 3).contiguous();
+  std::memcpy(v.K.val, K.data_ptr<double>(), 9 * sizeof(double));
+  return v;
+}
+
+cv::Matx44d ScanNetPairs::RelativePose(size_t index) const {
+  const Pair& pair = pairs_[index];
+  const std::string dir = root_ + "/" + pair.scene;
+  // Camera-to-world poses P0, P1: X1 = P1^-1 P0 X0.
+  const auto T = torch::matmul(torch::inverse(ReadMatrix(dir + "/pose/" + pair.frame1 + ".txt", 4)),
+                               ReadMatrix(dir + "/pose/" + pair.frame0 + ".txt", 4))
+                     .contiguous();
+  cv::Matx44d out;
+  std::memcpy(out.val, T.data_ptr<double>(), 16 * sizeof(double));
+  return out;
+}
+
+std::string MegaDepthPairs::DepthPath(const std::string& image_path) {
+  const size_t at = image_path.rfind("/imgs/");
+  ETO_REQUIRE(at != std::string::npos,
+              "'{}': a MegaDepth image must lie in an 'imgs' folder (its depth is found in the "
+              "sibling 'depths' folder)",
+              image_path);
+  const fs::path name = fs::path(image_path.substr(at + 6)).replace_extension(".h5");
+  return image_path.substr(0, at) + "/depths/" + name.string();
+}
+
+MegaDepthPairs::MegaDepthPairs(const std::string& root, const std::string& pairs_file)
+    : pairs_(ReadPosePairs(pairs_file, root)) {
+  ETO_REQUIRE(!pairs_.empty(), "pair list '{}' lists no pairs", pairs_file);
+  for (size_t i = 0; i < pairs_.size(); ++i) {
+    const PosePair& p = pairs_[i];
+    ETO_REQUIRE(p.rot0 == 0 && p.rot1 == 0,
+                "{}: pair {} ({} {}) has rot0/rot1 {} {}; training pairs must be unrotated (0 0)",
+                pairs_file, i + 1, p.name0, p.name1, p.rot0, p.rot1);
+    for (const std::string& path : {p.image0, p.image1, DepthPath(p.image0), DepthPath(p.image1)})
+      ETO_REQUIRE(fs::exists(path), "{}: pair {} ({} {}): '{}' does not exist", pairs_file, i + 1,
+                  p.name0, p.name1, path);
+  }
+}
+
+DepthPairs::View MegaDepthPairs::ReadView(size_t index, int k) const {
+  const PosePair& p = pairs_[index];
+  View v;
+  const std::string& image = k == 0 ? p.image0 : p.image1;
+  v.colour = LoadImage(image);
+  v.K = k == 0 ? p.K0 : p.K1;
+  const std::string path = DepthPath(image);
+  // OpenCV's HDF5 wrapper does not report a file that is not HDF5: check its signature.
+  char signature[8] = {};
+  std::ifstream(path, std::ios::binary).read(signature, sizeof signature);
+  ETO_REQUIRE(std::memcmp(signature, "\x89HDF\r\n\x1a\n", 8) == 0,
+              "cannot read the depth map '{}': not an HDF5 file", path);
+  cv::Mat depth;
+  try {
+    const cv::Ptr<cv::hdf::HDF5> h5 = cv::hdf::open(path);
+    const bool has = h5->hlexists("depth");
+    if (has) h5->dsread(depth, "depth");
+    h5->close();
+    ETO_REQUIRE(has, "'{}' has no dataset 'depth'", path);
+  } catch (const cv::Exception& e) {
+    throw InvalidInput(fmt::format("cannot read the depth map '{}': {}", path, e.what()));
+  }
+  ETO_REQUIRE(depth.dims == 2 && depth.channels() == 1 && !depth.empty(),
+              "'{}': dataset 'depth' must be a 2-D single-channel array", path);
+  depth.convertTo(v.depth, CV_32F);
+  ETO_REQUIRE(v.depth.size() == v.colour.size(),
+              "'{}' is {}x{}, its image '{}' {}x{}: depth and image must have the same size", path,
+              v.depth.cols, v.depth.rows, image, v.colour.cols, v.colour.rows);
+  cv::patchNaNs(v.depth, 0.0);
+  return v;
+}
+
+cv::Matx44d MegaDepthPairs::RelativePose(size_t index) const {
+  const PosePair& p = pairs_[index];
+  cv::Matx44d T = cv::Matx44d::eye();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) T(r, c) = p.R(r, c);
+    T(r, 3) = p.t[r];
+  }
+  return T;
+}
+
+std::unique_ptr<DepthPairs> OpenDepthPairs(const std::string& layout, const std::string& root,
+                                           const std::string& pairs_file) {
+  if (layout == "scannet") return std::make_unique<ScanNetPairs>(root, pairs_file);
+  if (layout == "megadepth") return std::make_unique<MegaDepthPairs>(root, pairs_file);
+  throw InvalidInput(fmt::format("unknown depth-pair layout '{}'; use {}", layout,
+                                 fmt::join(DepthLayoutNames(), " or ")));
+}
+
+std::vector<std::string> DepthLayoutNames() { return {"scannet", "megadepth"}; }
+
+DepthPairBatch DepthPairs::Load(const std::vector<int64_t>& indices, const PairOptions& o,
+                                uint64_t seed, const torch::Device& device) const {
   o.Check();
-  ResizeOptions size;
-  size.mode = ResizeOptions::Mode::kFixed;
-  size.width = o.width;
-  size.height = o.height;
+  ETO_REQUIRE(size() > 0, "no depth pairs to load");
+  ResizeOptions size_options;
+  size_options.mode = ResizeOptions::Mode::kFixed;
+  size_options.width = o.width;
+  size_options.height = o.height;
+  const auto as_tensor = [](const double* values, int64_t n) {
+    return torch::from_blob(const_cast<double*>(values), {n, n}, torch::kDouble);
+  };
   std::vector<torch::Tensor> im[2], dp[2], K[2], T;
   for (const int64_t index : indices) {
-    const Pair& pair = pairs_[static_cast<size_t>(index) % pairs_.size()];
-    const std::string dir = root_ + "/" + pair.scene;
-    const torch::Tensor Kc = ReadMatrix(dir + "/intrinsic/intrinsic_color.txt", 3);
-    torch::Tensor pose[2];
+    const size_t pair = static_cast<size_t>(index) % size();
     for (int k = 0; k < 2; ++k) {
-      const std::string& frame = k == 0 ? pair.frame0 : pair.frame1;
-      const cv::Mat colour = LoadImage(ColourPath(dir, frame));
-      const cv::Mat depth = cv::imread(dir + "/depth/" + frame + ".png", cv::IMREAD_UNCHANGED);
-      ETO_REQUIRE(depth.type() == CV_16UC1, "'{}/depth/{}.png' must be a 16-bit single-channel PNG",
-                  dir, frame);
-      const ResizedImage rc = ResizeImage(colour, size);
+      const View v = ReadView(pair, k);
+      const ResizedImage rc = ResizeImage(v.colour, size_options);
       cv::Mat rd;
-      cv::resize(depth, rd, {o.width, o.height}, 0, 0, cv::INTER_NEAREST);
+      cv::resize(v.depth, rd, {o.width, o.height}, 0, 0, cv::INTER_NEAREST);
       const auto t = model::ImageToChannels(rc.image, o.in_channels).to(torch::kFloat).div(255.0);
       std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(index) * 2 + k);
       auto gen = at::detail::createCPUGenerator(rng());
       im[k].push_back(ApplyPhotometric(t, o.photometric, rng, gen).to(device));
-      cv::Mat metres;
-      rd.convertTo(metres, CV_32F, 1.0 / 1000.0);
-      dp[k].push_back(torch::from_blob(metres.data, {metres.rows, metres.cols}, torch::kFloat)
+      dp[k].push_back(torch::from_blob(rd.data, {rd.rows, rd.cols}, torch::kFloat)
                           .to(device, torch::kFloat, false, true));
       const cv::Matx33d S = rc.transform.Matrix();
-      const auto St = torch::from_blob(const_cast<double*>(S.val), {3, 3}, torch::kDouble);
-      K[k].push_back(torch::matmul(St, Kc).to(device, torch::kFloat));
-      pose[k] = ReadMatrix(dir + "/pose/" + frame + ".txt", 4);
+      K[k].push_back(torch::matmul(as_tensor(S.val, 3), as_tensor(v.K.val, 3))
+                         .to(device, torch::kFloat));
     }
-    // Camera-to-world poses P0, P1: X1 = P1^-1 P0 X0.
-    T.push_back(torch::matmul(torch::inverse(pose[1]), pose[0]).to(device, torch::kFloat));
+    const cv::Matx44d rel = RelativePose(pair);
+    T.push_back(as_tensor(rel.val, 4).to(device, torch::kFloat));
   }
   return {torch::stack(im[0]), torch::stack(im[1]), torch::stack(dp[0]), torch::stack(dp[1]),
           torch::stack(K[0]), torch::stack(K[1]), torch::stack(T)};

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <opencv2/hdf.hpp>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -80,6 +82,74 @@ TEST(ScanNetPairs, MissingFilesAndBadLinesAreReported) {
   }
   WriteFileAtomic(root + "/bad.txt", "sceneX 0\n");
   EXPECT_THROW(ScanNetPairs(root, root + "/bad.txt"), InvalidInput);
+}
+
+// The same scene in MegaDepth's layout (HDF5 depth, 38-token pair list with K and T) loads
+// exactly as it does in ScanNet's (PNG millimetres, pose files).
+TEST(MegaDepthPairs, LoadTheSameBatchAsTheScanNetLayout) {
+  const std::string scannet = testing::ScratchDir(), megadepth = testing::ScratchDir();
+  testing::WriteTwoViewScene(scannet, "scene0000_00");
+  testing::WriteTwoViewScene(megadepth, "0015", testing::SceneLayout::kMegaDepth);
+  const auto a = OpenDepthPairs("scannet", scannet, scannet + "/pairs.txt");
+  const auto b = OpenDepthPairs("megadepth", megadepth, megadepth + "/pairs.txt");
+  ASSERT_EQ(b->size(), 1u);
+  PairOptions o;
+  o.width = 96;  // resized, not the stored 160 x 128: K and depth follow the resize
+  o.height = 64;
+  const DepthPairBatch x = a->Load({0}, o, 7), y = b->Load({0}, o, 7);
+  EXPECT_TRUE(torch::equal(x.image0, y.image0));
+  EXPECT_TRUE(torch::equal(x.image1, y.image1));
+  EXPECT_TRUE(torch::equal(x.depth0, y.depth0));
+  EXPECT_TRUE(torch::equal(x.depth1, y.depth1));
+  EXPECT_TRUE(torch::allclose(x.K0, y.K0, 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(x.K1, y.K1, 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(x.T_0to1, y.T_0to1, 1e-5, 1e-5));
+  EXPECT_NEAR(y.K0[0][0][0].item<float>(), 150.f * 96 / 160, 1e-4);
+  EXPECT_GT((y.depth0 > 0).sum().item<int64_t>(), 96 * 64 / 2);
+  EXPECT_EQ(MegaDepthPairs::DepthPath("a/0015/dense0/imgs/x.y.jpg"), "a/0015/dense0/depths/x.y.h5");
+  EXPECT_THROW(MegaDepthPairs::DepthPath("a/0015/x.jpg"), InvalidInput);
+  EXPECT_THROW(OpenDepthPairs("kitti", scannet, scannet + "/pairs.txt"), InvalidInput);
+}
+
+TEST(MegaDepthPairs, BadListsAndDepthFilesAreReported) {
+  const std::string root = testing::ScratchDir();
+  testing::WriteTwoViewScene(root, "0015", testing::SceneLayout::kMegaDepth);
+  const std::string line = ReadFile(root + "/pairs.txt", "pairs");
+  const auto expect_error = [&](const std::string& list, const std::string& needle) {
+    WriteFileAtomic(root + "/edited.txt", list);
+    try {
+      MegaDepthPairs pairs(root, root + "/edited.txt");
+      PairOptions o;
+      o.width = 64;
+      o.height = 64;
+      pairs.Load({0}, o, 1);
+      ADD_FAILURE() << "no error for " << needle;
+    } catch (const InvalidInput& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  std::string rotated = line;
+  rotated.replace(rotated.find(" 0 0 "), 5, " 1 0 ");
+  expect_error(rotated, "unrotated");
+  std::string missing = line;
+  missing.replace(missing.find("imgs/10.png"), 11, "imgs/11.png");
+  expect_error(missing, "does not exist");
+  expect_error("0015/dense0/imgs/0.png 0015/dense0/imgs/10.png 0 0\n", "edited.txt:1:");
+  // A depth file without the 'depth' dataset, and one of the wrong size.
+  const std::string depth0 = root + "/0015/dense0/depths/0.h5";
+  const auto rewrite = [&](const std::string& dataset) {
+    std::filesystem::remove(depth0);
+    const cv::Ptr<cv::hdf::HDF5> h5 = cv::hdf::open(depth0);
+    h5->dscreate(8, 8, CV_32F, dataset);
+    h5->dswrite(cv::Mat::ones(8, 8, CV_32F), dataset);
+    h5->close();
+  };
+  rewrite("other");
+  expect_error(line, "no dataset 'depth'");
+  rewrite("depth");
+  expect_error(line, "same size");
+  WriteFileAtomic(root + "/0015/dense0/depths/0.h5", "not hdf5");
+  expect_error(line, "cannot read the depth map");
 }
 
 TEST(HomographyGroundTruth, MapsAndFlagsOutsidePoints) {

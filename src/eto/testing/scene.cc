@@ -2,10 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <fmt/ranges.h>
+
+#include <opencv2/hdf.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <filesystem>
+#include <vector>
 
 #include "eto/image/synthetic.h"
 #include "eto/util/fs.h"
@@ -33,16 +37,30 @@ cv::Mat RenderView(const cv::Matx44d& pose, const cv::Matx33d& K, cv::Size size,
   return colour;
 }
 
-void Render(const std::string& dir, const std::string& frame, const cv::Matx44d& pose,
-            const cv::Mat& texture) {
-  cv::Mat depth;
-  const cv::Mat colour = RenderView(pose, kK, {kW, kH}, texture, &depth);
-  cv::imwrite(dir + "/color/" + frame + ".png", colour);
-  cv::imwrite(dir + "/depth/" + frame + ".png", depth);
+void WritePose(const std::string& path, const cv::Matx44d& pose) {
   std::string text;
   for (int r = 0; r < 4; ++r)
     text += fmt::format("{} {} {} {}\n", pose(r, 0), pose(r, 1), pose(r, 2), pose(r, 3));
-  WriteFileAtomic(dir + "/pose/" + frame + ".txt", text);
+  WriteFileAtomic(path, text);
+}
+
+void Render(const std::string& dir, const std::string& frame, const cv::Matx44d& pose,
+            const cv::Mat& texture, SceneLayout layout) {
+  cv::Mat depth;
+  const cv::Mat colour = RenderView(pose, kK, {kW, kH}, texture, &depth);
+  if (layout == SceneLayout::kScanNet) {
+    cv::imwrite(dir + "/color/" + frame + ".png", colour);
+    cv::imwrite(dir + "/depth/" + frame + ".png", depth);
+    WritePose(dir + "/pose/" + frame + ".txt", pose);
+    return;
+  }
+  cv::imwrite(dir + "/dense0/imgs/" + frame + ".png", colour);
+  cv::Mat metres;
+  depth.convertTo(metres, CV_32F, 1.0 / 1000.0);  // as the ScanNet loader converts millimetres
+  const cv::Ptr<cv::hdf::HDF5> h5 = cv::hdf::open(dir + "/dense0/depths/" + frame + ".h5");
+  h5->dscreate(metres.rows, metres.cols, CV_32F, "depth");
+  h5->dswrite(metres, "depth");
+  h5->close();
 }
 }  // namespace
 
@@ -63,20 +81,36 @@ SceneHit CastRay(const cv::Matx44d& P, double u, double v, const cv::Matx33d& K)
   return best;
 }
 
-cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene) {
+cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
+                              SceneLayout layout) {
   const std::string dir = root + "/" + scene;
-  for (const char* sub : {"color", "depth", "pose", "intrinsic"})
+  const bool scannet = layout == SceneLayout::kScanNet;
+  for (const char* sub : scannet ? std::vector<const char*>{"color", "depth", "pose", "intrinsic"}
+                                 : std::vector<const char*>{"dense0/imgs", "dense0/depths"})
     std::filesystem::create_directories(dir + "/" + sub);
-  WriteFileAtomic(dir + "/intrinsic/intrinsic_color.txt",
-                  fmt::format("{} 0 {} 0\n0 {} {} 0\n0 0 1 0\n0 0 0 1\n", kK(0, 0), kK(0, 2),
-                              kK(1, 1), kK(1, 2)));
   const cv::Mat texture = MakeTexturedImage({600, 500}, 5);
   const double a = 0.12;  // camera 1: moved right, turned back towards the scene
   const cv::Matx44d pose1(std::cos(a), 0, -std::sin(a), 0.9, 0, 1, 0, 0.05, std::sin(a), 0,
                           std::cos(a), 0.1, 0, 0, 0, 1);
-  Render(dir, "0", cv::Matx44d::eye(), texture);
-  Render(dir, "10", pose1, texture);
-  WriteFileAtomic(root + "/pairs.txt", "# scene frame0 frame1\n" + scene + " 0 10\n");
+  Render(dir, "0", cv::Matx44d::eye(), texture, layout);
+  Render(dir, "10", pose1, texture, layout);
+  if (scannet) {
+    WriteFileAtomic(dir + "/intrinsic/intrinsic_color.txt",
+                    fmt::format("{} 0 {} 0\n0 {} {} 0\n0 0 1 0\n0 0 0 1\n", kK(0, 0), kK(0, 2),
+                                kK(1, 1), kK(1, 2)));
+    WriteFileAtomic(root + "/pairs.txt", "# scene frame0 frame1\n" + scene + " 0 10\n");
+    return pose1;
+  }
+  // Camera 0 is the world frame: T_0to1 = pose1^-1.
+  const cv::Matx44d T = pose1.inv();
+  const auto values = [](const double* v, int n) {
+    std::vector<std::string> s;
+    for (int i = 0; i < n; ++i) s.push_back(fmt::format("{:.17g}", v[i]));
+    return fmt::format("{}", fmt::join(s, " "));
+  };
+  WriteFileAtomic(root + "/pairs.txt",
+                  fmt::format("{0}/dense0/imgs/0.png {0}/dense0/imgs/10.png 0 0 {1} {1} {2}\n", scene,
+                              values(kK.val, 9), values(T.val, 16)));
   return pose1;
 }
 

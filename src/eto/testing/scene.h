@@ -1,6 +1,6 @@
 // A generated 3D scene for depth + pose tests: a textured wall (z = 6) and a nearer square
 // occluder (z = 3, |x|, |y| < 0.5) rendered from cameras with known poses, written in
-// ScanNet's export layout (see eto/data/depth_pairs.h).
+// ScanNet's export layout or MegaDepth's (see eto/data/depth_pairs.h).
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -21,9 +21,13 @@ struct SceneHit {
 SceneHit CastRay(const cv::Matx44d& cam_to_world, double u, double v,
                  const cv::Matx33d& K = SceneIntrinsics());
 
-// Writes ROOT/<scene>/{color,depth,pose,intrinsic} for two views (frames "0" and "10") and
-// ROOT/pairs.txt listing the pair. Returns pose1 (pose0 is the identity).
-cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene);
+enum class SceneLayout { kScanNet, kMegaDepth };
+// Writes two views (frames "0" and "10") and ROOT/pairs.txt listing the pair. ScanNet:
+// ROOT/<scene>/{color,depth,pose,intrinsic}; MegaDepth: ROOT/<scene>/dense0/{imgs,depths}
+// with a 38-token pair line (the same depths, in metres). Returns pose1 (pose0 is the
+// identity).
+cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
+                              SceneLayout layout = SceneLayout::kScanNet);
 
 // Writes `views` photographs of the same scene (width x height, focal 1.1 * width) from
 // cameras spread along a horizontal arc facing it, as DIR/view_00.png, view_01.png, ...

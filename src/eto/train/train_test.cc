@@ -245,20 +245,26 @@ TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
   EXPECT_TRUE(moved);  // they trained, identically
 }
 
-TEST(Trainer, TrainsOnDepthPosePairsInScanNetLayout) {
-  const std::string root = testing::ScratchDir();
-  testing::WriteTwoViewScene(root, "scene0000_00");
-  TrainConfig c = TinyRecipe();
-  c.scannet_root = root;
-  c.scannet_pairs = root + "/pairs.txt";
-  c.pairs.width = testing::kSceneWidth;
-  c.pairs.height = testing::kSceneHeight;
-  c.steps = 3;
-  const std::string out = testing::ScratchDir();
-  const TrainSummary s = Train(c, out, false, false);
-  EXPECT_EQ(s.steps_done, 3);
-  EXPECT_TRUE(std::isfinite(s.last_loss));
-  EXPECT_GT(s.last_loss, 0.0);
+TEST(Trainer, TrainsOnDepthPosePairsInScanNetAndMegaDepthLayouts) {
+  for (const auto layout : {testing::SceneLayout::kScanNet, testing::SceneLayout::kMegaDepth}) {
+    const std::string root = testing::ScratchDir();
+    testing::WriteTwoViewScene(root, "scene0000_00", layout);
+    TrainConfig c = TinyRecipe();
+    c.depth_layout = layout == testing::SceneLayout::kScanNet ? "scannet" : "megadepth";
+    c.depth_root = root;
+    c.depth_pairs = root + "/pairs.txt";
+    c.pairs.width = testing::kSceneWidth;
+    c.pairs.height = testing::kSceneHeight;
+    c.steps = 3;
+    const std::string out = testing::ScratchDir();
+    const TrainSummary s = Train(c, out, false, false);
+    EXPECT_EQ(s.steps_done, 3) << c.depth_layout;
+    EXPECT_TRUE(std::isfinite(s.last_loss)) << c.depth_layout;
+    EXPECT_GT(s.last_loss, 0.0) << c.depth_layout;
+  }
+  TrainConfig bad = TinyRecipe();
+  bad.depth_layout = "kitti";
+  EXPECT_THROW(bad.Check(), InvalidInput);
 }
 
 TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {

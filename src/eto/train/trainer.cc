@@ -121,6 +121,8 @@ void TrainConfig::Check() const {
   ETO_REQUIRE(log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
               "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
+  ETO_REQUIRE(depth_layout == "scannet" || depth_layout == "megadepth",
+              "depth_layout must be scannet or megadepth, got '{}'", depth_layout);
 }
 
 }  // namespace eto::train
@@ -146,7 +148,8 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
           {"width", c.pairs.width}, {"height", c.pairs.height},
           {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
-          {"scannet_root", c.scannet_root}, {"scannet_pairs", c.scannet_pairs},
+          {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
+          {"depth_pairs", c.depth_pairs},
           {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
           {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
@@ -184,8 +187,9 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("height").get_to(c.pairs.height);
     m.at("homography").get_to(c.pairs.homography);
     m.at("photometric").get_to(c.pairs.photometric);
-    m.at("scannet_root").get_to(c.scannet_root);
-    m.at("scannet_pairs").get_to(c.scannet_pairs);
+    m.at("depth_layout").get_to(c.depth_layout);
+    m.at("depth_root").get_to(c.depth_root);
+    m.at("depth_pairs").get_to(c.depth_pairs);
     m.at("stage").get_to(c.stage);
     m.at("batch_size").get_to(c.batch_size);
     m.at("steps").get_to(c.steps);
@@ -210,8 +214,8 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
   };
   resolve(c.photos);
   resolve(c.init);
-  resolve(c.scannet_root);
-  resolve(c.scannet_pairs);
+  resolve(c.depth_root);
+  resolve(c.depth_pairs);
   c.Check();
   return c;
 }
@@ -307,13 +311,13 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                      c.validation_every);
 #ifdef ETO_WITH_OPENCV
-  std::unique_ptr<data::ScanNetPairs> scannet;
-  if (!c.scannet_pairs.empty())
-    scannet = std::make_unique<data::ScanNetPairs>(c.scannet_root, c.scannet_pairs);
+  std::unique_ptr<data::DepthPairs> depth_pairs;
+  if (!c.depth_pairs.empty())
+    depth_pairs = data::OpenDepthPairs(c.depth_layout, c.depth_root, c.depth_pairs);
 #else
   // The torch-only build reads neither images nor depth maps: only photo packs.
-  ETO_REQUIRE(c.scannet_pairs.empty(), "scannet_pairs needs the OpenCV build of eto");
-  const bool scannet = false;
+  ETO_REQUIRE(c.depth_pairs.empty(), "depth_pairs needs the OpenCV build of eto");
+  const bool depth_pairs = false;
   std::fprintf(stderr, "eto train: this torch-only build has no validation (it needs OpenCV's "
                          "RANSAC); checkpoints only\n");
 #endif
@@ -338,9 +342,9 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
       idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
     torch::Tensor image0, image1;
     std::unique_ptr<data::GroundTruth> gt;
-    if (scannet) {
+    if (depth_pairs) {
 #ifdef ETO_WITH_OPENCV
-      auto b = scannet->Load(idx, c.pairs, c.seed, device);
+      auto b = depth_pairs->Load(idx, c.pairs, c.seed, device);
       image0 = b.image0;
       image1 = b.image1;
       gt = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);

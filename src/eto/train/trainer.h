@@ -25,10 +25,10 @@ struct TrainConfig {
   int validation_every = 20;
   int cache_side = 480;
   data::PairOptions pairs;
-  // Optional real pairs with depth + pose in ScanNet's export layout (eto/data/depth_pairs.h):
-  // when `scannet_pairs` is set, training batches come from them (validation still uses
-  // synthetic pairs from `photos`).
-  std::string scannet_root, scannet_pairs;
+  // Optional real pairs with depth + pose (eto/data/depth_pairs.h): when `depth_pairs` is
+  // set, training batches come from them (validation still uses synthetic pairs from
+  // `photos`). depth_layout: "scannet" or "megadepth".
+  std::string depth_layout = "scannet", depth_root, depth_pairs;
   // Optimisation.
   std::string stage = "coarse";  // coarse, fine, end2end
   int batch_size = 4;
