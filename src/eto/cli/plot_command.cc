@@ -21,6 +21,7 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
   Series c3{"corner acc <3px", {}, {}}, c5{"corner acc <5px", {}, {}}, pt{"point acc <1px", {}, {}};
   // The fine stage logs its own batch metrics instead of the coarse cell accuracy.
   Series pick{"segmentation pick ok", {}, {}}, window{"truth in refine window", {}, {}};
+  Series mid{"truth in middle window", {}, {}};  // full-m2: the M2 window (+-24 px)
   std::string line;
   int rows = 0;
   while (std::getline(in, line)) {
@@ -49,6 +50,10 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
         window.x.push_back(step);
         window.y.push_back(100 * m["fine_in_window"].get<double>());
       }
+      if (m.contains("mid_fine_in_window")) {
+        mid.x.push_back(step);
+        mid.y.push_back(100 * m["mid_fine_in_window"].get<double>());
+      }
       ++rows;
     }
     if (j.contains("validation")) {
@@ -61,9 +66,11 @@ void RunPlotLog(const std::string& log_path, const std::string& out) {
   }
   ETO_REQUIRE(rows > 0, "training log '{}' has no training rows", log_path);
   const cv::Mat a = LinePlot({loss}, {"training loss", "step", "loss", true});
+  std::vector<Series> fine{pick, window};
+  if (!mid.x.empty()) fine.push_back(mid);
   const cv::Mat b =
       exact.x.empty() && !(pick.x.empty() && window.x.empty())
-          ? LinePlot({pick, window}, {"fine stage (training batches)", "step", "%"})
+          ? LinePlot(fine, {"fine stage (training batches)", "step", "%"})
           : LinePlot({exact, near}, {"coarse cell accuracy (training batches)", "step", "%"});
   const cv::Mat c = LinePlot({c3, c5, pt}, {"validation (held-apart photos)", "step", "%"});
   SaveImage(out, HConcat({a, b, c}));
