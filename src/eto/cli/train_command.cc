@@ -1,5 +1,6 @@
 // eto train --config FILE --out DIR [--resume] [--stop-after N]
 // eto export CHECKPOINT --out FILE
+// eto validate --config FILE --model FILE [--pairs N] (OpenCV build)
 // eto pack-photos --photos DIR --out FILE.etop (OpenCV build)
 #include <fmt/format.h>
 
@@ -7,6 +8,7 @@
 #include <memory>
 
 #include "eto/cli/commands.h"
+#include "eto/model/weights.h"
 #include "eto/train/trainer.h"
 #include "eto/util/check.h"
 
@@ -59,6 +61,32 @@ void AddTrainCommand(CLI::App& app) {
     train::ExportCheckpoint(e->first, e->second);
     fmt::print("wrote {}\n", e->second);
   });
+
+#ifdef ETO_WITH_OPENCV
+  // The training run's validation, on as many held-apart pairs as asked: to compare
+  // checkpoints on more pairs than a run validates with, never on evaluation pairs.
+  struct ValidateArgs {
+    std::string config, model;
+    int pairs = 0;
+  };
+  auto v = std::make_shared<ValidateArgs>();
+  CLI::App* va = app.add_subcommand(
+      "validate", "Validate a weights file as a recipe's training run does (held-apart photos)");
+  va->add_option("--config,-c", v->config, "the recipe (photos, pair size, validation split)")
+      ->required();
+  va->add_option("--model,-m", v->model, "weights file to validate")->required();
+  va->add_option("--pairs", v->pairs, "validation pairs (default: the recipe's validation_pairs)")
+      ->check(CLI::Range(1, 100000));
+  va->callback([v] {
+    train::TrainConfig c = train::LoadTrainConfig(v->config);
+    if (v->pairs > 0) c.validation_pairs = v->pairs;
+    model::EtoNetwork net = model::LoadWeights(v->model);
+    net->to(torch::Device(c.device));
+    const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
+                                       c.validation_every);
+    fmt::print("{}\n", train::Validate(net, photos, c).dump());
+  });
+#endif
 }
 
 }  // namespace eto::cli

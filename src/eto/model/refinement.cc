@@ -16,7 +16,8 @@ torch::Tensor SampleWindows(const torch::Tensor& m3, const torch::Tensor& centre
 
 // Cells of a map f [B, C, h, w] of the lattice's level at window positions around lattice
 // points `centres` [B, N, 2]: [B, N, K, C], zeros outside the map. Exact gathers, no
-// interpolation.
+// interpolation: rows of one [B*h*w + 1, C] table whose last row is zero (for cells outside
+// the map), so that it is a plain row copy (index_select), not a per-channel gather.
 torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
                             const torch::Tensor& centres, const torch::Tensor& offsets) {
   const int64_t B = f.size(0), C = f.size(1), h = f.size(2), w = f.size(3);
@@ -25,10 +26,12 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
                          .to(torch::kLong);                       // [B, N, K, 2]
   const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);
   const auto inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h);
-  const auto index = (cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1)).view({B, N * K, 1});
-  const auto flat = f.flatten(2).transpose(1, 2);                 // [B, h*w, C]
-  const auto out = torch::gather(flat, 1, index.expand({B, N * K, C})).view({B, N, K, C});
-  return out * inside.unsqueeze(-1).to(out.scalar_type());
+  const auto batch = torch::arange(B, cells.options()).view({B, 1, 1}) * (h * w);
+  const auto index = (batch + cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1))
+                         .masked_fill(~inside, B * h * w);
+  const auto table =
+      torch::cat({f.permute({0, 2, 3, 1}).reshape({B * h * w, C}), torch::zeros({1, C}, f.options())});
+  return table.index_select(0, index.flatten()).view({B, N, K, C});
 }
 
 }  // namespace
@@ -65,23 +68,36 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   const int64_t B = P_t.size(0), N = P_t.size(1);
   r.offsets = lattice_.WindowOffsets(window_, P_t.options());
   r.centre = lattice_.Snap(P_t);
-  const int64_t K = r.offsets.size(0), C = target.size(1), D = C / heads_;
-  // kv(f + e_k) = W f + (W e_k + b): project the target map once (every window cell is a
-  // map cell, since the window is centred on a lattice point), then gather the windows.
+  const int64_t K = r.offsets.size(0), C = target.size(1), H = heads_, D = C / H;
+  // kv(f + e_k) = W f + (W e_k + b) = g + e: project the target map once (every window cell
+  // is a map cell, since the window is centred on a lattice point), gather the windows g, and
+  // keep the window embedding's part e [K, C] apart (it is the same for every match).
   const auto projected = torch::conv2d(target, kv_->weight.view({C, C, 1, 1}));  // [B, C, h, w]
   FlopCount::Add(2.0 * projected.numel() * C);
-  const auto keys = GatherWindows(projected, lattice_, r.centre, r.offsets) +
-                    (torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias);  // [B, N, K, C]
-  const auto q = CountedLinear(q_, query).view({B, N, heads_, 1, D});
-  const auto kv = keys.view({B, N, K, heads_, D}).permute({0, 1, 3, 2, 4});
-  const auto logits = torch::matmul(q, kv.transpose(-1, -2)).squeeze(-2) / std::sqrt(double(D));
+  const auto g = GatherWindows(projected, lattice_, r.centre, r.offsets).view({B * N, K, C});
+  const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;   // [K, C]
+  const auto q = CountedLinear(q_, query).view({B * N, H, D});
+  // Per-head logits q_h . (g + e)_h: the g part as one batched product with a block-diagonal
+  // [C, H] arrangement of q (no [B, N, H, K, D] copy of the windows), the e part per head.
+  const auto eye = torch::eye(H, q.options());
+  const auto q_blocks = (q.unsqueeze(-1) * eye.view({1, H, 1, H})).view({B * N, C, H});
+  const auto e_heads = e.view({K, H, D}).permute({1, 2, 0});                     // [H, D, K]
+  const auto logits =
+      (torch::bmm(g, q_blocks) + torch::matmul(q.transpose(0, 1), e_heads).permute({1, 2, 0})) /
+      std::sqrt(double(D));                                                       // [BN, K, H]
   FlopCount::Add(4.0 * B * N * K * C);
-  const auto attn = torch::softmax(logits, -1);                              // [B, N, h, K]
-  r.weights = attn.mean(2);                                                  // [B, N, K]
-  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                    // soft-argmax
+  const auto attn = torch::softmax(logits, 1);                                  // over K
+  r.weights = attn.mean(-1).view({B, N, K});
+  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                       // soft-argmax
   if (conf_) {
-    const auto message =
-        CountedLinear(merge_, torch::matmul(attn.unsqueeze(-2), kv).squeeze(-2).flatten(-2));
+    // The attended message sum_k attn_kh (g + e)_kh: the diagonal head blocks of attn^T g,
+    // plus attn_h^T e_h.
+    const auto attn_t = attn.transpose(1, 2);                                    // [BN, H, K]
+    const auto from_g = torch::bmm(attn_t, g).view({B * N, H, H, D}).diagonal(0, 1, 2)
+                            .permute({0, 2, 1});                                 // [BN, H, D]
+    const auto from_e = torch::matmul(attn_t.transpose(0, 1), e.view({K, H, D}).transpose(0, 1))
+                            .transpose(0, 1);                                    // [BN, H, D]
+    const auto message = CountedLinear(merge_, (from_g + from_e).reshape({B, N, C}));
     r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
   }
   return r;
