@@ -2,6 +2,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -105,6 +107,26 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
   r = Eto(fmt::format("eval pose --pairs {0}/pairs.txt", dir_));
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.output.find("expected 38 tokens"), std::string::npos) << r.output;
+}
+
+// `eto validate` runs a recipe's validation (held-apart photos) on a weights file, on as many
+// pairs as asked; a missing model is a usage error.
+TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
+  std::filesystem::create_directories(dir_ + "/photos");
+  for (int i = 0; i < 4; ++i)
+    cv::imwrite(fmt::format("{}/photos/p{}.png", dir_, i), testing::MakeTexturedImage({160, 128}, 70 + i));
+  WriteFileAtomic(dir_ + "/recipe.json",
+                  R"({"preset": "tiny", "photos": "photos", "validation_every": 2,
+                      "cache_side": 128, "width": 64, "height": 64})");
+  CliRun r = Eto(fmt::format("model init --preset tiny --variant full-m2 --out {0}/m.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json v = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  EXPECT_EQ(v["pairs"], 5);
+  EXPECT_TRUE(v.contains("corner_acc_3") && v.contains("point_acc_1px")) << r.output;
+  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/none.etow", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
 }
 
 TEST_F(Cli, EtoModelInitMatchAndBench) {
