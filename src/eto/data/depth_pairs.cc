@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -24,20 +25,33 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A 4x4 (or 3x3) matrix from a whitespace-separated text file.
-torch::Tensor ReadMatrix(const std::string& path, int want) {
+// The numbers of a 4x4 (or 3x3) matrix in a whitespace-separated text file, row-major.
+std::vector<double> ReadMatrixValues(const std::string& path) {
   std::istringstream in(ReadFile(path, "matrix file"));
   std::vector<double> v;
   double x;
   while (in >> x) v.push_back(x);
   ETO_REQUIRE(v.size() == 16 || v.size() == 9, "'{}' must hold a 3x3 or 4x4 matrix, found {} numbers",
               path, v.size());
+  return v;
+}
+
+// Intrinsics: the top-left 3x3 block of a 3x3 or 4x4 matrix file.
+cv::Matx33d ReadIntrinsics(const std::string& path) {
+  const std::vector<double> v = ReadMatrixValues(path);
   const int n = v.size() == 16 ? 4 : 3;
-  auto m = torch::from_blob(v.data(), {n, n}, torch::kDouble).clone();
-  if (want == 3) return m.narrow(0, 0, 3).narrow(1, 0, 3).contiguous();
-  ETO_REQUIRE(n == 4, "'{}' must hold a 4x4 pose", path);
-  ETO_REQUIRE(torch::isfinite(m).all().item<bool>(), "'{}' holds a non-finite pose", path);
-  return m;
+  cv::Matx33d K;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) K(r, c) = v[r * n + c];
+  return K;
+}
+
+// A finite 4x4 pose.
+cv::Matx44d ReadPose(const std::string& path) {
+  const std::vector<double> v = ReadMatrixValues(path);
+  ETO_REQUIRE(v.size() == 16, "'{}' must hold a 4x4 pose", path);
+  for (double x : v) ETO_REQUIRE(std::isfinite(x), "'{}' holds a non-finite pose", path);
+  return cv::Matx44d(v.data());
 }
 
 std::string ColourPath(const std::string& dir, const std::string& frame) {
@@ -85,8 +99,7 @@ DepthPairs::View ScanNetPairs::ReadView(size_t index, int k) const {
   const cv::Mat depth = cv::imread(depth_path, cv::IMREAD_UNCHANGED);
   ETO_REQUIRE(depth.type() == CV_16UC1, "'{}' must be a 16-bit single-channel PNG", depth_path);
   depth.convertTo(v.depth, CV_32F, 1.0 / 1000.0);
-  const torch::Tensor K = ReadMatrix(dir + "/intrinsic/intrinsic_color.txt", 3).contiguous();
-  std::memcpy(v.K.val, K.data_ptr<double>(), 9 * sizeof(double));
+  v.K = ReadIntrinsics(dir + "/intrinsic/intrinsic_color.txt");
   return v;
 }
 
@@ -94,12 +107,8 @@ cv::Matx44d ScanNetPairs::RelativePose(size_t index) const {
   const Pair& pair = pairs_[index];
   const std::string dir = root_ + "/" + pair.scene;
   // Camera-to-world poses P0, P1: X1 = P1^-1 P0 X0.
-  const auto T = torch::matmul(torch::inverse(ReadMatrix(dir + "/pose/" + pair.frame1 + ".txt", 4)),
-                               ReadMatrix(dir + "/pose/" + pair.frame0 + ".txt", 4))
-                     .contiguous();
-  cv::Matx44d out;
-  std::memcpy(out.val, T.data_ptr<double>(), 16 * sizeof(double));
-  return out;
+  return ReadPose(dir + "/pose/" + pair.frame1 + ".txt").inv() *
+         ReadPose(dir + "/pose/" + pair.frame0 + ".txt");
 }
 
 std::string MegaDepthPairs::DepthPath(const std::string& image_path) {

@@ -103,14 +103,11 @@ cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
   }
   // Camera 0 is the world frame: T_0to1 = pose1^-1.
   const cv::Matx44d T = pose1.inv();
-  const auto values = [](const double* v, int n) {
-    std::vector<std::string> s;
-    for (int i = 0; i < n; ++i) s.push_back(fmt::format("{:.17g}", v[i]));
-    return fmt::format("{}", fmt::join(s, " "));
-  };
   WriteFileAtomic(root + "/pairs.txt",
-                  fmt::format("{0}/dense0/imgs/0.png {0}/dense0/imgs/10.png 0 0 {1} {1} {2}\n", scene,
-                              values(kK.val, 9), values(T.val, 16)));
+                  fmt::format("{0}/dense0/imgs/0.png {0}/dense0/imgs/10.png 0 0 {1:.17g} {1:.17g} "
+                              "{2:.17g}\n",
+                              scene, fmt::join(kK.val, kK.val + 9, " "),
+                              fmt::join(T.val, T.val + 16, " ")));
   return pose1;
 }
 
