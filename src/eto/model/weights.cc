@@ -69,10 +69,12 @@ EtoConfig ConfigOf(const Parsed& p, const std::string& path) {
 
 // Copies the file's tensors into the network; returns the network's tensors the file lacks,
 // which are errors unless allow_missing.
+// `only` (when set) restricts both sides to the tensors it accepts.
 std::vector<std::string> Fill(const Parsed& p, const std::string& path, EtoNetwork& network,
-                              bool allow_missing = false) {
+                              bool allow_missing = false, const TensorFilter& only = nullptr) {
   std::map<std::string, torch::Tensor> wanted;
-  for (auto& [name, t] : NamedTensors(*network)) wanted[name] = t;
+  for (auto& [name, t] : NamedTensors(*network))
+    if (!only || only(name)) wanted[name] = t;
   std::vector<std::string> problems;
   std::set<std::string> seen;
   const size_t data_size = p.bytes.size() - p.data_start;
@@ -83,6 +85,7 @@ std::vector<std::string> Fill(const Parsed& p, const std::string& path, EtoNetwo
       const std::string dtype = entry.at("dtype");
       const std::vector<int64_t> shape = entry.at("shape");
       const uint64_t offset = entry.at("offset"), nbytes = entry.at("nbytes");
+      if (only && !only(name)) continue;
       seen.insert(name);
       const auto it = wanted.find(name);
       if (it == wanted.end()) {
@@ -171,8 +174,9 @@ void LoadWeightsInto(const std::string& path, EtoNetwork& network) {
   Fill(p, path, network);
 }
 
-std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network) {
-  return Fill(Parse(path, false), path, network, true);
+std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network,
+                                         const TensorFilter& only) {
+  return Fill(Parse(path, false), path, network, true, only);
 }
 
 EtoConfig ReadWeightsConfig(const std::string& path) {

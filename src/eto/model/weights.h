@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -32,10 +33,16 @@ EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta = nullptr);
 
 // Loads the file's tensors into an existing network of the same config.
 void LoadWeightsInto(const std::string& path, EtoNetwork& network);
+// Selects tensors by name (e.g. the coarse part of a network).
+using TensorFilter = std::function<bool(const std::string& name)>;
+
 // Starts training from a file made for a smaller network: every tensor of the file must exist
 // in `network` with the same shape (InvalidInput otherwise); the network's tensors that the
-// file lacks keep their values and are returned by name.
-std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network);
+// file lacks keep their values and are returned by name. With `only`, just the tensors it
+// accepts take part, on both sides: the file's others are skipped, the network's keep their
+// values (and are not returned).
+std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network,
+                                         const TensorFilter& only = nullptr);
 
 // The config stored in a weights file (reads only the header).
 EtoConfig ReadWeightsConfig(const std::string& path);

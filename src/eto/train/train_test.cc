@@ -209,6 +209,54 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   EXPECT_THROW(Train(c, testing::ScratchDir(), true, false), InvalidInput);  // nothing to resume
 }
 
+// A fine stage can put a newer coarse stage under an older fine stage: `init_coarse` replaces
+// the coarse part `init` brought, and the fine stage leaves it exactly as loaded.
+TEST(Trainer, InitCoarseReplacesTheCoarsePartOfInit) {
+  const std::string dir = testing::ScratchDir();
+  model::EtoConfig mc = model::EtoConfig::Preset("tiny");
+  torch::manual_seed(1);
+  model::EtoNetwork fine_src(mc);
+  torch::manual_seed(2);
+  model::EtoNetwork coarse_src(mc);
+  model::SaveWeights(dir + "/fine.etow", fine_src);
+  model::SaveWeights(dir + "/coarse.etow", coarse_src);
+  TrainConfig c = TinyRecipe();
+  c.stage = "fine";
+  c.steps = 2;
+  c.init = dir + "/fine.etow";
+  c.init_coarse = dir + "/coarse.etow";
+  Train(c, dir + "/run", false, false);
+  model::EtoNetwork out = model::LoadWeights(dir + "/run/checkpoint/model.etow");
+  const auto from_coarse = coarse_src->named_parameters(), from_fine = fine_src->named_parameters();
+  int coarse = 0, fine_moved = 0;
+  for (const auto& p : out->named_parameters()) {
+    const std::string& n = p.key();
+    if (n.rfind("backbone.", 0) == 0 || n.rfind("transformer.", 0) == 0 ||
+        n.rfind("hypothesis.", 0) == 0 || n.rfind("project.", 0) == 0) {
+      EXPECT_TRUE(torch::equal(p.value(), from_coarse[n])) << n;
+      ++coarse;
+    } else {
+      EXPECT_FALSE(torch::equal(p.value(), from_coarse[n])) << n;
+      fine_moved += !torch::equal(p.value(), from_fine[n]);
+    }
+  }
+  EXPECT_GT(coarse, 10);
+  EXPECT_GT(fine_moved, 0);  // the fine modules came from `init` and trained
+  // A coarse part of other shapes is refused with the tensor named.
+  model::EtoConfig wider = mc;
+  wider.d_model *= 2;
+  wider.head_hidden *= 2;
+  model::EtoNetwork other(wider);
+  model::SaveWeights(dir + "/wider.etow", other);
+  c.init_coarse = dir + "/wider.etow";
+  try {
+    Train(c, dir + "/run2", false, false);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("has shape"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
   const std::string dir = testing::ScratchDir();
   TrainConfig c = TinyRecipe();

@@ -144,7 +144,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confid
                                    fine_positive_px)
 
 nlohmann::json ToJson(const TrainConfig& c) {
-  return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init}, {"photos", c.photos},
+  return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init},
+          {"init_coarse", c.init_coarse}, {"photos", c.photos},
           {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
           {"width", c.pairs.width}, {"height", c.pairs.height},
           {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
@@ -180,6 +181,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("preset").get_to(c.preset);
     m.at("variant").get_to(c.variant);
     m.at("init").get_to(c.init);
+    m.at("init_coarse").get_to(c.init_coarse);
     m.at("photos").get_to(c.photos);
     m.at("validation_every").get_to(c.validation_every);
     m.at("cache_side").get_to(c.cache_side);
@@ -214,6 +216,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
   };
   resolve(c.photos);
   resolve(c.init);
+  resolve(c.init_coarse);
   resolve(c.depth_root);
   resolve(c.depth_pairs);
   c.Check();
@@ -277,6 +280,11 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
     mc.ApplyVariant(c.variant);
     net = model::EtoNetwork(mc);
+  }
+  if (ckpt.empty() && !c.init_coarse.empty()) {
+    const auto lacking = model::InitFromWeights(c.init_coarse, net, IsCoarse);
+    ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
+                c.init_coarse, lacking.size(), lacking.empty() ? "" : lacking.front());
   }
   net->to(device);
   WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");

@@ -20,6 +20,10 @@ struct TrainConfig {
   std::string preset = "small";
   std::string variant = "full";
   std::string init;
+  // Optional: a weights file whose coarse part (backbone, projection, transformer, hypothesis
+  // head) replaces the one `init` brings, e.g. a newer coarse stage under a fine stage's
+  // trained decoder and refinements. Its coarse part must have the recipe network's shapes.
+  std::string init_coarse;
   // Data: a folder of photos; every n-th photo is held apart for validation.
   std::string photos = "../shared/data/train";
   int validation_every = 20;
@@ -52,7 +56,7 @@ struct TrainConfig {
 
 nlohmann::json ToJson(const TrainConfig& c);
 // Reads a recipe; unknown keys are errors, missing keys keep their defaults. Relative
-// `photos` and `init` paths are resolved against `base_dir` (the recipe's folder).
+// `photos`, `init` and `init_coarse` paths are resolved against `base_dir` (the recipe's folder).
 TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base_dir = "");
 TrainConfig LoadTrainConfig(const std::string& path);
 
