@@ -52,6 +52,9 @@ set(ETO_TORCH_CORE_SOURCES
   src/eto/train/losses.cc
   src/eto/train/trainer.cc
 )
+# The fused window attention's loops are vectorised through `#pragma omp simd` (no OpenMP
+# runtime involved).
+set_source_files_properties(src/eto/model/refinement.cc PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
 set(ETO_CORE_SOURCES
   src/eto/util/fs.cc
   src/eto/util/framed_file.cc

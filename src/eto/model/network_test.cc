@@ -158,7 +158,8 @@ TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
   EXPECT_TRUE(r.conf.defined());
 }
 
-// The batched window attention equals the block written out match by match: keys
+// The window attention (batched with autograd, fused without) equals the block written out
+// match by match: keys
 // W f_k + W e_k + b (f_k = 0 outside the map), per-head softmax, soft-argmax of the head-mean
 // weights, the message and the fine confidence; on both lattices, windows crossing the border.
 TEST(UniRefinement, EqualsANaivePerMatchComputation) {
@@ -166,43 +167,68 @@ TEST(UniRefinement, EqualsANaivePerMatchComputation) {
   for (const Lattice lattice : {Lattice::Fine(), Lattice::Middle()}) {
     const int C = 8, H = 2, D = C / H, window = 3;
     UniRefinement refine(C, window, H, lattice, true);
-    torch::NoGradGuard ng;
-    for (auto& p : refine->parameters()) p.uniform_(-0.5, 0.5);
+    {
+      torch::NoGradGuard ng;
+      for (auto& p : refine->parameters()) p.uniform_(-0.5, 0.5);
+    }
     const int64_t h = 6, w = 7, N = 9;
     const auto target = torch::randn({1, C, h, w});
     const auto query = torch::randn({1, N, C});
     const auto P_t = torch::rand({1, N, 2}) * torch::tensor({w * lattice.stride, h * lattice.stride}) - 2.0;
-    const Refined r = refine(query, target, P_t);
+    // With autograd (training): the batched products over gathered windows; without
+    // (inference): the fused products read from the table rows. Both equal the naive loop.
+    const Refined batched = refine(query, target, P_t);
+    Refined fused;
+    {
+      torch::NoGradGuard ng;
+      fused = refine(query, target, P_t);
+    }
+    ASSERT_TRUE(batched.P_t.requires_grad());
+    ASSERT_FALSE(fused.P_t.requires_grad());
     auto params = refine->named_parameters();
     const auto Wq = params["q.weight"], bq = params["q.bias"], W = params["kv.weight"],
                b = params["kv.bias"], E = params["window_embed"];
     const auto offsets = lattice.WindowOffsets(window, torch::TensorOptions().dtype(torch::kFloat));
-    for (int64_t n = 0; n < N; ++n) {
-      const auto centre = lattice.Snap(P_t[0][n]);
-      const auto q = torch::matmul(Wq, query[0][n]) + bq;
-      std::vector<torch::Tensor> keys;
-      for (int64_t k = 0; k < offsets.size(0); ++k) {
-        const auto cell = torch::round((centre + offsets[k] - lattice.origin) / lattice.stride);
-        const int64_t cx = cell[0].item<int64_t>(), cy = cell[1].item<int64_t>();
-        const bool inside = cx >= 0 && cx < w && cy >= 0 && cy < h;
-        const auto f = inside ? target[0].select(1, cy).select(1, cx) : torch::zeros({C});
-        keys.push_back(torch::matmul(W, f) + torch::matmul(W, E[k]) + b);
+    for (const Refined& r : {batched, fused}) {
+      for (int64_t n = 0; n < N; ++n) {
+        const auto centre = lattice.Snap(P_t[0][n]);
+        const auto q = torch::matmul(Wq, query[0][n]) + bq;
+        std::vector<torch::Tensor> keys;
+        for (int64_t k = 0; k < offsets.size(0); ++k) {
+          const auto cell = torch::round((centre + offsets[k] - lattice.origin) / lattice.stride);
+          const int64_t cx = cell[0].item<int64_t>(), cy = cell[1].item<int64_t>();
+          const bool inside = cx >= 0 && cx < w && cy >= 0 && cy < h;
+          const auto f = inside ? target[0].select(1, cy).select(1, cx) : torch::zeros({C});
+          keys.push_back(torch::matmul(W, f) + torch::matmul(W, E[k]) + b);
+        }
+        const auto K = torch::stack(keys);                                            // [K, C]
+        torch::Tensor mean_weights = torch::zeros({offsets.size(0)}), message = torch::zeros({C});
+        for (int head = 0; head < H; ++head) {
+          const auto Kh = K.narrow(1, head * D, D);
+          const auto a = torch::softmax(torch::matmul(Kh, q.narrow(0, head * D, D)) / std::sqrt(D), 0);
+          mean_weights += a / H;
+          message.narrow(0, head * D, D).copy_(torch::matmul(a, Kh));
+        }
+        const auto P = centre + torch::matmul(mean_weights, offsets);
+        const auto merged = torch::matmul(params["merge.weight"], message) + params["merge.bias"];
+        const auto conf = torch::sigmoid(
+            torch::matmul(params["conf.weight"], torch::cat({query[0][n], merged})) + params["conf.bias"]);
+        EXPECT_TRUE(torch::allclose(r.P_t[0][n], P, 1e-4, 1e-4)) << n;
+        EXPECT_TRUE(torch::allclose(r.weights[0][n], mean_weights, 1e-5, 1e-5)) << n;
+        EXPECT_NEAR(r.conf[0][n].item<float>(), conf.item<float>(), 1e-5) << n;
       }
-      const auto K = torch::stack(keys);                                            // [K, C]
-      torch::Tensor mean_weights = torch::zeros({offsets.size(0)}), message = torch::zeros({C});
-      for (int head = 0; head < H; ++head) {
-        const auto Kh = K.narrow(1, head * D, D);
-        const auto a = torch::softmax(torch::matmul(Kh, q.narrow(0, head * D, D)) / std::sqrt(D), 0);
-        mean_weights += a / H;
-        message.narrow(0, head * D, D).copy_(torch::matmul(a, Kh));
-      }
-      const auto P = centre + torch::matmul(mean_weights, offsets);
-      const auto merged = torch::matmul(params["merge.weight"], message) + params["merge.bias"];
-      const auto conf = torch::sigmoid(
-          torch::matmul(params["conf.weight"], torch::cat({query[0][n], merged})) + params["conf.bias"]);
-      EXPECT_TRUE(torch::allclose(r.P_t[0][n], P, 1e-4, 1e-4)) << n;
-      EXPECT_TRUE(torch::allclose(r.weights[0][n], mean_weights, 1e-5, 1e-5)) << n;
-      EXPECT_NEAR(r.conf[0][n].item<float>(), conf.item<float>(), 1e-5) << n;
+    }
+    // A batch of two pairs gives each pair's own result, on both paths.
+    const auto target2 = torch::randn({1, C, h, w}), query2 = torch::randn({1, N, C});
+    const auto P_t2 = P_t.flip(1);
+    for (const bool grad : {true, false}) {
+      torch::AutoGradMode mode(grad);
+      const Refined both = refine(torch::cat({query, query2}), torch::cat({target, target2}),
+                                  torch::cat({P_t, P_t2}));
+      const Refined second = refine(query2, target2, P_t2);
+      EXPECT_TRUE(torch::allclose(both.P_t[0], (grad ? batched : fused).P_t[0], 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(both.P_t[1], second.P_t[0], 1e-5, 1e-5));
+      EXPECT_TRUE(torch::allclose(both.conf[1], second.conf[0], 1e-5, 1e-5));
     }
   }
 }

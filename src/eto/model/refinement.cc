@@ -1,5 +1,11 @@
 #include "eto/model/refinement.h"
 
+#include <ATen/Parallel.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
 #include "eto/model/grid.h"
 
 namespace eto::model {
@@ -22,9 +28,8 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
                             const torch::Tensor& centres, const torch::Tensor& offsets) {
   const int64_t B = f.size(0), C = f.size(1), h = f.size(2), w = f.size(3);
   const int64_t N = centres.size(1), K = offsets.size(0);
-  const auto cells = torch::round((centres.unsqueeze(2) + offsets - lattice.origin) / lattice.stride)
-                         .to(torch::kLong);                       // [B, N, K, 2]
-  const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);
+  const auto cells = lattice.Cells(centres).unsqueeze(2) + lattice.Cells(offsets + lattice.origin);
+  const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);             // [B, N, K]
   const auto inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h);
   const auto batch = torch::arange(B, cells.options()).view({B, 1, 1}) * (h * w);
   const auto index = (batch + cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1))
@@ -34,7 +39,94 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
   return table.index_select(0, index.flatten()).view({B, N, K, C});
 }
 
+// The window attention without autograd (inference on the CPU, fp32), read straight from
+// the projected target map: no window copy and no index tensor. Two passes over each match's
+// window rows (logits, then the attended message) around torch's vectorised softmax; the
+// same arithmetic as the batched path of UniRefinementImpl::forward.
+//   map [B, h, w, C] contiguous: the projected target map W f (channels last)
+//   cells [B, N, 2] (x, y): the lattice cell each window is centred on
+//   q [B*N, C]: the queries; e [K, C]: the window embedding's part W e_k + b
+// Returns weights [B*N, K] (head-mean attention) and, with `message`, the attended message
+// sum_k attn_kh (g + e)_kh [B*N, C] (heads side by side).
+struct Attended {
+  torch::Tensor weights, message;
+};
+
+bool FusedAttentionApplies(const torch::Tensor& target, const torch::Tensor& query) {
+  return !torch::GradMode::is_enabled() && target.device().is_cpu() &&
+         target.scalar_type() == torch::kFloat && query.scalar_type() == torch::kFloat;
+}
+
+class WindowRowReader {
+ public:
+  WindowRowReader(const torch::Tensor& map, const torch::Tensor& cells, int window, int64_t N)
+      : map_(map), cells_(cells.contiguous()), zeros_(map.size(3), 0.0f), window_(window), N_(N) {}
+  // Row of window cell k of match m (zeros outside the map).
+  const float* Row(int64_t m, int64_t k) const {
+    const int64_t h = map_.size(1), w = map_.size(2), C = map_.size(3);
+    const int64_t* c = cells_.data_ptr<int64_t>() + 2 * m;
+    const int64_t x = c[0] + k % window_ - window_ / 2, y = c[1] + k / window_ - window_ / 2;
+    if (x < 0 || x >= w || y < 0 || y >= h) return zeros_.data();
+    return map_.data_ptr<float>() + ((m / N_ * h + y) * w + x) * C;
+  }
+
+ private:
+  const torch::Tensor& map_;
+  torch::Tensor cells_;
+  std::vector<float> zeros_;
+  int window_;
+  int64_t N_;
+};
+
+Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cells, int window,
+                              const torch::Tensor& q, const torch::Tensor& e, int64_t H,
+                              bool message) {
+  const int64_t N = cells.size(1), M = map.size(0) * N, C = map.size(3), K = e.size(0), D = C / H;
+  const WindowRowReader rows(map, cells, window, N);
+  const auto qc = q.contiguous(), ec = e.contiguous();
+  const float *qp = qc.data_ptr<float>(), *ep = ec.data_ptr<float>();
+  const float scale = 1.0f / std::sqrt(static_cast<float>(D));
+  auto logits = torch::empty({M, H, K}, q.options());
+  float* lp = logits.data_ptr<float>();
+  at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t m = begin; m < end; ++m)
+      for (int64_t k = 0; k < K; ++k) {
+        const float *row = rows.Row(m, k), *ek = ep + k * C, *qm = qp + m * C;
+        for (int64_t hd = 0; hd < H; ++hd) {
+          float acc = 0;
+#pragma omp simd reduction(+ : acc)
+          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) acc += qm[d] * (row[d] + ek[d]);
+          lp[(m * H + hd) * K + k] = acc * scale;
+        }
+      }
+  });
+  const auto attn = torch::softmax(logits, -1);  // [M, H, K], over the window
+  Attended out;
+  out.weights = attn.mean(1);
+  if (!message) return out;
+  out.message = torch::zeros({M, C}, q.options());
+  const float* ap = attn.data_ptr<float>();
+  float* op = out.message.data_ptr<float>();
+  at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t m = begin; m < end; ++m)
+      for (int64_t k = 0; k < K; ++k) {
+        const float *row = rows.Row(m, k), *ek = ep + k * C;
+        float* om = op + m * C;
+        for (int64_t hd = 0; hd < H; ++hd) {
+          const float a = ap[(m * H + hd) * K + k];
+#pragma omp simd
+          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) om[d] += a * (row[d] + ek[d]);
+        }
+      }
+  });
+  return out;
+}
+
 }  // namespace
+
+torch::Tensor Lattice::Cells(const torch::Tensor& xy) const {
+  return torch::round((xy - origin) / stride).to(torch::kLong);
+}
 
 torch::Tensor Lattice::Snap(const torch::Tensor& xy) const {
   return torch::round((xy - origin) / stride) * stride + origin;
@@ -70,22 +162,34 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   r.centre = lattice_.Snap(P_t);
   const int64_t K = r.offsets.size(0), C = target.size(1), H = heads_, D = C / H;
   // kv(f + e_k) = W f + (W e_k + b) = g + e: project the target map once (every window cell
-  // is a map cell, since the window is centred on a lattice point), gather the windows g, and
-  // keep the window embedding's part e [K, C] apart (it is the same for every match).
-  const auto projected = torch::conv2d(target, kv_->weight.view({C, C, 1, 1}));  // [B, C, h, w]
-  FlopCount::Add(2.0 * projected.numel() * C);
-  const auto g = GatherWindows(projected, lattice_, r.centre, r.offsets).view({B * N, K, C});
+  // is a map cell, since the window is centred on a lattice point) and keep the window
+  // embedding's part e [K, C] apart (it is the same for every match).
   const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;   // [K, C]
   const auto q = CountedLinear(q_, query).view({B * N, H, D});
-  // Per-head logits q_h . (g + e)_h: the g part as one batched product with a block-diagonal
-  // [C, H] arrangement of q (no [B, N, H, K, D] copy of the windows), the e part per head.
+  FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
+  if (FusedAttentionApplies(target, q)) {
+    const auto map = torch::matmul(target.permute({0, 2, 3, 1}), kv_->weight.t()).contiguous();
+    const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
+                                            q.view({B * N, C}), e, H, bool(conf_));
+    r.weights = a.weights.view({B, N, K});
+    r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                     // soft-argmax
+    if (conf_) {
+      const auto message = CountedLinear(merge_, a.message.view({B, N, C}));
+      r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
+    }
+    return r;
+  }
+  // With autograd: gather the windows g, then the per-head logits q_h . (g + e)_h, the g part
+  // as one batched product with a block-diagonal [C, H] arrangement of q (no
+  // [B, N, H, K, D] copy of the windows), the e part per head.
+  const auto projected = torch::conv2d(target, kv_->weight.view({C, C, 1, 1}));  // [B, C, h, w]
+  const auto g = GatherWindows(projected, lattice_, r.centre, r.offsets).view({B * N, K, C});
   const auto eye = torch::eye(H, q.options());
   const auto q_blocks = (q.unsqueeze(-1) * eye.view({1, H, 1, H})).view({B * N, C, H});
   const auto e_heads = e.view({K, H, D}).permute({1, 2, 0});                     // [H, D, K]
   const auto logits =
       (torch::bmm(g, q_blocks) + torch::matmul(q.transpose(0, 1), e_heads).permute({1, 2, 0})) /
       std::sqrt(double(D));                                                       // [BN, K, H]
-  FlopCount::Add(4.0 * B * N * K * C);
   const auto attn = torch::softmax(logits, 1);                                  // over K
   r.weights = attn.mean(-1).view({B, N, K});
   r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                       // soft-argmax

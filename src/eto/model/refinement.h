@@ -29,6 +29,8 @@ struct Lattice {
   double origin;
   static Lattice Fine() { return {kFineStride, CellCentre(0, kFineStride)}; }
   static Lattice Middle() { return {kMiddleStride, UnitAnchor(0)}; }
+  // Index (i, j) of the nearest lattice point of pixel positions [.., 2] (long).
+  torch::Tensor Cells(const torch::Tensor& xy) const;
   // Nearest lattice point of pixel positions [.., 2].
   torch::Tensor Snap(const torch::Tensor& xy) const;
   // Pixel offsets [window^2, 2] (x, y) of a window x window block of cells, row-major.
