@@ -159,9 +159,9 @@ TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
 }
 
 // The window attention (batched with autograd, fused without) equals the block written out
-// match by match: keys
-// W f_k + W e_k + b (f_k = 0 outside the map), per-head softmax, soft-argmax of the head-mean
-// weights, the message and the fine confidence; on both lattices, windows crossing the border.
+// match by match: keys W f_k + W e_k + b (f_k = 0 outside the map), per-head softmax,
+// soft-argmax of the head-mean weights, the message and the fine confidence; on both
+// lattices, windows crossing the border.
 TEST(UniRefinement, EqualsANaivePerMatchComputation) {
   torch::manual_seed(11);
   for (const Lattice lattice : {Lattice::Fine(), Lattice::Middle()}) {
