@@ -37,12 +37,16 @@ BackboneFeatures BackboneImpl::forward(const torch::Tensor& images) {
                 images.size(3) % kSizeMultiple == 0,
             "backbone input must be [B, C, H, W] with H, W multiples of {}", kSizeMultiple);
   BackboneFeatures f;
-  f.f2 = stem_(images);
+  // The convolutions run channels-last (oneDNN's fast layout on the CPU: the backbone takes
+  // ~25 % less time at 640x480); the taps go back to the standard layout, which the decoder's
+  // upsampling and concatenations are faster on.
+  f.f2 = stem_(images.contiguous(torch::MemoryFormat::ChannelsLast));
   auto x = torch::max_pool2d(torch::relu(f.f2), 3, 2, 1);
   f.f4 = layers_[0]->forward(x);
   f.f8 = layers_[1]->forward(f.f4);
   f.f16 = layers_[2]->forward(f.f8);
   f.f32 = layers_[3]->forward(f.f16);
+  for (auto* t : {&f.f2, &f.f4, &f.f8, &f.f16, &f.f32}) *t = t->contiguous();
   return f;
 }
 
