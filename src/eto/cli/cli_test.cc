@@ -110,7 +110,8 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
 }
 
 // `eto validate` runs a recipe's validation (held-apart photos) on a weights file, on as many
-// pairs as asked; a missing model is a usage error.
+// pairs as asked and with the thresholds asked; a missing model or a bad threshold is a usage
+// error.
 TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   std::filesystem::create_directories(dir_ + "/photos");
   for (int i = 0; i < 4; ++i)
@@ -125,6 +126,16 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   const nlohmann::json v = nlohmann::json::parse(r.output.substr(r.output.find('{')));
   EXPECT_EQ(v["pairs"], 5);
   EXPECT_TRUE(v.contains("corner_acc_3") && v.contains("point_acc_1px")) << r.output;
+  // Thresholds of 0 keep every candidate: at least as many matches as the model's own.
+  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5 "
+                      "--coarse-threshold 0 --fine-threshold 0", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json all = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  EXPECT_GE(all["mean_matches"].get<double>(), v["mean_matches"].get<double>());
+  EXPECT_GT(all["mean_matches"].get<double>(), 0);
+  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --coarse-threshold 1", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("thresholds must lie in [0, 1)"), std::string::npos) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/none.etow", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
 }

@@ -68,6 +68,7 @@ void AddTrainCommand(CLI::App& app) {
   struct ValidateArgs {
     std::string config, model;
     int pairs = 0;
+    float coarse_threshold = -1.f, fine_threshold = -1.f;
   };
   auto v = std::make_shared<ValidateArgs>();
   CLI::App* va = app.add_subcommand(
@@ -77,10 +78,16 @@ void AddTrainCommand(CLI::App& app) {
   va->add_option("--model,-m", v->model, "weights file to validate")->required();
   va->add_option("--pairs", v->pairs, "validation pairs (default: the recipe's validation_pairs)")
       ->check(CLI::Range(1, 100000));
+  // Thresholds are chosen on validation pairs like these, never on evaluation pairs.
+  va->add_option("--coarse-threshold", v->coarse_threshold,
+                 "coarse confidence threshold (default: the model's)");
+  va->add_option("--fine-threshold", v->fine_threshold,
+                 "fine confidence threshold (default: the model's)");
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
     if (v->pairs > 0) c.validation_pairs = v->pairs;
     model::EtoNetwork net = model::LoadWeights(v->model);
+    net->SetThresholds(v->coarse_threshold, v->fine_threshold);
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
