@@ -203,6 +203,11 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
     terms.metrics["seg_pick_ok"] =
         MaskedMean(torch::gather(positive, 2, seg.pick.unsqueeze(-1)).squeeze(-1).to(torch::kFloat),
                    has_positive).item<double>();
+    // The same for always taking the unit's own cell (the "w/o segmentation" rule): the bar
+    // the segmentation has to clear.
+    terms.metrics["seg_own_ok"] =
+        MaskedMean(positive.select(-1, model::kOwnCandidate).to(torch::kFloat), has_positive)
+            .item<double>();
   }
 
   if (fine && out.mid_refined.P_t.defined())
