@@ -5,10 +5,12 @@
 # 1. builds the torch-only eto against PyTorch's libtorch (build-gpu/),
 # 2. packs the carried JPEGs into .gpu/photos.etop (Pillow),
 # 3. `eto bench --device cuda` on every variant at 640x480 -> $OUT/bench_gpu.json,
-# 4. trains the coarse stage for ETO_GPU_COARSE_S seconds (default 240) from the committed
-#    coarse checkpoint, then the fine stage for ETO_GPU_FINE_S seconds (default 180) from that,
-#    with recipes/gpu-coarse.json / gpu-fine.json; the checkpoints and logs land in
-#    $OUT/coarse and $OUT/fine (weights without optimizer state, to fit the file limits).
+# 4. trains full-m2 end to end for ETO_GPU_E2E_S seconds (default 420) from the committed
+#    best model (recipes/gpu-e2e.json) -> $OUT/e2e; or, with ETO_GPU_PLAN=stages, the coarse
+#    stage for ETO_GPU_COARSE_S seconds (default 240) from the committed coarse checkpoint,
+#    then the fine stage for ETO_GPU_FINE_S seconds (default 180) from that (gpu-coarse.json /
+#    gpu-fine.json) -> $OUT/coarse, $OUT/fine. Checkpoints keep their weights, state and log,
+#    not the optimizer state (to fit the file limits).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
 cd "$root"
@@ -40,6 +42,10 @@ train() {  # stage seconds out [init]
   rm -f "$3/checkpoint/optimizer.pt"
   tail -2 "$3/log.jsonl" || true
 }
-train coarse "${ETO_GPU_COARSE_S:-240}" "$OUT/coarse"
-train fine "${ETO_GPU_FINE_S:-180}" "$OUT/fine" "$OUT/coarse/checkpoint/model.etow"
+if [ "${ETO_GPU_PLAN:-e2e}" = stages ]; then
+  train coarse "${ETO_GPU_COARSE_S:-240}" "$OUT/coarse"
+  train fine "${ETO_GPU_FINE_S:-180}" "$OUT/fine" "$OUT/coarse/checkpoint/model.etow"
+else
+  train e2e "${ETO_GPU_E2E_S:-420}" "$OUT/e2e"
+fi
 echo "total $(( $(date +%s) - start )) s"
