@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "eto/io/image_io.h"
+#include "eto/model/weights.h"
 #include "eto/testing/cli_run.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/fs.h"
@@ -137,6 +138,23 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("thresholds must lie in [0, 1)"), std::string::npos) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/none.etow", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+}
+
+// `eto model set-thresholds` changes a file's default thresholds and nothing else.
+TEST_F(Cli, ModelSetThresholds) {
+  CliRun r = Eto(fmt::format("model init --preset tiny --out {0}/m.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  r = Eto(fmt::format("model set-thresholds {0}/m.etow --fine 0.3 --out {0}/t.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  model::EtoNetwork a = model::LoadWeights(dir_ + "/m.etow"), b = model::LoadWeights(dir_ + "/t.etow");
+  EXPECT_FLOAT_EQ(b->config().fine_threshold, 0.3f);
+  EXPECT_FLOAT_EQ(b->config().coarse_threshold, a->config().coarse_threshold);
+  const auto pb = b->named_parameters();
+  for (const auto& p : a->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pb[p.key()]));
+  r = Eto(fmt::format("model set-thresholds {0}/m.etow --coarse 1.5", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  r = Eto(fmt::format("model set-thresholds {0}/m.etow", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
 }
 

@@ -1,11 +1,13 @@
 // eto model init --preset NAME [--variant NAME] [--seed N] --out FILE
 // eto model info FILE
+// eto model set-thresholds FILE [--coarse X] [--fine Y] [--out FILE2]
 #include <fmt/format.h>
 
 #include <memory>
 
 #include "eto/cli/commands.h"
 #include "eto/model/weights.h"
+#include "eto/util/check.h"
 
 namespace eto::cli {
 
@@ -38,6 +40,24 @@ void RunInfo(const std::string& path) {
              ToJson(network->config()).dump(), meta.dump());
 }
 
+struct ThresholdArgs {
+  std::string file, out;
+  float coarse = -1.f, fine = -1.f;
+};
+
+// The thresholds a model file's matcher uses by default (chosen on validation pairs with
+// `eto validate --coarse-threshold/--fine-threshold`); the tensors are copied unchanged.
+void RunSetThresholds(const ThresholdArgs& a) {
+  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0, "give --coarse and/or --fine");
+  nlohmann::json meta;
+  model::EtoNetwork network = model::LoadWeights(a.file, &meta);
+  network->SetThresholds(a.coarse, a.fine);
+  const std::string out = a.out.empty() ? a.file : a.out;
+  model::SaveWeights(out, network, meta);
+  fmt::print("wrote {}: coarse threshold {}, fine threshold {}\n", out,
+             network->config().coarse_threshold, network->config().fine_threshold);
+}
+
 }  // namespace
 
 void AddModelCommand(CLI::App& app) {
@@ -57,6 +77,15 @@ void AddModelCommand(CLI::App& app) {
   CLI::App* nc = cmd->add_subcommand("info", "Print a weights file's config and metadata");
   nc->add_option("file", *path, "weights file")->required();
   nc->callback([path] { RunInfo(*path); });
+
+  auto th = std::make_shared<ThresholdArgs>();
+  CLI::App* tc = cmd->add_subcommand(
+      "set-thresholds", "Set a weights file's default inference thresholds (tensors unchanged)");
+  tc->add_option("file", th->file, "weights file")->required();
+  tc->add_option("--coarse", th->coarse, "coarse confidence threshold in [0, 1)");
+  tc->add_option("--fine", th->fine, "fine confidence threshold in [0, 1)");
+  tc->add_option("--out,-o", th->out, "write here instead of replacing FILE");
+  tc->callback([th] { RunSetThresholds(*th); });
 }
 
 }  // namespace eto::cli
