@@ -137,6 +137,12 @@ add_executable(eto
   src/eto/cli/match_pairs_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
+# The weights file `--method eto` uses without --model: the model that ships in the repository
+# (models/README.md). One place names it.
+set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-m2/checkpoint/model.etow"
+    CACHE FILEPATH "weights file the eto method uses without --model")
+set_source_files_properties(src/eto/cli/common.cc PROPERTIES
+  COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\"")
 # The model and bench commands include torch: share the library's precompiled header.
 set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_command.cc
   src/eto/cli/train_command.cc

@@ -186,10 +186,14 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("1 pairs (2 images): 1 matched now"), std::string::npos) << r.output;
-  // Without a model, or with a broken one: a clear message.
-  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto", dir_));
+  // Without --model: the model that ships in the repository (ETO_DEFAULT_MODEL).
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --out {0}/shipped.json", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/shipped.json", "json"))["method"], "eto");
+  // A missing or broken model file: a clear message.
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/none.etow", dir_));
   EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("needs a model"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("none.etow"), std::string::npos) << r.output;
   WriteFileAtomic(dir_ + "/bad.etow", "nope");
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/bad.etow", dir_));
   EXPECT_EQ(r.status, 2);

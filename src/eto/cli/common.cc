@@ -18,7 +18,8 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
       ->capture_default_str();
   cmd->add_flag("!--no-cross-check", flags.options.cross_check,
                 "keep matches that are not mutual nearest neighbours");
-  cmd->add_option("--model", flags.options.model_path, "eto: weights file");
+  cmd->add_option("--model", flags.options.model_path,
+                  fmt::format("eto: weights file (default: the shipped model, {})", ETO_DEFAULT_MODEL));
   cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
       ->capture_default_str();
   cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
@@ -37,6 +38,7 @@ void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags) {
 
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   MatcherOptions o = flags.options;
+  if (o.model_path.empty()) o.model_path = ETO_DEFAULT_MODEL;
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
   o.Check();
   return o;
