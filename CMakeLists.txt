@@ -142,7 +142,7 @@ target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-m2/checkpoint/model.etow"
     CACHE FILEPATH "weights file the eto method uses without --model")
 set_source_files_properties(src/eto/cli/common.cc PROPERTIES
-  COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\"")
+  COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\"")
 # The model and bench commands include torch: share the library's precompiled header.
 set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_command.cc
   src/eto/cli/train_command.cc
@@ -156,6 +156,8 @@ target_compile_options(eto PRIVATE -Wall -Wextra)
 set_target_properties(eto_lib PROPERTIES EXPORT_NAME eto)
 install(TARGETS eto_lib EXPORT etoTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS eto RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# An installed eto finds the shipped model at <prefix>/<datadir>/eto/model.etow.
+install(FILES "${ETO_DEFAULT_MODEL}" DESTINATION ${CMAKE_INSTALL_DATADIR}/eto RENAME model.etow)
 install(DIRECTORY src/eto DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
   FILES_MATCHING PATTERN "*.h"
   PATTERN "testing" EXCLUDE PATTERN "cli" EXCLUDE)

@@ -190,6 +190,17 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --out {0}/shipped.json", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/shipped.json", "json"))["method"], "eto");
+  // An installed eto (bin/eto beside share/eto/model.etow) uses the installed model.
+  std::filesystem::create_directories(dir_ + "/prefix/bin");
+  std::filesystem::create_directories(dir_ + "/prefix/share/eto");
+  std::filesystem::copy_file(ETO_CLI_PATH, dir_ + "/prefix/bin/eto");
+  std::filesystem::permissions(dir_ + "/prefix/bin/eto", std::filesystem::perms::owner_all);
+  WriteFileAtomic(dir_ + "/prefix/share/eto/model.etow", "not a model");
+  const CliRun installed = testing::RunShell(
+      fmt::format("{0}/prefix/bin/eto match {0}/a.png {0}/b.png --method eto 2>&1", dir_));
+  EXPECT_EQ(installed.status, 2) << installed.output;
+  EXPECT_NE(installed.output.find(dir_ + "/prefix/share/eto/model.etow"), std::string::npos)
+      << installed.output;
   // A missing or broken model file: a clear message.
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/none.etow", dir_));
   EXPECT_EQ(r.status, 2);

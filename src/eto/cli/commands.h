@@ -20,6 +20,10 @@ void AddTrainCommand(CLI::App& app);
 #ifdef ETO_WITH_OPENCV
 // Flags shared by every command that creates a matcher (--method, --max-features, ...).
 // `resize` is the text of --resize, parsed by MatcherFromFlags.
+// The weights file `--method eto` uses without --model: <prefix>/share/eto/model.etow for an
+// installed eto (`cmake --install`), else the source tree's shipped model (ETO_DEFAULT_MODEL).
+std::string DefaultModelPath();
+
 struct MatcherFlags {
   MatcherOptions options;
   std::string resize;

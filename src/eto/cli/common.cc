@@ -1,5 +1,7 @@
 #include <fmt/ranges.h>
 
+#include <filesystem>
+
 #include "eto/cli/commands.h"
 #include "eto/matchers/factory.h"
 
@@ -19,7 +21,7 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
   cmd->add_flag("!--no-cross-check", flags.options.cross_check,
                 "keep matches that are not mutual nearest neighbours");
   cmd->add_option("--model", flags.options.model_path,
-                  fmt::format("eto: weights file (default: the shipped model, {})", ETO_DEFAULT_MODEL));
+                  fmt::format("eto: weights file (default: the shipped model, {})", DefaultModelPath()));
   cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
       ->capture_default_str();
   cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
@@ -36,9 +38,21 @@ void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags) {
       ->capture_default_str();
 }
 
+std::string DefaultModelPath() {
+  // An installed eto: <prefix>/bin/eto beside <prefix>/<datadir>/eto/model.etow.
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const auto installed =
+        exe.parent_path().parent_path() / ETO_INSTALL_DATADIR / "eto" / "model.etow";
+    if (std::filesystem::exists(installed, ec)) return installed.string();
+  }
+  return ETO_DEFAULT_MODEL;  // the source tree's shipped model
+}
+
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   MatcherOptions o = flags.options;
-  if (o.model_path.empty()) o.model_path = ETO_DEFAULT_MODEL;
+  if (o.model_path.empty()) o.model_path = DefaultModelPath();
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
   o.Check();
   return o;
