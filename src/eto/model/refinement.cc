@@ -59,20 +59,23 @@ bool FusedAttentionApplies(const torch::Tensor& target, const torch::Tensor& que
 class WindowRowReader {
  public:
   WindowRowReader(const torch::Tensor& map, const torch::Tensor& cells, int window, int64_t N)
-      : map_(map), cells_(cells.contiguous()), zeros_(map.size(3), 0.0f), window_(window), N_(N) {}
+      : cells_(cells.contiguous()), zeros_(map.size(3), 0.0f), data_(map.data_ptr<float>()),
+        cell_xy_(cells_.data_ptr<int64_t>()), h_(map.size(1)), w_(map.size(2)), C_(map.size(3)),
+        window_(window), N_(N) {}
   // Row of window cell k of match m (zeros outside the map).
   const float* Row(int64_t m, int64_t k) const {
-    const int64_t h = map_.size(1), w = map_.size(2), C = map_.size(3);
-    const int64_t* c = cells_.data_ptr<int64_t>() + 2 * m;
+    const int64_t* c = cell_xy_ + 2 * m;
     const int64_t x = c[0] + k % window_ - window_ / 2, y = c[1] + k / window_ - window_ / 2;
-    if (x < 0 || x >= w || y < 0 || y >= h) return zeros_.data();
-    return map_.data_ptr<float>() + ((m / N_ * h + y) * w + x) * C;
+    if (x < 0 || x >= w_ || y < 0 || y >= h_) return zeros_.data();
+    return data_ + ((m / N_ * h_ + y) * w_ + x) * C_;
   }
 
  private:
-  const torch::Tensor& map_;
   torch::Tensor cells_;
   std::vector<float> zeros_;
+  const float* data_;
+  const int64_t* cell_xy_;
+  int64_t h_, w_, C_;
   int window_;
   int64_t N_;
 };

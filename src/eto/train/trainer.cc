@@ -284,7 +284,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   if (ckpt.empty() && !c.init_coarse.empty()) {
     const auto lacking = model::InitFromWeights(c.init_coarse, net, IsCoarse);
     ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
-                c.init_coarse, lacking.size(), lacking.empty() ? "" : lacking.front());
+                c.init_coarse, lacking.size(), lacking.front());
   }
   net->to(device);
   WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");
