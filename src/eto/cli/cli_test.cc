@@ -29,6 +29,16 @@ class Cli : public ::testing::Test {
     cv::imwrite(dir_ + "/a.png", a);
     cv::imwrite(dir_ + "/b.png", testing::WarpImage(a, H_, {640, 480}));
   }
+  // A folder of 4 generated photos and a tiny recipe on them (plus `extra` JSON members).
+  std::string PhotoRecipe(const std::string& extra = "") const {
+    std::filesystem::create_directories(dir_ + "/photos");
+    for (int i = 0; i < 4; ++i)
+      cv::imwrite(fmt::format("{}/photos/p{}.png", dir_, i), testing::MakeTexturedImage({160, 128}, 70 + i));
+    WriteFileAtomic(dir_ + "/recipe.json",
+                    R"({"preset": "tiny", "photos": "photos", "validation_every": 2,
+                        "cache_side": 128, "width": 64, "height": 64)" + extra + "}");
+    return dir_ + "/recipe.json";
+  }
   std::string dir_;
   const cv::Matx33d H_{0.95, -0.08, 30, 0.07, 0.97, 15, 5e-5, 0, 1};
 };
@@ -114,12 +124,7 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
 // pairs as asked and with the thresholds asked; a missing model or a bad threshold is a usage
 // error.
 TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
-  std::filesystem::create_directories(dir_ + "/photos");
-  for (int i = 0; i < 4; ++i)
-    cv::imwrite(fmt::format("{}/photos/p{}.png", dir_, i), testing::MakeTexturedImage({160, 128}, 70 + i));
-  WriteFileAtomic(dir_ + "/recipe.json",
-                  R"({"preset": "tiny", "photos": "photos", "validation_every": 2,
-                      "cache_side": 128, "width": 64, "height": 64})");
+  PhotoRecipe();
   CliRun r = Eto(fmt::format("model init --preset tiny --variant full-m2 --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5", dir_));
@@ -138,6 +143,26 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("thresholds must lie in [0, 1)"), std::string::npos) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/none.etow", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+}
+
+// `eto sample-pairs` draws a recipe's pairs side by side; a two-layer recipe's foreground
+// correspondences are drawn in magenta.
+TEST_F(Cli, SamplePairsWritesTheRecipesPairs) {
+  const std::string recipe = PhotoRecipe(R"(, "foreground": {"probability": 1.0, "size_min": 0.3})");
+  CliRun r = Eto(fmt::format("sample-pairs --config {} --out {}/s --count 2 --first 3 --grid 8", recipe, dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const int i : {3, 4}) {
+    const cv::Mat im = cv::imread(fmt::format("{}/s/pair_{:06d}.png", dir_, i));
+    ASSERT_FALSE(im.empty()) << i;
+    EXPECT_EQ(im.cols, 128);
+    EXPECT_EQ(im.rows, 64);
+    cv::Mat magenta;
+    cv::inRange(im, cv::Scalar(250, 0, 250), cv::Scalar(255, 5, 255), magenta);
+    EXPECT_GT(cv::countNonZero(magenta), 10) << i;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/s/pair_000005.png"));
+  r = Eto(fmt::format("sample-pairs --config {}/none.json --out {}/s", dir_, dir_));
   EXPECT_EQ(r.status, 2) << r.output;
 }
 

@@ -43,6 +43,8 @@ void AddPlotCommand(CLI::App& app);
 void AddMatchPairsCommand(CLI::App& app);
 // eto pack-photos: a folder of photos into a photo pack (eto/data/homography_pairs.h).
 void AddPackPhotosCommand(CLI::App& app);
+// eto sample-pairs: a recipe's synthetic pairs with their ground truth, as PNGs.
+void AddSamplePairsCommand(CLI::App& app);
 #endif
 
 }  // namespace eto::cli

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   eto::cli::AddMatchPairsCommand(app);
   eto::cli::AddPlotCommand(app);
   eto::cli::AddPackPhotosCommand(app);
+  eto::cli::AddSamplePairsCommand(app);
 #endif
   eto::cli::AddModelCommand(app);
   eto::cli::AddBenchCommand(app);

@@ -2,6 +2,7 @@
 // eto export CHECKPOINT --out FILE
 // eto validate --config FILE --model FILE [--pairs N] (OpenCV build)
 // eto pack-photos --photos DIR --out FILE.etop (OpenCV build)
+// eto sample-pairs --config FILE --out DIR [--count N] [--first I] [--validation] (OpenCV build)
 #include <fmt/format.h>
 
 #include <filesystem>
@@ -102,9 +103,25 @@ void AddTrainCommand(CLI::App& app) {
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "eto/data/ground_truth.h"
 #include "eto/util/fs.h"
 
 namespace eto::cli {
+
+namespace {
+
+// A [C, H, W] uint8 tensor (RGB or gray) as an OpenCV BGR / gray image (a copy).
+cv::Mat ToMat(const torch::Tensor& chw) {
+  const torch::Tensor t = chw.permute({1, 2, 0}).contiguous();
+  cv::Mat image(static_cast<int>(t.size(0)), static_cast<int>(t.size(1)),
+                CV_8UC(static_cast<int>(t.size(2))), t.data_ptr());
+  cv::Mat out;
+  if (image.channels() == 3) cv::cvtColor(image, out, cv::COLOR_RGB2BGR);
+  else out = image.clone();
+  return out;
+}
+
+}  // namespace
 
 // eto pack-photos --photos DIR --out FILE.etop [--channels 3] [--cache-side 480]
 //                 [--validation-every 20]
@@ -151,11 +168,7 @@ void AddPackPhotosCommand(CLI::App& app) {
       std::filesystem::create_directories(dir);
       const size_t n = validation ? photos.validation_size() : photos.train_size();
       for (size_t i = 0; i < n; ++i) {
-        const torch::Tensor t = (validation ? photos.validation(i) : photos.train(i))
-                                    .permute({1, 2, 0}).contiguous();
-        cv::Mat image(static_cast<int>(t.size(0)), static_cast<int>(t.size(1)),
-                      CV_8UC(static_cast<int>(t.size(2))), t.data_ptr());
-        if (image.channels() == 3) cv::cvtColor(image, image, cv::COLOR_RGB2BGR);
+        const cv::Mat image = ToMat(validation ? photos.validation(i) : photos.train(i));
         std::vector<uchar> jpg;
         cv::imencode(".jpg", image, jpg, {cv::IMWRITE_JPEG_QUALITY, a->jpeg_quality});
         WriteFileAtomic(fmt::format("{}/{:05d}.jpg", dir, i), std::string(jpg.begin(), jpg.end()));
@@ -164,6 +177,66 @@ void AddPackPhotosCommand(CLI::App& app) {
     }
     fmt::print("{} training and {} validation photos as JPEG in {} ({:.1f} MB)\n",
                photos.train_size(), photos.validation_size(), a->jpeg_dir, bytes / 1e6);
+  });
+}
+
+// The pairs a recipe trains on (or validates with), drawn side by side with the ground
+// truth of a sparse grid of points: to see what a recipe's ranges and layers produce.
+void AddSamplePairsCommand(CLI::App& app) {
+  struct Args {
+    std::string config, out;
+    int count = 8, first = 0, step = 24;
+    bool validation = false;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand(
+      "sample-pairs",
+      "Write a recipe's synthetic training pairs as PNGs (image 0 | image 1, ground-truth "
+      "lines: green background, magenta foreground layer)");
+  cmd->add_option("--config,-c", a->config, "the recipe")->required();
+  cmd->add_option("--out,-o", a->out, "folder to write pair_NNNNNN.png into")->required();
+  cmd->add_option("--count,-n", a->count, "pairs to write")->capture_default_str()
+      ->check(CLI::Range(1, 10000));
+  cmd->add_option("--first", a->first, "index of the first pair in the recipe's stream")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  cmd->add_option("--grid", a->step, "spacing of the drawn ground-truth points (px)")
+      ->capture_default_str()->check(CLI::Range(4, 1000));
+  cmd->add_flag("--validation", a->validation, "pairs from the held-apart photos instead");
+  cmd->callback([a] {
+    const train::TrainConfig c = train::LoadTrainConfig(a->config);
+    const data::PhotoCollection photos(c.photos, c.pairs.in_channels, c.cache_side,
+                                       c.validation_every);
+    std::filesystem::create_directories(a->out);
+    const int w = c.pairs.width, h = c.pairs.height;
+    for (int i = a->first; i < a->first + a->count; ++i) {
+      const data::PairBatch b = data::MakePairs(photos, a->validation, {i}, c.seed, c.pairs);
+      std::unique_ptr<data::GroundTruth> gt;
+      if (b.mask0.defined()) gt = std::make_unique<data::LayeredGroundTruth>(b.H, b.H_fg, b.mask0, b.mask1);
+      else gt = std::make_unique<data::HomographyGroundTruth>(b.H, std::array<int64_t, 2>{h, w});
+      std::vector<float> pts;
+      for (int y = a->step / 2; y < h; y += a->step)
+        for (int x = a->step / 2; x < w; x += a->step) pts.insert(pts.end(), {float(x), float(y)});
+      const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat);
+      const auto [q, valid] = gt->Map(p);
+      const auto to_u8 = [](const torch::Tensor& x) { return x[0].mul(255).round().to(torch::kUInt8); };
+      cv::Mat canvas;
+      cv::hconcat(ToMat(to_u8(b.image0)), ToMat(to_u8(b.image1)), canvas);
+      if (canvas.channels() == 1) cv::cvtColor(canvas, canvas, cv::COLOR_GRAY2BGR);
+      for (int64_t k = 0; k < p.size(1); ++k) {
+        if (!valid[0][k].item<bool>()) continue;
+        const cv::Point2f p0(pts[2 * k], pts[2 * k + 1]);
+        const cv::Point2f p1(q[0][k][0].item<float>() + w, q[0][k][1].item<float>());
+        const bool fg = b.mask0.defined() &&
+                        b.mask0[0][static_cast<int>(p0.y)][static_cast<int>(p0.x)].item<float>() > 0.5f;
+        const cv::Scalar colour = fg ? cv::Scalar(255, 0, 255) : cv::Scalar(0, 200, 0);
+        cv::line(canvas, p0, p1, colour, 1, cv::LINE_AA);
+        cv::circle(canvas, p0, 2, colour, -1, cv::LINE_AA);
+        cv::circle(canvas, p1, 2, colour, -1, cv::LINE_AA);
+      }
+      const std::string path = fmt::format("{}/pair_{:06d}.png", a->out, i);
+      ETO_REQUIRE(cv::imwrite(path, canvas), "could not write {}", path);
+    }
+    fmt::print("wrote {} pairs to {}\n", a->count, a->out);
   });
 }
 

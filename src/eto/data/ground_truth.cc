@@ -23,6 +23,19 @@ std::pair<torch::Tensor, torch::Tensor> HomographyGroundTruth::Map(const torch::
   return {q, model::InsideImage(q, size1_) & torch::isfinite(q).all(-1)};
 }
 
+std::pair<torch::Tensor, torch::Tensor> LayeredGroundTruth::Map(const torch::Tensor& p) const {
+  constexpr double kClear = 0.01;  // coverage below this is "none", above 1 - this "all"
+  const auto m0 = Nearest(mask0_.to(p.scalar_type()), p);                            // [B, N]
+  const auto fg = m0 >= 1 - kClear;
+  const auto q = torch::where(fg.unsqueeze(-1), model::ApplyHomographies(H_fg_.to(p.scalar_type()), p),
+                              model::ApplyHomographies(H_.to(p.scalar_type()), p));
+  const std::array<int64_t, 2> size1{mask1_.size(1), mask1_.size(2)};
+  const auto m1 = Nearest(mask1_.to(p.scalar_type()), q);
+  const auto clear = fg | (m0 <= kClear);
+  const auto visible = fg | (m1 <= kClear);
+  return {q, model::InsideImage(q, size1) & torch::isfinite(q).all(-1) & clear & visible};
+}
+
 std::pair<torch::Tensor, torch::Tensor> DepthGroundTruth::Map(const torch::Tensor& p) const {
   const auto opts = p.options();
   const auto z0 = Nearest(depth0_.to(opts.dtype()), p);                              // [B, N]

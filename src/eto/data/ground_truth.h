@@ -28,6 +28,22 @@ class HomographyGroundTruth final : public GroundTruth {
   std::array<int64_t, 2> size1_;
 };
 
+// Two layers (data::ForegroundOptions): points of image 0 the foreground covers map by H_fg,
+// the others by H. Valid where the target lies inside image 1, the point is clearly in one
+// layer (not on the antialiased edge: coverage 0 or 1 at its nearest pixel), and a background
+// point is not hidden by the foreground in image 1 (coverage 0 at its target).
+class LayeredGroundTruth final : public GroundTruth {
+ public:
+  // H, H_fg [B, 3, 3]; mask0, mask1 [B, H, W] coverage in [0, 1] of image 0 / image 1.
+  LayeredGroundTruth(torch::Tensor H, torch::Tensor H_fg, torch::Tensor mask0, torch::Tensor mask1)
+      : H_(std::move(H)), H_fg_(std::move(H_fg)), mask0_(std::move(mask0)),
+        mask1_(std::move(mask1)) {}
+  std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
+
+ private:
+  torch::Tensor H_, H_fg_, mask0_, mask1_;
+};
+
 // Reprojection through depth: X0 = z0 K0^-1 (x, y, 1), X1 = R X0 + t, x1 = K1 X1 / z1.
 // Valid where image 0 has a depth (> 0), X1 lies in front of camera 1 and inside image 1,
 // and image 1's own depth there agrees with z1 within `max_relative_error` (occlusion check).

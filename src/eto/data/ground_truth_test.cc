@@ -161,5 +161,26 @@ TEST(HomographyGroundTruth, MapsAndFlagsOutsidePoints) {
   EXPECT_FALSE(valid[0][1].item<bool>());  // x = 25 is outside 20 columns
 }
 
+TEST(LayeredGroundTruth, ForegroundBackgroundEdgeAndOcclusion) {
+  // Background moves +5 px in x, a square foreground [20, 29]^2 moves +20 px.
+  const auto shift = [](float dx) {
+    return torch::tensor({{1.0f, 0.f, dx}, {0.f, 1.f, 0.f}, {0.f, 0.f, 1.f}}).unsqueeze(0);
+  };
+  auto mask0 = torch::zeros({1, 60, 60}), mask1 = torch::zeros({1, 60, 60});
+  mask0.slice(1, 20, 30).slice(2, 20, 30).fill_(1.0);
+  mask0.slice(1, 20, 30).select(2, 30).fill_(0.5);  // antialiased right edge
+  mask1.slice(1, 20, 30).slice(2, 40, 50).fill_(1.0);
+  const LayeredGroundTruth gt(shift(5), shift(20), mask0, mask1);
+  const auto [q, valid] = gt.Map(torch::tensor(
+      {{{25.f, 25.f}, {5.f, 5.f}, {30.f, 25.f}, {38.f, 25.f}, {58.f, 5.f}}}));
+  EXPECT_FLOAT_EQ(q[0][0][0].item<float>(), 45.f);  // foreground: +20
+  EXPECT_TRUE(valid[0][0].item<bool>());
+  EXPECT_FLOAT_EQ(q[0][1][0].item<float>(), 10.f);  // background: +5
+  EXPECT_TRUE(valid[0][1].item<bool>());
+  EXPECT_FALSE(valid[0][2].item<bool>());  // on the foreground's edge
+  EXPECT_FALSE(valid[0][3].item<bool>());  // background hidden by the foreground in image 1
+  EXPECT_FALSE(valid[0][4].item<bool>());  // lands outside image 1
+}
+
 }  // namespace
 }  // namespace eto::data

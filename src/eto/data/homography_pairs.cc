@@ -123,6 +123,67 @@ torch::Tensor Warp(const torch::Tensor& photo, const Mat3& M, int w, int h) {
       .squeeze(0);
 }
 
+// How much of each pixel of a w x h image an ellipse covers: G maps pixels (projectively) to
+// the ellipse's frame, where it is the unit disc; `edge_px` pixels per unit of that frame
+// (the shorter semi-axis) set a ~1-px antialiased edge. [h, w].
+torch::Tensor EllipseCoverage(const Mat3& G, double edge_px, int w, int h,
+                              const torch::TensorOptions& opts) {
+  const auto ys = torch::arange(h, opts), xs = torch::arange(w, opts);
+  const auto grid = torch::meshgrid({ys, xs}, "ij");
+  const auto y = grid[0], x = grid[1];
+  const auto z = G(2, 0) * x + G(2, 1) * y + G(2, 2);
+  const auto u = (G(0, 0) * x + G(0, 1) * y + G(0, 2)) / z;
+  const auto v = (G(1, 0) * x + G(1, 1) * y + G(1, 2)) / z;
+  const auto r = torch::sqrt(u * u + v * v);
+  return (0.5 - (r - 1) * edge_px).clamp(0, 1).masked_fill(z <= 0, 0.0);
+}
+
+struct Layer {
+  torch::Tensor image0, image1;  // [C, h, w]
+  torch::Tensor mask0, mask1;    // [h, w]
+  Mat3 H_fg;
+};
+
+// Pastes a foreground ellipse cut from `photo` over bg0 / bg1 (see ForegroundOptions).
+Layer PasteForeground(const torch::Tensor& photo, const torch::Tensor& bg0,
+                      const torch::Tensor& bg1, const Mat3& H, const ForegroundOptions& o,
+                      std::mt19937_64& rng) {
+  const int h = static_cast<int>(bg0.size(1)), w = static_cast<int>(bg0.size(2));
+  const double side = std::min(w, h);
+  const double cx = Uniform(rng, 0.15, 0.85) * (w - 1), cy = Uniform(rng, 0.15, 0.85) * (h - 1);
+  const double ra = Uniform(rng, o.size_min, o.size_max) * side;
+  const double rb = Uniform(rng, o.size_min, o.size_max) * side;
+  const double theta = Uniform(rng, 0, M_PI);
+  // D: the foreground's own motion in image-0 pixels, a similarity about its centre.
+  const double s = std::exp(Uniform(rng, -std::log(o.scale), std::log(o.scale)));
+  const double r = Uniform(rng, -o.rotation_deg, o.rotation_deg) * M_PI / 180.0;
+  const double tx = Uniform(rng, -o.shift, o.shift) * side;
+  const double ty = Uniform(rng, -o.shift, o.shift) * side;
+  const Mat3 SR = (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r),
+                   s * std::cos(r), 0, 0, 0, 1).finished();
+  const Mat3 D = Translation(cx + tx, cy + ty) * SR * Translation(-cx, -cy);
+  // Its texture: a crop of the photo at a random scale (photo pixels per image pixel).
+  const double pw = photo.size(3), ph = photo.size(2);
+  const double a = std::min(pw / w, ph / h) * Uniform(rng, 0.6, 1.0);
+  const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
+  const Mat3 M = (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
+  // The ellipse's frame: image-0 pixels -> unit disc.
+  const Mat3 E = (Mat3() << 1 / ra, 0, 0, 0, 1 / rb, 0, 0, 0, 1).finished() *
+                 (Mat3() << std::cos(theta), std::sin(theta), 0, -std::sin(theta),
+                  std::cos(theta), 0, 0, 0, 1).finished() *
+                 Translation(-cx, -cy);
+  Layer l;
+  l.H_fg = H * D;
+  const Mat3 back = l.H_fg.inverse();  // image-1 pixels -> image-0 pixels of the foreground
+  const auto opts = bg0.options();
+  const double edge = std::min(ra, rb);
+  l.mask0 = EllipseCoverage(E, edge, w, h, opts);
+  l.mask1 = EllipseCoverage(E * back, edge, w, h, opts);
+  l.image0 = bg0 * (1 - l.mask0) + Warp(photo, M, w, h) * l.mask0;
+  l.image1 = bg1 * (1 - l.mask1) + Warp(photo, M * back, w, h) * l.mask1;
+  return l;
+}
+
 }  // namespace
 
 torch::Tensor ApplyPhotometric(torch::Tensor x, const PhotometricOptions& o, std::mt19937_64& rng,
@@ -166,12 +227,21 @@ void PhotometricOptions::Check() const {
               "photometric: values out of range (contrast < 1, blur_sigma >= 0.3, probabilities in [0, 1])");
 }
 
+void ForegroundOptions::Check() const {
+  ETO_REQUIRE(probability >= 0 && probability <= 1, "foreground: probability in [0, 1]");
+  ETO_REQUIRE(size_min > 0 && size_max >= size_min && size_max <= 1,
+              "foreground: need 0 < size_min <= size_max <= 1");
+  ETO_REQUIRE(shift >= 0 && shift <= 1 && rotation_deg >= 0 && rotation_deg <= 180 && scale >= 1,
+              "foreground: need shift in [0, 1], rotation_deg in [0, 180], scale >= 1");
+}
+
 void PairOptions::Check() const {
   ETO_REQUIRE(width >= 32 && height >= 32 && width % 32 == 0 && height % 32 == 0,
               "pairs: width and height must be multiples of 32, got {}x{}", width, height);
   ETO_REQUIRE(in_channels == 1 || in_channels == 3, "pairs: in_channels must be 1 or 3");
   homography.Check();
   photometric.Check();
+  foreground.Check();
 }
 
 Eigen::Matrix3d RandomHomography(int width, int height, const HomographySamplerOptions& options,
@@ -262,7 +332,13 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
   o.Check();
   const int w = o.width, h = o.height;
   const size_t n = validation ? photos.validation_size() : photos.train_size();
-  std::vector<torch::Tensor> im0, im1, Hs;
+  const bool layered = o.foreground.probability > 0;
+  std::vector<torch::Tensor> im0, im1, Hs, Hf, m0, m1;
+  const auto to_tensor = [&](const Mat3& M) {
+    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Mr = M;
+    return torch::from_blob(const_cast<double*>(Mr.data()), {3, 3}, torch::kDouble)
+        .to(device, torch::kFloat);
+  };
   for (const int64_t index : indices) {
     std::mt19937_64 rng(Mix(seed, static_cast<uint64_t>(index)));
     auto gen = at::detail::createCPUGenerator(Mix(seed + 1, static_cast<uint64_t>(index)));
@@ -276,13 +352,39 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
     const Mat3 M0 =
         (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
     const Mat3 H = SampleHomography(w, h, o.homography, rng);
-    im0.push_back(ApplyPhotometric(Warp(photo, M0, w, h), o.photometric, rng, gen));
-    im1.push_back(ApplyPhotometric(Warp(photo, M0 * H.inverse(), w, h), o.photometric, rng, gen));
-    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> Hr = H;
-    Hs.push_back(torch::from_blob(const_cast<double*>(Hr.data()), {3, 3}, torch::kDouble)
-                     .to(device, torch::kFloat));
+    auto image0 = Warp(photo, M0, w, h), image1 = Warp(photo, M0 * H.inverse(), w, h);
+    if (layered) {
+      // Drawn only for layered recipes, so single-homography streams stay as they were.
+      Mat3 H_fg = H;
+      auto mask0 = torch::zeros({h, w}, image0.options()), mask1 = mask0;
+      if (Uniform(rng, 0, 1) < o.foreground.probability) {
+        const torch::Tensor& other = validation ? photos.validation(rng() % n) : photos.train(rng() % n);
+        const auto fg = other.to(device, torch::kFloat).div(255.0).unsqueeze(0);
+        Layer l = PasteForeground(fg, image0, image1, H, o.foreground, rng);
+        image0 = l.image0;
+        image1 = l.image1;
+        mask0 = l.mask0;
+        mask1 = l.mask1;
+        H_fg = l.H_fg;
+      }
+      Hf.push_back(to_tensor(H_fg));
+      m0.push_back(mask0);
+      m1.push_back(mask1);
+    }
+    im0.push_back(ApplyPhotometric(image0, o.photometric, rng, gen));
+    im1.push_back(ApplyPhotometric(image1, o.photometric, rng, gen));
+    Hs.push_back(to_tensor(H));
   }
-  return {torch::stack(im0), torch::stack(im1), torch::stack(Hs)};
+  PairBatch batch;
+  batch.image0 = torch::stack(im0);
+  batch.image1 = torch::stack(im1);
+  batch.H = torch::stack(Hs);
+  if (layered) {
+    batch.H_fg = torch::stack(Hf);
+    batch.mask0 = torch::stack(m0);
+    batch.mask1 = torch::stack(m1);
+  }
+  return batch;
 }
 
 }  // namespace eto::data

@@ -38,11 +38,28 @@ struct PhotometricOptions {
   void Check() const;
 };
 
+// An independently moving foreground layer (beyond the paper's single-homography pairs):
+// with `probability`, an elliptical region of another photo is pasted over both images of a
+// pair, moving by H * D in image 1 (D: a random similarity about the region's centre) while
+// the background moves by H. The pair then has two motions, a motion boundary and occlusion:
+// what the segmentation (each unit choosing among its neighbouring cells' hypotheses) can
+// only learn from. Under a single homography every neighbour's hypothesis is as right as the
+// unit's own. 0 keeps the single-homography pairs (and their random streams) unchanged.
+struct ForegroundOptions {
+  double probability = 0.0;
+  double size_min = 0.15, size_max = 0.35;  // ellipse semi-axes, fraction of the shorter side
+  double shift = 0.15;                      // relative translation, fraction of the shorter side
+  double rotation_deg = 20.0;               // relative rotation up to this
+  double scale = 1.25;                      // relative zoom in [1 / scale, scale]
+  void Check() const;
+};
+
 struct PairOptions {
   int width = 256, height = 256;  // size of both images of a pair
   int in_channels = 3;            // 3: RGB, 1: gray
   HomographySamplerOptions homography;
   PhotometricOptions photometric;
+  ForegroundOptions foreground;
   void Check() const;
 };
 
@@ -51,6 +68,12 @@ struct PairBatch {
   torch::Tensor image0;  // [B, C, H, W]
   torch::Tensor image1;  // [B, C, H, W]
   torch::Tensor H;       // [B, 3, 3] float: x1 ~ H x0 in pixels (pixel centres at integers)
+  // Defined when foreground.probability > 0 (data::LayeredGroundTruth reads them): the
+  // foreground's map x1 ~ H_fg x0 (= H in pairs without a foreground) and how much of each
+  // pixel the foreground covers in image 0 / image 1 (0: none, 1: all; antialiased edges).
+  torch::Tensor H_fg;    // [B, 3, 3] float
+  torch::Tensor mask0;   // [B, H, W] float
+  torch::Tensor mask1;   // [B, H, W] float
 };
 
 // A random homography mapping image-0 pixels to image-1 pixels (both width x height),

@@ -4,6 +4,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <optional>
+
+#include "eto/data/ground_truth.h"
 #include "eto/model/hypothesis_geometry.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
@@ -18,6 +21,33 @@ std::string PhotoFolder(int n = 6) {
   for (int i = 0; i < n; ++i)
     cv::imwrite(dir + "/p" + std::to_string(i) + ".png", testing::MakeTexturedImage({200, 160}, 40 + i));
   return dir;
+}
+
+// Mean |image1(q) - image0(p)| (nearest pixels) over a grid of points p of pair k whose target
+// q = gt(p) is valid and away from the border; only points in (or out of) the foreground when
+// `foreground` is set. Returns the mean and the number of points.
+std::pair<double, int> LookupDifference(const PairBatch& a, int k, const GroundTruth& gt, int w,
+                                        int h, std::optional<bool> foreground) {
+  std::vector<float> pts;
+  for (int y = 4; y < h; y += 4)
+    for (int x = 4; x < w; x += 4) pts.insert(pts.end(), {float(x), float(y)});
+  const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat).clone();
+  const auto B = a.H.size(0);
+  const auto [q, valid] = gt.Map(p.expand({B, p.size(1), 2}).contiguous());
+  double diff = 0;
+  int n = 0;
+  for (int64_t i = 0; i < p.size(1); ++i) {
+    const int x = static_cast<int>(pts[2 * i]), y = static_cast<int>(pts[2 * i + 1]);
+    if (!valid[k][i].item<bool>()) continue;
+    if (foreground && (a.mask0[k][y][x].item<float>() > 0.5f) != *foreground) continue;
+    const int u = static_cast<int>(std::lround(q[k][i][0].item<double>()));
+    const int v = static_cast<int>(std::lround(q[k][i][1].item<double>()));
+    if (u < 2 || v < 2 || u >= w - 2 || v >= h - 2) continue;
+    diff += (a.image1[k].select(1, v).select(1, u) - a.image0[k].select(1, y).select(1, x))
+                .abs().mean().item<double>();
+    ++n;
+  }
+  return {n ? diff / n : 0.0, n};
 }
 
 TEST(RandomHomography, DeterministicAndRespectsOverlap) {
@@ -49,24 +79,48 @@ TEST(MakePairs, DeterministicAndImage1IsImage0SeenThroughH) {
   const PairBatch c = MakePairs(photos, false, {3}, 7, o);
   EXPECT_FALSE(torch::equal(c.image0[0], a.image0[0]));
   // image1(H x) == image0(x) where H x lands inside image 1.
+  const HomographyGroundTruth gt(a.H, {96, 128});
   for (int k = 0; k < 3; ++k) {
-    double diff = 0;
-    int n = 0;
-    for (int y = 8; y < 96; y += 8) {
-      for (int x = 8; x < 128; x += 8) {
-        const auto q = model::ApplyHomographies(a.H[k].to(torch::kDouble),
-                                                torch::tensor({{double(x), double(y)}}, torch::kDouble))[0];
-        const int u = static_cast<int>(std::lround(q[0].item<double>()));
-        const int v = static_cast<int>(std::lround(q[1].item<double>()));
-        if (u < 2 || v < 2 || u >= 126 || v >= 94) continue;
-        diff += (a.image1[k].select(1, v).select(1, u) - a.image0[k].select(1, y).select(1, x))
-                    .abs().mean().item<double>();
-        ++n;
-      }
-    }
+    const auto [diff, n] = LookupDifference(a, k, gt, 128, 96, {});
     ASSERT_GT(n, 20) << k;
-    EXPECT_LT(diff / n, 0.08) << k;  // nearest-pixel lookup on a textured image
+    EXPECT_LT(diff, 0.08) << k;  // nearest-pixel lookup on a textured image
   }
+}
+
+// A foreground layer: its own motion, antialiased coverage in both images, its texture seen
+// through H_fg, the background's through H, occluded background points invalid.
+TEST(MakePairs, ForegroundLayerMovesByItsOwnHomography) {
+  const PhotoCollection photos(PhotoFolder(), 3, 160, 3);
+  PairOptions o;
+  o.width = 128;
+  o.height = 96;
+  o.photometric = PhotometricOptions{0, 0, 0, 0, 0, 0.3};
+  const PairBatch plain = MakePairs(photos, false, {0, 1, 2}, 7, o);
+  EXPECT_FALSE(plain.mask0.defined());
+  o.foreground.probability = 1.0;
+  o.foreground.size_min = 0.25;
+  const PairBatch a = MakePairs(photos, false, {0, 1, 2}, 7, o);
+  EXPECT_TRUE(torch::equal(a.mask1, MakePairs(photos, false, {0, 1, 2}, 7, o).mask1));
+  EXPECT_TRUE(torch::equal(a.H, plain.H));  // the background's motion is the same draw
+  ASSERT_EQ(a.mask0.sizes(), (torch::IntArrayRef{3, 96, 128}));
+  const LayeredGroundTruth gt(a.H, a.H_fg, a.mask0, a.mask1);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_GT((a.H_fg[k] - a.H[k]).abs().max().item<float>(), 1e-3) << k;
+    EXPECT_GT((a.mask0[k] > 0.99).sum().item<int64_t>(), 200) << k;
+    EXPECT_GT((a.mask0[k] < 0.01).sum().item<int64_t>(), 200) << k;
+    for (const bool foreground : {true, false}) {
+      const auto [diff, n] = LookupDifference(a, k, gt, 128, 96, foreground);
+      ASSERT_GT(n, 5) << k << foreground;
+      EXPECT_LT(diff, 0.08) << k << foreground;
+    }
+  }
+  // A single-homography map puts the foreground's points in the wrong place.
+  const HomographyGroundTruth wrong(a.H, {96, 128});
+  double worst = 0;
+  for (int k = 0; k < 3; ++k) worst = std::max(worst, LookupDifference(a, k, wrong, 128, 96, true).first);
+  EXPECT_GT(worst, 0.08);
+  o.foreground.scale = 0.5;
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 // The photo pack (the GPU build's data source) holds exactly the folder's photos and split.

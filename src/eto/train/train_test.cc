@@ -187,7 +187,8 @@ TEST(Losses, MiddleRefinementFallsUnderGradientSteps) {
 }
 
 TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
-  const TrainConfig c = TinyRecipe();
+  TrainConfig c = TinyRecipe();
+  c.pairs.foreground.probability = 0.5;  // two-layer pairs: their ground truth path too
   const std::string straight = testing::ScratchDir(), split = testing::ScratchDir();
   Train(c, straight, false, false);
   Train(c, split, false, false, 3);  // stops after 3 steps, with a checkpoint
@@ -321,6 +322,8 @@ TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {
   EXPECT_THROW(TrainConfigFromJson({{"learning_rate", 1}}), InvalidInput);
   EXPECT_THROW(TrainConfigFromJson({{"homography", {{"scale", 2}}}}), InvalidInput);
   EXPECT_THROW(TrainConfigFromJson({{"stage", "warm"}}), InvalidInput);
+  EXPECT_EQ(TrainConfigFromJson({{"foreground", {{"probability", 0.5}}}}).pairs.foreground.probability, 0.5);
+  EXPECT_THROW(TrainConfigFromJson({{"foreground", {{"probability", 2}}}}), InvalidInput);
   const TrainConfig rel = TrainConfigFromJson({{"photos", "photos"}}, "/data/recipes");
   EXPECT_EQ(rel.photos, "/data/recipes/photos");
   TrainConfig s = c;

@@ -132,6 +132,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(HomographySamplerOptions, scale_min, scale_ma
                                    perspective, translation, rotate90, min_overlap)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PhotometricOptions, brightness, contrast, gamma, noise,
                                    blur_prob, blur_sigma)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ForegroundOptions, probability, size_min, size_max, shift,
+                                   rotation_deg, scale)
 }  // namespace eto::data
 
 namespace eto::train {
@@ -149,6 +151,7 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
           {"width", c.pairs.width}, {"height", c.pairs.height},
           {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
+          {"foreground", c.pairs.foreground},
           {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
           {"depth_pairs", c.depth_pairs},
           {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
@@ -189,6 +192,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("height").get_to(c.pairs.height);
     m.at("homography").get_to(c.pairs.homography);
     m.at("photometric").get_to(c.pairs.photometric);
+    m.at("foreground").get_to(c.pairs.foreground);
     m.at("depth_layout").get_to(c.depth_layout);
     m.at("depth_root").get_to(c.depth_root);
     m.at("depth_pairs").get_to(c.depth_pairs);
@@ -361,7 +365,10 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
       auto b = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
       image0 = b.image0;
       image1 = b.image1;
-      gt = std::make_unique<data::HomographyGroundTruth>(b.H, size);
+      if (b.mask0.defined())
+        gt = std::make_unique<data::LayeredGroundTruth>(b.H, b.H_fg, b.mask0, b.mask1);
+      else
+        gt = std::make_unique<data::HomographyGroundTruth>(b.H, size);
     }
     const auto out = net->forward(model::NormaliseImages(image0), model::NormaliseImages(image1),
                                   size, size);

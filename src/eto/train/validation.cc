@@ -20,10 +20,14 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
   std::vector<double> corner, point;
   double matches = 0;
   constexpr uint64_t kValidationSeed = 0x5EED;
+  // Single-homography pairs whatever the recipe trains on: corner accuracy needs one true H,
+  // and the figures stay comparable across recipes.
+  data::PairOptions pairs = c.pairs;
+  pairs.foreground.probability = 0;
   for (int first = 0; first < c.validation_pairs; first += 4) {
     std::vector<int64_t> idx;
     for (int i = first; i < std::min(first + 4, c.validation_pairs); ++i) idx.push_back(i);
-    const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, c.pairs, device);
+    const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, pairs, device);
     const auto out = net->forward(model::NormaliseImages(batch.image0),
                                   model::NormaliseImages(batch.image1), size, size);
     for (size_t b = 0; b < idx.size(); ++b) {
