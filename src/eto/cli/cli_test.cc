@@ -166,6 +166,25 @@ TEST_F(Cli, SamplePairsWritesTheRecipesPairs) {
   EXPECT_EQ(r.status, 2) << r.output;
 }
 
+// `eto plot-log` draws a run's curves and prints window averages of its training metrics.
+TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
+  std::string log;
+  for (int step = 5; step <= 20; step += 5)
+    log += fmt::format(R"({{"step": {}, "loss": {}, "metrics": {{"seg_own_ok": 0.5, "seg_pick_ok": {}}}}})",
+                       step, 100 - step, step <= 10 ? 0.2 : 0.4) + "\n";
+  log += R"({"step": 20, "validation": {"corner_acc_3": 50.0, "corner_acc_5": 60.0, "point_acc_1px": 9.0}})";
+  WriteFileAtomic(dir_ + "/log.jsonl", log + "\nnot json\n");
+  CliRun r = Eto(fmt::format("plot-log {0}/log.jsonl --out {0}/curve.png --table 10", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_FALSE(cv::imread(dir_ + "/curve.png").empty());
+  EXPECT_NE(r.output.find("| steps | loss | seg_own_ok | seg_pick_ok |"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("| 0-10 | 92.5 | 0.5 | 0.2 |"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("| 10-20 | 82.5 | 0.5 | 0.4 |"), std::string::npos) << r.output;
+  EXPECT_EQ(Eto(fmt::format("plot-log {0}/log.jsonl", dir_)).status, 2);  // neither output
+  WriteFileAtomic(dir_ + "/empty.jsonl", "");
+  EXPECT_EQ(Eto(fmt::format("plot-log {0}/empty.jsonl --table 5", dir_)).status, 2);
+}
+
 // `eto model set-thresholds` changes a file's default thresholds and nothing else.
 TEST_F(Cli, ModelSetThresholds) {
   CliRun r = Eto(fmt::format("model init --preset tiny --out {0}/m.etow", dir_));
