@@ -132,6 +132,14 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   const nlohmann::json v = nlohmann::json::parse(r.output.substr(r.output.find('{')));
   EXPECT_EQ(v["pairs"], 5);
   EXPECT_TRUE(v.contains("corner_acc_3") && v.contains("point_acc_1px")) << r.output;
+  EXPECT_TRUE(v["batch_metrics"].contains("unit_err_px")) << r.output;  // the log's batch metrics
+  // Two-layer validation pairs: the segmentation's figures are among the batch metrics.
+  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 4 --foreground 1", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const nlohmann::json layered = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  EXPECT_EQ(layered["foreground"], 1.0);
+  EXPECT_TRUE(layered["batch_metrics"].contains("seg_own_ok")) << r.output;
+  EXPECT_EQ(Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --foreground 2", dir_)).status, 2);
   // Thresholds of 0 keep every candidate: at least as many matches as the model's own.
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5 "
                       "--coarse-threshold 0 --fine-threshold 0", dir_));

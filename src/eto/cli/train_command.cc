@@ -70,6 +70,7 @@ void AddTrainCommand(CLI::App& app) {
     std::string config, model;
     int pairs = 0;
     float coarse_threshold = -1.f, fine_threshold = -1.f;
+    double foreground = 0;
   };
   auto v = std::make_shared<ValidateArgs>();
   CLI::App* va = app.add_subcommand(
@@ -84,6 +85,10 @@ void AddTrainCommand(CLI::App& app) {
                  "coarse confidence threshold (default: the model's)");
   va->add_option("--fine-threshold", v->fine_threshold,
                  "fine confidence threshold (default: the model's)");
+  va->add_option("--foreground", v->foreground,
+                 "share of pairs with a moving foreground layer (the recipe's foreground sizes; "
+                 "default 0: the training run's single-homography pairs)")
+      ->check(CLI::Range(0.0, 1.0));
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
     if (v->pairs > 0) c.validation_pairs = v->pairs;
@@ -92,7 +97,7 @@ void AddTrainCommand(CLI::App& app) {
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
-    fmt::print("{}\n", train::Validate(net, photos, c).dump());
+    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground).dump());
   });
 #endif
 }

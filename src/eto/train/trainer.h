@@ -84,11 +84,16 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
                    bool show_progress = true, int stop_after = 0,
                    const DistributedOptions& distributed = {});
 
-// Validation metrics of a network on synthetic pairs from held-apart photos (see Train).
+// Validation metrics of a network on synthetic pairs from held-apart photos (see Train):
+// corner accuracy of a RANSAC homography at 1/3/5 px, 1-px point accuracy, matches, and
+// `batch_metrics` (the training log's per-batch metrics, averaged, on these pairs).
 // In the coarse stage the network is validated coarse-only (each unit mapped by its own
 // cell's hypothesis, no refinement): the untrained fine parts would only add noise.
+// `foreground`: the share of pairs with a foreground layer (data::ForegroundOptions, the
+// recipe's sizes and motions); 0, as training runs validate, gives single-homography pairs.
+// Corner errors are the background's; point accuracy uses each layer's homography.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
-                        const TrainConfig& config);
+                        const TrainConfig& config, double foreground = 0);
 
 // Writes the inference weights of a checkpoint (a checkpoint folder, or a training output
 // folder holding one) to `out`, with training metadata.
