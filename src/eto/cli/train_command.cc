@@ -71,6 +71,7 @@ void AddTrainCommand(CLI::App& app) {
     int pairs = 0;
     float coarse_threshold = -1.f, fine_threshold = -1.f;
     double foreground = 0;
+    int seg_verify = -1;
   };
   auto v = std::make_shared<ValidateArgs>();
   CLI::App* va = app.add_subcommand(
@@ -89,11 +90,16 @@ void AddTrainCommand(CLI::App& app) {
                  "share of pairs with a moving foreground layer (the recipe's foreground sizes; "
                  "default 0: the training run's single-homography pairs)")
       ->check(CLI::Range(0.0, 1.0));
+  va->add_option("--seg-verify", v->seg_verify,
+                 "1: score the segmentation's candidates against image 1 (EtoConfig::seg_verify), "
+                 "0: the paper's learned scores (default: the model's)")
+      ->check(CLI::Range(0, 1));
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
     if (v->pairs > 0) c.validation_pairs = v->pairs;
     model::EtoNetwork net = model::LoadWeights(v->model);
     net->SetThresholds(v->coarse_threshold, v->fine_threshold);
+    if (v->seg_verify >= 0) net->SetSegVerify(v->seg_verify == 1);
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);

@@ -34,6 +34,7 @@ constexpr Variant kVariants[] = {
 
 // Keys added after the first weights files were written, with the value that reproduces
 // the older networks when a file lacks them.
+const std::pair<const char*, bool> kLaterBools[] = {{"seg_verify", false}};
 const std::pair<const char*, int> kLaterKeys[] = {{"mid_window", 0}};
 
 }  // namespace
@@ -152,8 +153,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(EtoConfig, coarse, homography, segmentation, 
                                    in_channels, widths, blocks, d_model, heads, layers,
                                    dual_softmax_temperature, base8_threshold, m2_dim, m3_dim,
                                    corr_groups, corr_window, head_hidden, seg_dim, fine_window,
-                                   basic_window, fine_heads, mid_window, coarse_threshold,
-                                   fine_threshold)
+                                   basic_window, fine_heads, mid_window, seg_verify,
+                                   coarse_threshold, fine_threshold)
 
 nlohmann::json ToJson(const EtoConfig& c) { return c; }
 
@@ -164,6 +165,8 @@ EtoConfig ConfigFromJson(const nlohmann::json& j) {
     ETO_REQUIRE(reference.contains(key), "model config: unknown key '{}'", key);
   nlohmann::json filled = j;
   for (const auto& [key, value] : kLaterKeys)
+    if (!filled.contains(key)) filled[key] = value;
+  for (const auto& [key, value] : kLaterBools)
     if (!filled.contains(key)) filled[key] = value;
   for (const auto& [key, value] : reference.items())
     ETO_REQUIRE(filled.contains(key), "model config: missing key '{}'", key);

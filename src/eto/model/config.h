@@ -58,6 +58,12 @@ struct EtoConfig {
 
   // --- segmentation ----------------------------------------------------------------------
   int seg_dim = 128;
+  // How the candidates are scored. false (the paper): from image 0 alone, the unit's M2
+  // feature against each candidate cell's M1 feature (seg_dim projections, learned).
+  // true (ours): against image 1, the cosine similarity of the unit's M2 feature with image
+  // 1's M2 feature at the point the candidate's hypothesis maps the unit to (times the same
+  // learned scale): the hypothesis that lands on a look-alike wins. Same weights either way.
+  bool seg_verify = false;
 
   // --- refinement ------------------------------------------------------------------------
   int fine_window = 7;        // uni: target window at 1/2 (cells)

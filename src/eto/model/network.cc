@@ -179,7 +179,7 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
       m2_0 = d0.m2;
       clock.Mark("decoder");
     }
-    out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses);
+    out.segmented = segmentation_(d0.m2, m1_0, grid0, out.hypotheses, m2_1);
     out.P_s = out.segmented.P_s;
     out.P_t_coarse = out.segmented.P_t;
     out.coarse_conf = out.segmented.conf;
@@ -258,6 +258,12 @@ void EtoNetworkImpl::SetThresholds(float coarse, float fine) {
                                                            : config_.base8_threshold) = coarse;
   if (fine >= 0) config_.fine_threshold = fine;
   config_.Check();
+}
+
+void EtoNetworkImpl::SetSegVerify(bool verify) {
+  config_.seg_verify = verify;
+  config_.Check();
+  if (segmentation_) segmentation_->SetVerify(verify);
 }
 
 int64_t CountParameters(const torch::nn::Module& module) {

@@ -75,6 +75,8 @@ class EtoNetworkImpl : public torch::nn::Module {
   bool is_coarse_only() const { return coarse_only_; }
   // Overrides the inference thresholds (a negative value keeps the current one).
   void SetThresholds(float coarse, float fine);
+  // Switches the segmentation's scoring (EtoConfig::seg_verify); the weights are the same.
+  void SetSegVerify(bool verify);
 
  private:
   // Everything after the backbone.

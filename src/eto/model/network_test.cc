@@ -103,6 +103,33 @@ TEST(Segmentation, PicksThePlantedHypothesis) {
   EXPECT_TRUE(torch::gather(s.cand_valid.unsqueeze(0), 2, s.pick.unsqueeze(-1)).all().item<bool>());
 }
 
+// seg_verify: the candidate whose hypothesis maps the unit onto the point of image 1 with the
+// unit's own M2 feature wins, whatever the learned (image-0) scores say.
+TEST(Segmentation, VerifiedScoresPickTheHypothesisThatLandsOnALookAlike) {
+  EtoConfig c = Tiny("full");
+  c.seg_verify = true;
+  torch::manual_seed(5);
+  Segmentation seg(c);
+  torch::NoGradGuard ng;
+  const std::array<int64_t, 2> grid{3, 3};
+  const auto m1 = torch::randn({1, 9, 32});
+  const auto m2_0 = torch::randn({1, 16, 12, 12});
+  const auto m2_1 = torch::roll(m2_0, {2}, {3});  // image 1 = image 0 moved 16 px right
+  Hypotheses hyp;
+  hyp.conf = torch::full({1, 9}, 0.5);
+  hyp.H = torch::eye(3).repeat({1, 9, 1, 1});  // every cell: "no motion" (wrong)...
+  hyp.H[0][2][0][2] = 16.0;                     // ...but cell (0, 2): the true motion
+  const int64_t unit = 5 * 12 + 6;              // in cell (1, 1); cell (0, 2) is its candidate 2
+  const Segmented s = seg(m2_0, m1, grid, hyp, m2_1);
+  EXPECT_EQ(s.pick[0][unit].item<int64_t>(), 2);
+  EXPECT_NEAR(s.P_t[0][unit][0].item<float>(), UnitAnchor(6) + 16.0, 1e-4);
+  // The true candidate's score is the learned scale times a cosine near 1 (bilinear reads
+  // 7/8 of the unit's own feature).
+  EXPECT_GT(s.scores[0][unit][2].item<float>(), 0.8 * 10.0);
+  // Without image 1's features the learned scores decide (the coarse-only path).
+  EXPECT_FALSE(torch::equal(seg(m2_0, m1, grid, hyp).scores, s.scores));
+}
+
 TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {
   torch::manual_seed(2);
   const EtoConfig c = Tiny("full");
@@ -252,8 +279,10 @@ TEST(UniRefinement, MiddleRefinementRecoversLargeShiftOnTheUnitLattice) {
 TEST(EtoConfig, FilesWithoutLaterKeysLoadAsTheOlderNetwork) {
   nlohmann::json j = ToJson(Tiny("full"));
   j.erase("mid_window");
+  j.erase("seg_verify");
   const EtoConfig c = ConfigFromJson(j);
   EXPECT_EQ(c.mid_window, 0);
+  EXPECT_FALSE(c.seg_verify);
   EXPECT_EQ(c.VariantName(), "full");
   EtoConfig m2 = Tiny("full-m2");
   EXPECT_EQ(m2.mid_window, 7);

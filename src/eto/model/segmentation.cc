@@ -8,7 +8,8 @@ namespace {
 constexpr int kUnitsPerCell = kCoarseStride / kMiddleStride;  // 4 units of 1/8 per 1/32 side
 }  // namespace
 
-SegmentationImpl::SegmentationImpl(const EtoConfig& c) : enabled_(c.segmentation) {
+SegmentationImpl::SegmentationImpl(const EtoConfig& c)
+    : enabled_(c.segmentation), verify_(c.seg_verify) {
   if (!enabled_) return;
   unit_proj_ = register_module("unit_proj", torch::nn::Linear(c.m2_dim, c.seg_dim));
   cell_proj_ = register_module("cell_proj", torch::nn::Linear(c.d_model, c.seg_dim));
@@ -18,8 +19,33 @@ SegmentationImpl::SegmentationImpl(const EtoConfig& c) : enabled_(c.segmentation
   log_scale_ = register_parameter("log_scale", torch::full({1}, std::log(10.0)));
 }
 
+torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
+                                              const torch::Tensor& m2_1, const torch::Tensor& P_s,
+                                              const torch::Tensor& cand_cell,
+                                              const Hypotheses& hyp) const {
+  namespace F = torch::nn::functional;
+  const int64_t B = m2_0.size(0), N2 = P_s.size(1);
+  const auto H = torch::gather(hyp.H, 1, cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
+                     .view({B, N2, kCandidates, 3, 3});
+  const auto targets = ApplyHomographies(H, P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);  // [B,N2,9,2]
+  // Pixels -> grid_sample's [-1, 1] over the map's extent (cell i covers pixels
+  // [8i - 0.5, 8i + 7.5], align_corners false).
+  const double w = m2_1.size(3) * kMiddleStride, h = m2_1.size(2) * kMiddleStride;
+  const auto grid = torch::stack({(targets.select(-1, 0) + 0.5) / w * 2 - 1,
+                                  (targets.select(-1, 1) + 0.5) / h * 2 - 1}, -1)
+                        .nan_to_num(-2, -2, -2);  // a degenerate hypothesis reads zeros
+  const auto sampled = F::grid_sample(m2_1, grid.to(m2_1.scalar_type()),
+                                      F::GridSampleFuncOptions().mode(torch::kBilinear)
+                                          .padding_mode(torch::kZeros).align_corners(false));
+  const auto norm = F::NormalizeFuncOptions().dim(1);
+  const auto a = F::normalize(m2_0.flatten(2), norm).unsqueeze(-1);   // [B, C, N2, 1]
+  const auto b = F::normalize(sampled, norm);                          // [B, C, N2, 9]
+  return (a * b).sum(1) * log_scale_.exp();                            // [B, N2, 9]
+}
+
 Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
-                                    std::array<int64_t, 2> grid0, const Hypotheses& hyp) {
+                                    std::array<int64_t, 2> grid0, const Hypotheses& hyp,
+                                    const torch::Tensor& m2_1) {
   const int64_t h0 = grid0[0], w0 = grid0[1];
   const int64_t B = m1_0.size(0), h2 = h0 * kUnitsPerCell, w2 = w0 * kUnitsPerCell, N2 = h2 * w2;
   const auto lopt = torch::TensorOptions().dtype(torch::kLong).device(m1_0.device());
@@ -36,7 +62,12 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
   s.cand_valid = (cr >= 0) & (cr < h0) & (cc >= 0) & (cc < w0);
   s.cand_cell = cr.clamp(0, h0 - 1) * w0 + cc.clamp(0, w0 - 1);
 
-  if (enabled_ && m2_0.defined()) {
+  if (enabled_ && m2_0.defined() && verify_ && m2_1.defined()) {
+    s.scores = VerifiedScores(m2_0, m2_1, s.P_s, s.cand_cell, hyp);
+    s.scores = s.scores.masked_fill(~s.cand_valid.unsqueeze(0),
+                                    -std::numeric_limits<float>::infinity());
+    s.pick = s.scores.argmax(-1);
+  } else if (enabled_ && m2_0.defined()) {
     // Score = cosine(proj(f2_j + pos(sub-position)), proj(f1_n + pos(n))) * learned scale.
     const auto sub = (r8 % kUnitsPerCell) * kUnitsPerCell + (c8 % kUnitsPerCell);  // [N2]
     const auto f2 = m2_0.flatten(2).transpose(1, 2) + sub_embed_.index_select(0, sub);  // [B,N2,C2]

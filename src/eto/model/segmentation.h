@@ -30,14 +30,21 @@ struct Segmented {
 class SegmentationImpl : public torch::nn::Module {
  public:
   explicit SegmentationImpl(const EtoConfig& config);
-  // m2_0 [B, m2_dim, 4 h0, 4 w0], m1_0 [B, N0, d] on grid0 = (h0, w0). An undefined m2_0
+  // m2_0 [B, m2_dim, 4 h0, 4 w0], m1_0 [B, N0, d] on grid0 = (h0, w0); m2_1: image 1's M2
+  // (read by seg_verify; undefined falls back to the learned scores). An undefined m2_0
   // skips the scores and takes each unit's own cell (the coarse training stage needs only
   // the candidate geometry).
   Segmented forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
-                    std::array<int64_t, 2> grid0, const Hypotheses& hypotheses);
+                    std::array<int64_t, 2> grid0, const Hypotheses& hypotheses,
+                    const torch::Tensor& m2_1 = {});
+  void SetVerify(bool verify) { verify_ = verify; }
 
  private:
-  bool enabled_;
+  // seg_verify's scores [B, N2, 9]: image 1's M2 at each candidate's target of each unit.
+  torch::Tensor VerifiedScores(const torch::Tensor& m2_0, const torch::Tensor& m2_1,
+                               const torch::Tensor& P_s, const torch::Tensor& cand_cell,
+                               const Hypotheses& hyp) const;
+  bool enabled_, verify_;
   torch::nn::Linear unit_proj_{nullptr}, cell_proj_{nullptr};
   torch::Tensor sub_embed_;   // [16, m2_dim]: position of the unit inside its cell
   torch::Tensor cand_embed_;  // [9, d]: position of the candidate cell around the unit's

@@ -208,6 +208,17 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
     terms.metrics["seg_own_ok"] =
         MaskedMean(positive.select(-1, model::kOwnCandidate).to(torch::kFloat), has_positive)
             .item<double>();
+    // Where the choice matters (a unit whose own cell follows another motion) these differ:
+    // the mean error of the picked, the own and the best candidate's hypothesis at each unit
+    // with a true target, each capped at one coarse cell (32 px).
+    const auto capped = e.clamp_max(static_cast<double>(kCoarseStride));
+    const auto mean_at = [&](const torch::Tensor& err) {
+      return MaskedMean(err, unit_valid).item<double>();
+    };
+    terms.metrics["seg_pick_err_px"] =
+        mean_at(torch::gather(capped, 2, seg.pick.unsqueeze(-1)).squeeze(-1));
+    terms.metrics["seg_own_err_px"] = mean_at(capped.select(-1, model::kOwnCandidate));
+    terms.metrics["seg_best_err_px"] = mean_at(std::get<0>(capped.min(-1)));
   }
 
   if (fine && out.mid_refined.P_t.defined())

@@ -104,6 +104,11 @@ TEST(Losses, MinimalAtGroundTruth) {
   for (const char* part : {"classify", "position", "confidence", "refine_position"})
     EXPECT_LT(at_gt.parts.at(part), 1e-3) << part;
   EXPECT_NEAR(at_gt.metrics.at("cell_exact"), 1.0, 1e-6);
+  EXPECT_NEAR(at_gt.metrics.at("seg_pick_err_px"), 0.0, 1e-3);  // every candidate is right
+  // The best candidate is never worse than the picked or the own one.
+  EXPECT_LE(before.metrics.at("seg_best_err_px"), before.metrics.at("seg_pick_err_px"));
+  EXPECT_LE(before.metrics.at("seg_best_err_px"), before.metrics.at("seg_own_err_px"));
+  EXPECT_GT(before.metrics.at("seg_own_err_px"), 0.0);
   EXPECT_GT(before.total.item<double>(), 100 * at_gt.total.item<double>());
 
   // Moving away from the truth raises each term.
@@ -189,6 +194,7 @@ TEST(Losses, MiddleRefinementFallsUnderGradientSteps) {
 TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   TrainConfig c = TinyRecipe();
   c.pairs.foreground.probability = 0.5;  // two-layer pairs: their ground truth path too
+  c.seg_verify = true;                   // and L_s through image 1's M2 features
   const std::string straight = testing::ScratchDir(), split = testing::ScratchDir();
   Train(c, straight, false, false);
   Train(c, split, false, false, 3);  // stops after 3 steps, with a checkpoint
@@ -204,6 +210,7 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
     EXPECT_NE(log.find("{\"grad_norm\""), std::string::npos);
   EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 7);  // 6 steps + 1 validation
   EXPECT_TRUE(std::filesystem::exists(straight + "/best.etow"));
+  EXPECT_TRUE(a->config().seg_verify);  // the recipe's scoring reached the network
   // Export gives a loadable weights file.
   ExportCheckpoint(split, split + "/model.etow");
   EXPECT_NO_THROW(model::LoadWeights(split + "/model.etow"));

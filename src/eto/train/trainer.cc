@@ -147,7 +147,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confid
 
 nlohmann::json ToJson(const TrainConfig& c) {
   return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init},
-          {"init_coarse", c.init_coarse}, {"photos", c.photos},
+          {"init_coarse", c.init_coarse}, {"seg_verify", c.seg_verify}, {"photos", c.photos},
           {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
           {"width", c.pairs.width}, {"height", c.pairs.height},
           {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
@@ -185,6 +185,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("variant").get_to(c.variant);
     m.at("init").get_to(c.init);
     m.at("init_coarse").get_to(c.init_coarse);
+    m.at("seg_verify").get_to(c.seg_verify);
     m.at("photos").get_to(c.photos);
     m.at("validation_every").get_to(c.validation_every);
     m.at("cache_side").get_to(c.cache_side);
@@ -273,6 +274,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     // (e.g. the middle refinement of full-m2 started from a full model) start from the seed.
     model::EtoConfig mc = model::ReadWeightsConfig(c.init);
     if (mc.VariantName() != c.variant) mc.ApplyVariant(c.variant);
+    mc.seg_verify = c.seg_verify;
     torch::manual_seed(c.seed);
     net = model::EtoNetwork(mc);
     const auto fresh = model::InitFromWeights(c.init, net);
@@ -283,6 +285,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     torch::manual_seed(c.seed);
     model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
     mc.ApplyVariant(c.variant);
+    mc.seg_verify = c.seg_verify;
     net = model::EtoNetwork(mc);
   }
   if (ckpt.empty() && !c.init_coarse.empty()) {

@@ -24,6 +24,9 @@ struct TrainConfig {
   // head) replaces the one `init` brings, e.g. a newer coarse stage under a fine stage's
   // trained decoder and refinements. Its coarse part must have the recipe network's shapes.
   std::string init_coarse;
+  // The network's segmentation scoring (model::EtoConfig::seg_verify): true scores each
+  // candidate against image 1's M2 features, and L_s then trains those features.
+  bool seg_verify = false;
   // Data: a folder of photos; every n-th photo is held apart for validation.
   std::string photos = "../shared/data/train";
   int validation_every = 20;
