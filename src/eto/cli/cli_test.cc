@@ -193,7 +193,7 @@ TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
   EXPECT_EQ(Eto(fmt::format("plot-log {0}/empty.jsonl --table 5", dir_)).status, 2);
 }
 
-// `eto model set-thresholds` changes a file's default thresholds and nothing else.
+// `eto model set` (alias set-thresholds) changes a file's inference settings and nothing else.
 TEST_F(Cli, ModelSetThresholds) {
   CliRun r = Eto(fmt::format("model init --preset tiny --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
@@ -204,6 +204,11 @@ TEST_F(Cli, ModelSetThresholds) {
   EXPECT_FLOAT_EQ(b->config().coarse_threshold, a->config().coarse_threshold);
   const auto pb = b->named_parameters();
   for (const auto& p : a->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pb[p.key()]));
+  EXPECT_FALSE(b->config().seg_verify);
+  r = Eto(fmt::format("model set {0}/t.etow --seg-verify 1", dir_));  // the newer name
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(model::LoadWeights(dir_ + "/t.etow")->config().seg_verify);
+  EXPECT_FLOAT_EQ(model::LoadWeights(dir_ + "/t.etow")->config().fine_threshold, 0.3f);
   r = Eto(fmt::format("model set-thresholds {0}/m.etow --coarse 1.5", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
   r = Eto(fmt::format("model set-thresholds {0}/m.etow", dir_));

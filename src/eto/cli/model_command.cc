@@ -1,6 +1,7 @@
 // eto model init --preset NAME [--variant NAME] [--seed N] --out FILE
 // eto model info FILE
-// eto model set-thresholds FILE [--coarse X] [--fine Y] [--out FILE2]
+// eto model set FILE [--coarse X] [--fine Y] [--seg-verify 0|1] [--out FILE2]
+//   (alias: set-thresholds)
 #include <fmt/format.h>
 
 #include <memory>
@@ -43,19 +44,24 @@ void RunInfo(const std::string& path) {
 struct ThresholdArgs {
   std::string file, out;
   float coarse = -1.f, fine = -1.f;
+  int seg_verify = -1;
 };
 
-// The thresholds a model file's matcher uses by default (chosen on validation pairs with
-// `eto validate --coarse-threshold/--fine-threshold`); the tensors are copied unchanged.
+// The inference settings a model file's matcher uses by default (chosen on validation pairs
+// with `eto validate --coarse-threshold/--fine-threshold/--seg-verify`): thresholds and the
+// segmentation's scoring; the tensors are copied unchanged.
 void RunSetThresholds(const ThresholdArgs& a) {
-  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0, "give --coarse and/or --fine");
+  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0 || a.seg_verify >= 0,
+              "give --coarse, --fine and/or --seg-verify");
   nlohmann::json meta;
   model::EtoNetwork network = model::LoadWeights(a.file, &meta);
   network->SetThresholds(a.coarse, a.fine);
+  if (a.seg_verify >= 0) network->SetSegVerify(a.seg_verify == 1);
   const std::string out = a.out.empty() ? a.file : a.out;
   model::SaveWeights(out, network, meta);
-  fmt::print("wrote {}: coarse threshold {}, fine threshold {}\n", out,
-             network->config().coarse_threshold, network->config().fine_threshold);
+  fmt::print("wrote {}: coarse threshold {}, fine threshold {}, seg_verify {}\n", out,
+             network->config().coarse_threshold, network->config().fine_threshold,
+             network->config().seg_verify);
 }
 
 }  // namespace
@@ -80,10 +86,14 @@ void AddModelCommand(CLI::App& app) {
 
   auto th = std::make_shared<ThresholdArgs>();
   CLI::App* tc = cmd->add_subcommand(
-      "set-thresholds", "Set a weights file's default inference thresholds (tensors unchanged)");
+      "set", "Set a weights file's inference settings: thresholds, segmentation scoring (tensors unchanged)");
+  tc->alias("set-thresholds");
   tc->add_option("file", th->file, "weights file")->required();
   tc->add_option("--coarse", th->coarse, "coarse confidence threshold in [0, 1)");
   tc->add_option("--fine", th->fine, "fine confidence threshold in [0, 1)");
+  tc->add_option("--seg-verify", th->seg_verify,
+                 "1: score the segmentation's candidates against image 1, 0: the paper's scores")
+      ->check(CLI::Range(0, 1));
   tc->add_option("--out,-o", th->out, "write here instead of replacing FILE");
   tc->callback([th] { RunSetThresholds(*th); });
 }
