@@ -139,8 +139,13 @@ add_executable(eto
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 # The weights file `--method eto` uses without --model: the model that ships in the repository
 # (models/README.md). One place names it.
-set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-m2/checkpoint/model.etow"
-    CACHE FILEPATH "weights file the eto method uses without --model")
+# ETO_MODEL (cache) overrides it; left empty, a build directory follows the shipped model
+# when a newer one replaces it (a cached path would keep naming the old file).
+set(ETO_MODEL "" CACHE FILEPATH "weights file the eto method uses without --model (empty: the shipped model)")
+set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-verify/checkpoint/model.etow")
+if(ETO_MODEL)
+  set(ETO_DEFAULT_MODEL "${ETO_MODEL}")
+endif()
 set_source_files_properties(src/eto/cli/common.cc PROPERTIES
   COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\"")
 # The model and bench commands include torch: share the library's precompiled header.
