@@ -221,9 +221,7 @@ void AddSamplePairsCommand(CLI::App& app) {
     const int w = c.pairs.width, h = c.pairs.height;
     for (int i = a->first; i < a->first + a->count; ++i) {
       const data::PairBatch b = data::MakePairs(photos, a->validation, {i}, c.seed, c.pairs);
-      std::unique_ptr<data::GroundTruth> gt;
-      if (b.mask0.defined()) gt = std::make_unique<data::LayeredGroundTruth>(b.H, b.H_fg, b.mask0, b.mask1);
-      else gt = std::make_unique<data::HomographyGroundTruth>(b.H, std::array<int64_t, 2>{h, w});
+      const std::unique_ptr<data::GroundTruth> gt = data::PairGroundTruth(b);
       std::vector<float> pts;
       for (int y = a->step / 2; y < h; y += a->step)
         for (int x = a->step / 2; x < w; x += a->step) pts.insert(pts.end(), {float(x), float(y)});

@@ -36,6 +36,12 @@ std::pair<torch::Tensor, torch::Tensor> LayeredGroundTruth::Map(const torch::Ten
   return {q, model::InsideImage(q, size1) & torch::isfinite(q).all(-1) & clear & visible};
 }
 
+std::unique_ptr<GroundTruth> PairGroundTruth(const PairBatch& b) {
+  if (b.mask0.defined()) return std::make_unique<LayeredGroundTruth>(b.H, b.H_fg, b.mask0, b.mask1);
+  return std::make_unique<HomographyGroundTruth>(
+      b.H, std::array<int64_t, 2>{b.image1.size(2), b.image1.size(3)});
+}
+
 std::pair<torch::Tensor, torch::Tensor> DepthGroundTruth::Map(const torch::Tensor& p) const {
   const auto opts = p.options();
   const auto z0 = Nearest(depth0_.to(opts.dtype()), p);                              // [B, N]

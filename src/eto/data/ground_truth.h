@@ -5,7 +5,10 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <memory>
 #include <utility>
+
+#include "eto/data/homography_pairs.h"
 
 namespace eto::data {
 
@@ -61,5 +64,9 @@ class DepthGroundTruth final : public GroundTruth {
   torch::Tensor depth0_, depth1_, K0_, K1_, T_;
   double max_relative_error_;
 };
+
+// The ground truth of a synthetic batch: LayeredGroundTruth when it has a foreground layer,
+// else HomographyGroundTruth.
+std::unique_ptr<GroundTruth> PairGroundTruth(const PairBatch& batch);
 
 }  // namespace eto::data

@@ -368,10 +368,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
       auto b = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
       image0 = b.image0;
       image1 = b.image1;
-      if (b.mask0.defined())
-        gt = std::make_unique<data::LayeredGroundTruth>(b.H, b.H_fg, b.mask0, b.mask1);
-      else
-        gt = std::make_unique<data::HomographyGroundTruth>(b.H, size);
+      gt = data::PairGroundTruth(b);
     }
     const auto out = net->forward(model::NormaliseImages(image0), model::NormaliseImages(image1),
                                   size, size);

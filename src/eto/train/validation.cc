@@ -60,11 +60,7 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
     const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, pairs, device);
     const auto out = net->forward(model::NormaliseImages(batch.image0),
                                   model::NormaliseImages(batch.image1), size, size);
-    std::unique_ptr<data::GroundTruth> gt;
-    if (batch.mask0.defined())
-      gt = std::make_unique<data::LayeredGroundTruth>(batch.H, batch.H_fg, batch.mask0, batch.mask1);
-    else
-      gt = std::make_unique<data::HomographyGroundTruth>(batch.H, size);
+    const std::unique_ptr<data::GroundTruth> gt = data::PairGroundTruth(batch);
     // The training batches' metrics (cell accuracy, unit error, segmentation, windows) on
     // these pairs, of every part the network ran (a coarse-only network has no fine ones).
     for (const auto& [name, value] :
