@@ -128,6 +128,28 @@ TEST(Segmentation, VerifiedScoresPickTheHypothesisThatLandsOnALookAlike) {
   EXPECT_GT(s.scores[0][unit][2].item<float>(), 0.8 * 10.0);
   // Without image 1's features the learned scores decide (the coarse-only path).
   EXPECT_FALSE(torch::equal(seg(m2_0, m1, grid, hyp).scores, s.scores));
+
+  // Arbitrary hypotheses (targets inside, across the border and far outside; a batch of two):
+  // the scores are the cosine with grid_sample's bilinear read (zeros padding), times the scale.
+  Hypotheses any;
+  any.conf = torch::full({2, 9}, 0.5);
+  any.H = torch::eye(3).repeat({2, 9, 1, 1});
+  any.H.select(-1, 2).narrow(-1, 0, 2).copy_(torch::randn({2, 9, 2}) * 40);
+  any.H.select(-2, 2).narrow(-1, 0, 2).copy_(torch::randn({2, 9, 2}) * 1e-3);
+  const auto f0 = torch::randn({2, 16, 12, 12}), f1 = torch::randn({2, 16, 12, 12});
+  const Segmented v = seg(f0, m1.expand({2, 9, 32}), grid, any, f1);
+  const auto H = torch::gather(any.H, 1, v.cand_cell.reshape({1, -1, 1, 1}).expand({2, 144 * 9, 3, 3}))
+                     .view({2, 144, 9, 3, 3});
+  const auto t = ApplyHomographies(H, v.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
+  const auto g = torch::stack({(t.select(-1, 0) + 0.5) / 96 * 2 - 1, (t.select(-1, 1) + 0.5) / 96 * 2 - 1}, -1);
+  namespace F = torch::nn::functional;
+  const auto ref_b = F::grid_sample(f1, g, F::GridSampleFuncOptions().mode(torch::kBilinear)
+                                                .padding_mode(torch::kZeros).align_corners(false));
+  const auto ref = (F::normalize(f0.flatten(2), F::NormalizeFuncOptions().dim(1)).unsqueeze(-1) *
+                    F::normalize(ref_b, F::NormalizeFuncOptions().dim(1))).sum(1) * 10.0;
+  EXPECT_TRUE(torch::allclose(v.scores.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
+                              ref.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
+                              1e-4, 1e-4));
 }
 
 TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {

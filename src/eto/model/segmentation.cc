@@ -28,19 +28,36 @@ torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
   const auto H = torch::gather(hyp.H, 1, cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
                      .view({B, N2, kCandidates, 3, 3});
   const auto targets = ApplyHomographies(H, P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);  // [B,N2,9,2]
-  // Pixels -> grid_sample's [-1, 1] over the map's extent (cell i covers pixels
-  // [8i - 0.5, 8i + 7.5], align_corners false).
-  const double w = m2_1.size(3) * kMiddleStride, h = m2_1.size(2) * kMiddleStride;
-  const auto grid = torch::stack({(targets.select(-1, 0) + 0.5) / w * 2 - 1,
-                                  (targets.select(-1, 1) + 0.5) / h * 2 - 1}, -1)
-                        .nan_to_num(-2, -2, -2);  // a degenerate hypothesis reads zeros
-  const auto sampled = F::grid_sample(m2_1, grid.to(m2_1.scalar_type()),
-                                      F::GridSampleFuncOptions().mode(torch::kBilinear)
-                                          .padding_mode(torch::kZeros).align_corners(false));
-  const auto norm = F::NormalizeFuncOptions().dim(1);
-  const auto a = F::normalize(m2_0.flatten(2), norm).unsqueeze(-1);   // [B, C, N2, 1]
-  const auto b = F::normalize(sampled, norm);                          // [B, C, N2, 9]
-  return (a * b).sum(1) * log_scale_.exp();                            // [B, N2, 9]
+  // Bilinear read of image 1's M2 at the targets, zero outside (grid_sample's zeros padding,
+  // align_corners false: cell i's centre is pixel 8i + 3.5), as four row gathers from a
+  // [B * h * w, C] map, each reading C contiguous channels (grid_sample on the [B, C, h, w]
+  // map strides through them: the segmentation stage took 19-24 ms with it at 640x480 on 2
+  // CPU threads, 14 ms so; the network test pins the two to each other).
+  const int64_t C = m2_1.size(1), h = m2_1.size(2), w = m2_1.size(3);
+  const auto rows = m2_1.permute({0, 2, 3, 1}).reshape({B * h * w, C});
+  // Non-finite targets (a degenerate hypothesis) and far-away ones read zeros.
+  const auto f = ((targets.nan_to_num(-1e6, -1e6, -1e6) - (kMiddleStride / 2.0 - 0.5)) / kMiddleStride)
+                     .clamp(-2, std::max(h, w) + 1);
+  const auto fx = f.select(-1, 0), fy = f.select(-1, 1);                 // [B, N2, 9]
+  const auto x0 = fx.floor(), y0 = fy.floor();
+  const auto wx = fx - x0, wy = fy - y0;
+  const auto base = (torch::arange(B, fx.options().dtype(torch::kLong)) * (h * w)).view({B, 1, 1});
+  torch::Tensor sampled;
+  for (int dy = 0; dy < 2; ++dy) {
+    for (int dx = 0; dx < 2; ++dx) {
+      const auto xi = (x0 + dx).to(torch::kLong), yi = (y0 + dy).to(torch::kLong);
+      const auto inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h);
+      const auto weight = ((dx ? wx : 1 - wx) * (dy ? wy : 1 - wy) * inside.to(fx.scalar_type()));
+      const auto index = base + yi.clamp(0, h - 1) * w + xi.clamp(0, w - 1);
+      const auto term = rows.index_select(0, index.flatten()).view({B, N2, kCandidates, C}) *
+                        weight.unsqueeze(-1).to(rows.scalar_type());
+      sampled = sampled.defined() ? sampled + term : term;
+    }
+  }
+  const auto norm = F::NormalizeFuncOptions().dim(-1);
+  const auto a = F::normalize(m2_0.flatten(2).transpose(1, 2), norm).unsqueeze(2);  // [B,N2,1,C]
+  const auto b = F::normalize(sampled, norm);                                        // [B,N2,9,C]
+  return (a * b).sum(-1) * log_scale_.exp();                                         // [B,N2,9]
 }
 
 Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
