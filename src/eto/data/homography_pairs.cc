@@ -138,6 +138,15 @@ torch::Tensor EllipseCoverage(const Mat3& G, double edge_px, int w, int h,
   return (0.5 - (r - 1) * edge_px).clamp(0, 1).masked_fill(z <= 0, 0.0);
 }
 
+// A random w x h crop of a [1, C, ph, pw] photo at a random scale a (photo pixels per crop
+// pixel, 0.6-1 of the largest that fits): the map from crop pixels to photo pixels.
+Mat3 RandomCrop(const torch::Tensor& photo, int w, int h, std::mt19937_64& rng) {
+  const double pw = photo.size(3), ph = photo.size(2);
+  const double a = std::min(pw / w, ph / h) * Uniform(rng, 0.6, 1.0);
+  const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
+  return (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
+}
+
 struct Layer {
   torch::Tensor image0, image1;  // [C, h, w]
   torch::Tensor mask0, mask1;    // [h, w]
@@ -162,11 +171,7 @@ Layer PasteForeground(const torch::Tensor& photo, const torch::Tensor& bg0,
   const Mat3 SR = (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r),
                    s * std::cos(r), 0, 0, 0, 1).finished();
   const Mat3 D = Translation(cx + tx, cy + ty) * SR * Translation(-cx, -cy);
-  // Its texture: a crop of the photo at a random scale (photo pixels per image pixel).
-  const double pw = photo.size(3), ph = photo.size(2);
-  const double a = std::min(pw / w, ph / h) * Uniform(rng, 0.6, 1.0);
-  const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
-  const Mat3 M = (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
+  const Mat3 M = RandomCrop(photo, w, h, rng);  // its texture
   // The ellipse's frame: image-0 pixels -> unit disc.
   const Mat3 E = (Mat3() << 1 / ra, 0, 0, 0, 1 / rb, 0, 0, 0, 1).finished() *
                  (Mat3() << std::cos(theta), std::sin(theta), 0, -std::sin(theta),
@@ -344,13 +349,7 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
     auto gen = at::detail::createCPUGenerator(Mix(seed + 1, static_cast<uint64_t>(index)));
     const torch::Tensor& raw = validation ? photos.validation(rng() % n) : photos.train(rng() % n);
     const auto photo = raw.to(device, torch::kFloat).div(255.0).unsqueeze(0);
-    const double pw = photo.size(3), ph = photo.size(2);
-    // Crop: a w x h window of the photo at a random scale a (photo pixels per crop pixel).
-    const double a_max = std::min(pw / w, ph / h);
-    const double a = a_max * Uniform(rng, 0.6, 1.0);
-    const double ox = Uniform(rng, 0, pw - a * w), oy = Uniform(rng, 0, ph - a * h);
-    const Mat3 M0 =
-        (Mat3() << a, 0, 0.5 * a - 0.5 + ox, 0, a, 0.5 * a - 0.5 + oy, 0, 0, 1).finished();
+    const Mat3 M0 = RandomCrop(photo, w, h, rng);
     const Mat3 H = SampleHomography(w, h, o.homography, rng);
     auto image0 = Warp(photo, M0, w, h), image1 = Warp(photo, M0 * H.inverse(), w, h);
     if (layered) {

@@ -34,8 +34,8 @@ constexpr Variant kVariants[] = {
 
 // Keys added after the first weights files were written, with the value that reproduces
 // the older networks when a file lacks them.
-const std::pair<const char*, bool> kLaterBools[] = {{"seg_verify", false}};
-const std::pair<const char*, int> kLaterKeys[] = {{"mid_window", 0}};
+const std::pair<const char*, nlohmann::json> kLaterKeys[] = {{"mid_window", 0},
+                                                              {"seg_verify", false}};
 
 }  // namespace
 
@@ -165,8 +165,6 @@ EtoConfig ConfigFromJson(const nlohmann::json& j) {
     ETO_REQUIRE(reference.contains(key), "model config: unknown key '{}'", key);
   nlohmann::json filled = j;
   for (const auto& [key, value] : kLaterKeys)
-    if (!filled.contains(key)) filled[key] = value;
-  for (const auto& [key, value] : kLaterBools)
     if (!filled.contains(key)) filled[key] = value;
   for (const auto& [key, value] : reference.items())
     ETO_REQUIRE(filled.contains(key), "model config: missing key '{}'", key);

@@ -19,15 +19,18 @@ SegmentationImpl::SegmentationImpl(const EtoConfig& c)
   log_scale_ = register_parameter("log_scale", torch::full({1}, std::log(10.0)));
 }
 
-torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
-                                              const torch::Tensor& m2_1, const torch::Tensor& P_s,
-                                              const torch::Tensor& cand_cell,
-                                              const Hypotheses& hyp) const {
-  namespace F = torch::nn::functional;
-  const int64_t B = m2_0.size(0), N2 = P_s.size(1);
-  const auto H = torch::gather(hyp.H, 1, cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
+torch::Tensor CandidateTargets(const Hypotheses& hyp, const Segmented& s) {
+  const int64_t B = hyp.H.size(0), N2 = s.P_s.size(1);
+  const auto H = torch::gather(hyp.H, 1, s.cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
                      .view({B, N2, kCandidates, 3, 3});
-  const auto targets = ApplyHomographies(H, P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);  // [B,N2,9,2]
+  return ApplyHomographies(H, s.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
+}
+
+torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
+                                              const torch::Tensor& m2_1,
+                                              const torch::Tensor& targets) const {
+  namespace F = torch::nn::functional;
+  const int64_t B = targets.size(0), N2 = targets.size(1);
   // Bilinear read of image 1's M2 at the targets, zero outside (grid_sample's zeros padding,
   // align_corners false: cell i's centre is pixel 8i + 3.5), as four row gathers from a
   // [B * h * w, C] map, each reading C contiguous channels (grid_sample on the [B, C, h, w]
@@ -80,7 +83,7 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
   s.cand_cell = cr.clamp(0, h0 - 1) * w0 + cc.clamp(0, w0 - 1);
 
   if (enabled_ && m2_0.defined() && verify_ && m2_1.defined()) {
-    s.scores = VerifiedScores(m2_0, m2_1, s.P_s, s.cand_cell, hyp);
+    s.scores = VerifiedScores(m2_0, m2_1, CandidateTargets(hyp, s));
     s.scores = s.scores.masked_fill(~s.cand_valid.unsqueeze(0),
                                     -std::numeric_limits<float>::infinity());
     s.pick = s.scores.argmax(-1);

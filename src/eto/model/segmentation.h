@@ -27,6 +27,11 @@ struct Segmented {
   torch::Tensor cand_valid; // [N2, 9] candidate lies inside the coarse grid
 };
 
+// Where each unit's 9 candidate hypotheses map it: [B, N2, 9, 2] pixels of image 1, from a
+// Segmented's P_s and cand_cell (the verified scores read image 1 there; L_s and L_H measure
+// their errors there).
+torch::Tensor CandidateTargets(const Hypotheses& hypotheses, const Segmented& segmented);
+
 class SegmentationImpl : public torch::nn::Module {
  public:
   explicit SegmentationImpl(const EtoConfig& config);
@@ -42,8 +47,7 @@ class SegmentationImpl : public torch::nn::Module {
  private:
   // seg_verify's scores [B, N2, 9]: image 1's M2 at each candidate's target of each unit.
   torch::Tensor VerifiedScores(const torch::Tensor& m2_0, const torch::Tensor& m2_1,
-                               const torch::Tensor& P_s, const torch::Tensor& cand_cell,
-                               const Hypotheses& hyp) const;
+                               const torch::Tensor& targets) const;
   bool enabled_, verify_;
   torch::nn::Linear unit_proj_{nullptr}, cell_proj_{nullptr};
   torch::Tensor sub_embed_;   // [16, m2_dim]: position of the unit inside its cell

@@ -139,11 +139,8 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
   const auto [gt_unit, unit_valid] = gt.Map(seg.P_s);               // [B, N2, 2], [B, N2]
   // Each unit's error under each of its 9 candidate hypotheses (pixels): [B, N2, 9].
   const int64_t N2 = seg.P_s.size(1);
-  const auto cand = seg.cand_cell.unsqueeze(0).expand({B, N2, model::kCandidates});
-  const auto Hc = torch::gather(hyp.H, 1, cand.reshape({B, -1, 1, 1}).expand({B, N2 * 9, 3, 3}))
-                      .view({B, N2, 9, 3, 3});
-  const auto mapped = model::ApplyHomographies(Hc, seg.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
-  const auto errors = (mapped - gt_unit.unsqueeze(2)).norm(2, -1);   // [B, N2, 9]
+  const auto errors =
+      (model::CandidateTargets(hyp, seg) - gt_unit.unsqueeze(2)).norm(2, -1);   // [B, N2, 9]
   const auto cand_valid = seg.cand_valid.unsqueeze(0).expand({B, N2, 9});
   const double inf = 1e9;
 

@@ -274,7 +274,6 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     // (e.g. the middle refinement of full-m2 started from a full model) start from the seed.
     model::EtoConfig mc = model::ReadWeightsConfig(c.init);
     if (mc.VariantName() != c.variant) mc.ApplyVariant(c.variant);
-    mc.seg_verify = c.seg_verify;
     torch::manual_seed(c.seed);
     net = model::EtoNetwork(mc);
     const auto fresh = model::InitFromWeights(c.init, net);
@@ -285,9 +284,10 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     torch::manual_seed(c.seed);
     model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
     mc.ApplyVariant(c.variant);
-    mc.seg_verify = c.seg_verify;
     net = model::EtoNetwork(mc);
   }
+  // A new run scores the segmentation as its recipe says; a resumed one as its checkpoint.
+  if (ckpt.empty()) net->SetSegVerify(c.seg_verify);
   if (ckpt.empty() && !c.init_coarse.empty()) {
     const auto lacking = model::InitFromWeights(c.init_coarse, net, IsCoarse);
     ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",

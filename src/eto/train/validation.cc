@@ -26,12 +26,13 @@ std::vector<double> LayeredErrors(const data::GroundTruth& gt, int64_t b, int64_
   const int64_t n = static_cast<int64_t>(m.keypoints0.size());
   const auto points = torch::from_blob(p.data(), {1, n, 2}, torch::kFloat).expand({batch, n, 2});
   const auto [q, valid] = gt.Map(points.contiguous());
-  const auto qb = q[b].to(torch::kCPU).contiguous();
+  const auto qb = q[b].to(torch::kCPU, torch::kFloat).contiguous();
   const auto vb = valid[b].to(torch::kCPU).contiguous();
+  const auto qa = qb.accessor<float, 2>();
+  const auto va = vb.accessor<bool, 1>();
   for (int64_t i = 0; i < n; ++i) {
-    const double dx = qb[i][0].item<double>() - m.keypoints1[i].x;
-    const double dy = qb[i][1].item<double>() - m.keypoints1[i].y;
-    errors.push_back(vb[i].item<bool>() ? std::hypot(dx, dy) : std::numeric_limits<double>::infinity());
+    errors.push_back(va[i] ? std::hypot(qa[i][0] - m.keypoints1[i].x, qa[i][1] - m.keypoints1[i].y)
+                           : std::numeric_limits<double>::infinity());
   }
   return errors;
 }
