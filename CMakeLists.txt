@@ -86,6 +86,7 @@ set(ETO_SOURCES ${ETO_CORE_SOURCES}
   src/eto/image/image.cc
   src/eto/image/synthetic.cc
   src/eto/geometry/homography.cc
+  src/eto/geometry/patch_alignment.cc
   src/eto/geometry/pose.cc
   src/eto/core/matcher.cc
   src/eto/features/classical_matcher.cc
@@ -137,8 +138,9 @@ add_executable(eto
   src/eto/cli/match_pairs_command.cc
 )
 target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
-# The weights file `--method eto` uses without --model: the model that ships in the repository
-# (models/README.md). One place names it.
+# The weights file the eto method (the default one) uses without a model path, in the library
+# (eto::DefaultModelPath, src/eto/matchers/factory.cc) and so in the CLI: the model that ships
+# in the repository (models/README.md). One place names it.
 # ETO_MODEL (cache) overrides it; left empty, a build directory follows the shipped model
 # when a newer one replaces it (a cached path would keep naming the old file).
 set(ETO_MODEL "" CACHE FILEPATH "weights file the eto method uses without --model (empty: the shipped model)")
@@ -146,8 +148,8 @@ set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-verif
 if(ETO_MODEL)
   set(ETO_DEFAULT_MODEL "${ETO_MODEL}")
 endif()
-set_source_files_properties(src/eto/cli/common.cc PROPERTIES
-  COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\"")
+set_source_files_properties(src/eto/matchers/factory.cc PROPERTIES
+  COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\";ETO_INSTALLED_MODEL=\"${CMAKE_INSTALL_FULL_DATADIR}/eto/model.etow\"")
 # The model and bench commands include torch: share the library's precompiled header.
 set_source_files_properties(src/eto/cli/model_command.cc src/eto/cli/bench_command.cc
   src/eto/cli/train_command.cc
@@ -192,8 +194,10 @@ if(ETO_BUILD_TESTS)
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc
     src/eto/geometry/homography_test.cc
+    src/eto/geometry/patch_alignment_test.cc
     src/eto/geometry/pose_test.cc
     src/eto/features/classical_matcher_test.cc
+    src/eto/matchers/factory_test.cc
     src/eto/eval/metrics_test.cc
     src/eto/eval/pairs_test.cc
     src/eto/eval/eval_test.cc

@@ -250,7 +250,7 @@ std::string* MatchPairsCli::dir_ = nullptr;
 TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
   const std::string d = testing::ScratchDir();
   const std::string common =
-      fmt::format("--threads 1 match-pairs --images {} --exhaustive", Images());
+      fmt::format("--threads 1 match-pairs --method sift --images {} --exhaustive", Images());
   const auto full = RunEto(fmt::format("{} --out {}/full.db", common, d));
   ASSERT_EQ(full.status, 0) << full.output;
   const auto want = PairRows(d + "/full.db");
@@ -279,7 +279,8 @@ TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
       << resumed.output;
   EXPECT_EQ(PairRows(d + "/killed.db"), want);
   // A different matcher on the same database is refused.
-  const auto other = RunEto(fmt::format("{} --out {}/killed.db --method orb", common, d));
+  const auto other = RunEto(fmt::format(
+      "--threads 1 match-pairs --method orb --images {} --exhaustive --out {}/killed.db", Images(), d));
   EXPECT_EQ(other.status, 2);
   EXPECT_NE(other.output.find("use the same options"), std::string::npos) << other.output;
 }
@@ -287,7 +288,7 @@ TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
 TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   const std::string d = testing::ScratchDir();
   const std::string common =
-      fmt::format("--threads 1 match-pairs --images {} --sequential 2", Images());
+      fmt::format("--threads 1 match-pairs --method sift --images {} --sequential 2", Images());
   ASSERT_EQ(RunEto(fmt::format("{0} --out {1}/all.db --viz {1}/viz", common, d)).status, 0);
   EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols, 480);  // both images side by side
   std::string inputs;
@@ -332,7 +333,8 @@ TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {
       << "colmap is not installed: run scripts/setup.sh --tests (as root)";
   const std::string d = testing::ScratchDir();
   const auto r = RunEto(fmt::format(
-      "--threads 1 match-pairs --images {} --exhaustive --out {}/database.db --single-camera",
+      "--threads 1 match-pairs --method sift --images {} --exhaustive --out {}/database.db "
+      "--single-camera",
       Images(), d));
   ASSERT_EQ(r.status, 0) << r.output;
   fs::create_directories(d + "/sparse");

@@ -44,7 +44,8 @@ class Cli : public ::testing::Test {
 };
 
 TEST_F(Cli, MatchWritesJsonTextAndPicture) {
-  const CliRun r = Eto(fmt::format("match {0}/a.png {0}/b.png --out {0}/m.json --viz {0}/v.png", dir_));
+  const CliRun r = Eto(
+      fmt::format("match {0}/a.png {0}/b.png --method sift --out {0}/m.json --viz {0}/v.png", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/m.json", "json"));
   EXPECT_EQ(j["method"], "sift");
@@ -243,8 +244,8 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("1 pairs (2 images): 1 matched now"), std::string::npos) << r.output;
-  // Without --model: the model that ships in the repository (ETO_DEFAULT_MODEL).
-  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --out {0}/shipped.json", dir_));
+  // Without --method and --model: eto with the model that ships in the repository.
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --out {0}/shipped.json", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/shipped.json", "json"))["method"], "eto");
   // An installed eto (bin/eto beside share/eto/model.etow) uses the installed model.

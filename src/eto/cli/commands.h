@@ -20,15 +20,13 @@ void AddTrainCommand(CLI::App& app);
 #ifdef ETO_WITH_OPENCV
 // Flags shared by every command that creates a matcher (--method, --max-features, ...).
 // `resize` is the text of --resize, parsed by MatcherFromFlags.
-// The weights file `--method eto` uses without --model: <prefix>/share/eto/model.etow for an
-// installed eto (`cmake --install`), else the source tree's shipped model (ETO_DEFAULT_MODEL).
-std::string DefaultModelPath();
-
 struct MatcherFlags {
   MatcherOptions options;
   std::string resize;
 };
 
+// Adds the patch alignment's --align-* flags to `cmd`.
+void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& options);
 // Adds the matcher flags to `cmd`; `methods_help` explains what --method accepts there.
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help);
 // Adds --resize (its text goes to flags.resize; set flags.resize to the default first).

@@ -1,11 +1,21 @@
 #include <fmt/ranges.h>
 
-#include <filesystem>
-
 #include "eto/cli/commands.h"
 #include "eto/matchers/factory.h"
 
 namespace eto::cli {
+
+void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& o) {
+  cmd->add_option("--align-radius", o.radius, "eto: patch alignment's patch radius (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--align-max-shift", o.max_shift_px,
+                  "eto: patch alignment moves a target at most this far (pixels)")
+      ->capture_default_str();
+  cmd->add_option("--align-min-texture", o.min_texture,
+                  "eto: patches with less texture (smallest normalised gradient eigenvalue) keep "
+                  "the network's target")
+      ->capture_default_str();
+}
 
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help) {
   cmd->add_option("--method,-m", flags.options.method,
@@ -25,6 +35,9 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
   cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
       ->capture_default_str();
   cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
+  cmd->add_flag("!--no-align", flags.options.align_patches,
+                "eto: keep the network's targets (no patch alignment after it)");
+  AddAlignmentFlags(cmd, flags.options.alignment);
   cmd->add_option("--coarse-threshold", flags.options.coarse_threshold,
                   "eto: coarse confidence threshold (default: the model's)");
   cmd->add_option("--fine-threshold", flags.options.fine_threshold,
@@ -38,21 +51,8 @@ void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags) {
       ->capture_default_str();
 }
 
-std::string DefaultModelPath() {
-  // An installed eto: <prefix>/bin/eto beside <prefix>/<datadir>/eto/model.etow.
-  std::error_code ec;
-  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    const auto installed =
-        exe.parent_path().parent_path() / ETO_INSTALL_DATADIR / "eto" / "model.etow";
-    if (std::filesystem::exists(installed, ec)) return installed.string();
-  }
-  return ETO_DEFAULT_MODEL;  // the source tree's shipped model
-}
-
 MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   MatcherOptions o = flags.options;
-  if (o.model_path.empty()) o.model_path = DefaultModelPath();
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
   o.Check();
   return o;

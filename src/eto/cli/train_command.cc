@@ -72,6 +72,8 @@ void AddTrainCommand(CLI::App& app) {
     float coarse_threshold = -1.f, fine_threshold = -1.f;
     double foreground = 0;
     int seg_verify = -1;
+    int align = 1;
+    PatchAlignmentOptions alignment;
   };
   auto v = std::make_shared<ValidateArgs>();
   CLI::App* va = app.add_subcommand(
@@ -94,6 +96,12 @@ void AddTrainCommand(CLI::App& app) {
                  "1: score the segmentation's candidates against image 1 (EtoConfig::seg_verify), "
                  "0: the paper's learned scores (default: the model's)")
       ->check(CLI::Range(0, 1));
+  va->add_option("--align", v->align,
+                 "1: the matches after patch alignment, as the eto matcher returns them; 0: the "
+                 "network's own targets")
+      ->check(CLI::Range(0, 1))
+      ->capture_default_str();
+  AddAlignmentFlags(va, v->alignment);
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
     if (v->pairs > 0) c.validation_pairs = v->pairs;
@@ -103,7 +111,7 @@ void AddTrainCommand(CLI::App& app) {
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
-    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground).dump());
+    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1, v->alignment).dump());
   });
 #endif
 }

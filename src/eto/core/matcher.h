@@ -9,6 +9,7 @@
 #include <string>
 
 #include "eto/core/matches.h"
+#include "eto/geometry/patch_alignment.h"
 #include "eto/image/image.h"
 #include "eto/util/error.h"
 
@@ -16,8 +17,8 @@ namespace eto {
 
 // Options shared by all matchers; each method reads the fields that concern it.
 struct MatcherOptions {
-  // Method name (see MatcherNames() in eto/matchers/factory.h).
-  std::string method = "sift";
+  // Method name (see MatcherNames() in eto/matchers/factory.h): the ETO network by default.
+  std::string method = "eto";
   // Resize applied to both images before matching; matches come back in original pixels.
   // Default: only shrink images whose longer side exceeds 1600 px (huge photos stay bounded).
   ResizeOptions resize = ResizeOptions::Parse("max:1600");
@@ -30,12 +31,16 @@ struct MatcherOptions {
   // Keep only mutual nearest neighbours.
   bool cross_check = true;
 
-  // eto: weights file (see eto/model/weights.h).
+  // eto: weights file (see eto/model/weights.h); empty: the shipped model (DefaultModelPath()
+  // in eto/matchers/factory.h).
   std::string model_path;
   // eto: "cpu", "cuda" or "cuda:N".
   std::string device = "cpu";
   // eto: "f32" or "bf16" (bf16 autocast on the CPU).
   std::string dtype = "f32";
+  // eto: move each target by patch alignment after the network (eto/geometry/patch_alignment.h).
+  bool align_patches = true;
+  PatchAlignmentOptions alignment;
   // eto: coarse and fine confidence thresholds; negative keeps the model's own.
   float coarse_threshold = -1.f;
   float fine_threshold = -1.f;

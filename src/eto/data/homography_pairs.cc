@@ -99,7 +99,9 @@ Mat3 SampleHomography(int w, int h, const HomographySamplerOptions& o, std::mt19
     const Mat3 Hn = Translation(tx, ty) * RS * P;
     Mat3 H = N.inverse() * Hn * N;
     H /= H(2, 2);
-    if (Overlap(H, w, h) >= o.min_overlap) return H;
+    const double overlap =
+        o.overlap_either ? std::max(Overlap(H, w, h), Overlap(H.inverse(), w, h)) : Overlap(H, w, h);
+    if (overlap >= o.min_overlap) return H;
   }
   return Mat3::Identity();  // every draw failed the overlap rule: no warp at all
 }

@@ -25,6 +25,11 @@ struct HomographySamplerOptions {
   double translation = 0.25;                // max shift, as a fraction of the crop side
   bool rotate90 = false;                    // also apply a random multiple of 90 degrees
   double min_overlap = 0.4;                 // fraction of image 1 that must show image 0
+  // false: min_overlap is the fraction of image 1 showing image 0, so image 1 never zooms out
+  // beyond sqrt(min_overlap) (the paper's pairs). true: the larger of that and the fraction of
+  // image 0 seen in image 1, so that a zoomed-out image 1 (all of image 0 in a small part of
+  // it: Oxford's boat at 2-3x) is drawn as well.
+  bool overlap_either = false;
   void Check() const;
 };
 

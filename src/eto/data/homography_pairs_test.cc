@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/LU>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include <optional>
@@ -61,6 +63,28 @@ TEST(RandomHomography, DeterministicAndRespectsOverlap) {
   EXPECT_NE((RandomHomography(256, 192, o, 1) - RandomHomography(256, 192, o, 2)).norm(), 0.0);
   o.scale_min = 0;
   EXPECT_THROW(o.Check(), InvalidInput);
+}
+
+TEST(RandomHomography, OverlapEitherDrawsZoomedOutImage1) {
+  // Image 1 zoomed out ~2.5x: it shows all of image 0 in ~16 % of its area.
+  HomographySamplerOptions o;
+  o.scale_min = 0.38;
+  o.scale_max = 0.42;
+  o.translation = 0.1;
+  o.perspective = 0;
+  for (uint64_t seed = 0; seed < 10; ++seed) {
+    // The fraction-of-image-1 rule never accepts such a draw: every try fails -> identity.
+    EXPECT_TRUE(RandomHomography(256, 192, o, seed).isIdentity()) << seed;
+  }
+  o.overlap_either = true;
+  for (uint64_t seed = 0; seed < 10; ++seed) {
+    const Eigen::Matrix3d H = RandomHomography(256, 192, o, seed);
+    EXPECT_FALSE(H.isIdentity()) << seed;
+    const double zoom = std::sqrt(std::abs(H.topLeftCorner<2, 2>().determinant()));
+    EXPECT_NEAR(zoom, 0.4, 0.021) << seed;
+    EXPECT_LT(Overlap(H, 256, 192), 0.4) << seed;
+    EXPECT_GE(Overlap(H.inverse(), 256, 192), o.min_overlap) << seed;
+  }
 }
 
 TEST(MakePairs, DeterministicAndImage1IsImage0SeenThroughH) {

@@ -35,6 +35,7 @@ TEST(EvaluateHomography, SiftSolvesGeneratedBenchmarkAtProtocolResolution) {
   }
   WriteFileAtomic(dir + "/pairs.txt", list);
   MatcherOptions mo;
+  mo.method = "sift";
   mo.resize = ResizeOptions{};
   auto sift = CreateMatcher(mo);
   HomographyEvalOptions eo;

@@ -83,6 +83,7 @@ TEST(ClassicalMatcher, SolvesOpenCvGrafPair) {
 
 TEST(ClassicalMatcher, TexturelessAndBadInputs) {
   MatcherOptions o;
+  o.method = "sift";
   auto sift = CreateMatcher(o);
   const cv::Mat flat(200, 200, CV_8U, cv::Scalar(128));
   EXPECT_EQ(sift->Match(flat, flat).size(), 0u);

@@ -2,6 +2,8 @@
 
 #include <fmt/ranges.h>
 
+#include <filesystem>
+
 #include "eto/features/classical_matcher.h"
 #include "eto/model/eto_matcher.h"
 #include "eto/util/check.h"
@@ -18,7 +20,7 @@ struct Method {
 
 const std::vector<Method>& Methods() {
   static const std::vector<Method> methods = {
-      {"eto", "ETO network (needs --model FILE)", &model::CreateEtoMatcher},
+      {"eto", "ETO network (the shipped model, or --model FILE)", &model::CreateEtoMatcher},
       {"sift", "OpenCV SIFT + Lowe ratio test + mutual check", &CreateClassicalMatcher},
       {"orb", "OpenCV ORB + Hamming ratio test + mutual check", &CreateClassicalMatcher},
       {"akaze", "OpenCV AKAZE + Hamming ratio test + mutual check", &CreateClassicalMatcher},
@@ -42,10 +44,25 @@ std::string MatcherDescription(const std::string& name) {
 
 std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
+  MatcherOptions o = options;
+  if (o.method == "eto" && o.model_path.empty()) o.model_path = DefaultModelPath();
   for (const Method& m : Methods())
-    if (options.method == m.name) return m.create(options);
+    if (o.method == m.name) return m.create(o);
   throw InvalidInput(fmt::format("unknown matching method '{}'; available: {}", options.method,
                                  fmt::join(MatcherNames(), ", ")));
+}
+
+std::string DefaultModelPath() {
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const auto installed =
+        exe.parent_path().parent_path() / ETO_INSTALL_DATADIR / "eto" / "model.etow";
+    if (std::filesystem::exists(installed, ec)) return installed.string();
+  }
+  // A program linking an installed libeto: the install prefix's copy.
+  if (std::filesystem::exists(ETO_INSTALLED_MODEL, ec)) return ETO_INSTALLED_MODEL;
+  return ETO_DEFAULT_MODEL;
 }
 
 }  // namespace eto

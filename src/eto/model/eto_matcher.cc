@@ -1,5 +1,8 @@
 #include "eto/model/eto_matcher.h"
 
+#include <chrono>
+
+#include "eto/geometry/patch_alignment.h"
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/layers.h"
@@ -49,9 +52,13 @@ class EtoMatcher final : public Matcher {
 
   std::string Name() const override { return "eto"; }
 
+  const PatchAlignmentOptions* Alignment() const {
+    return options().align_patches ? &options().alignment : nullptr;
+  }
+
  protected:
   Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
-    return MatchWithNetwork(network_, image0, image1, device_, bf16_);
+    return MatchWithNetwork(network_, image0, image1, device_, bf16_, Alignment());
   }
 
   std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
@@ -70,9 +77,9 @@ class EtoMatcher final : public Matcher {
     const auto& f0 = dynamic_cast<const NetworkFeatures&>(features0);
     const auto& f1 = dynamic_cast<const NetworkFeatures&>(features1);
     torch::InferenceMode guard;
-    return KeptMatches(network_->forward_features(f0.features, f1.features, ValidSize(f0.padded),
-                                                  ValidSize(f1.padded)),
-                       0);
+    return FinalMatches(network_->forward_features(f0.features, f1.features, ValidSize(f0.padded),
+                                                   ValidSize(f1.padded)),
+                        0, f0.resized.image, f1.resized.image, Alignment());
   }
 
  private:
@@ -95,7 +102,8 @@ class EtoMatcher final : public Matcher {
 }  // namespace
 
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
-                         const torch::Device& device, bool bf16, StageTimes* times) {
+                         const torch::Device& device, bool bf16,
+                         const PatchAlignmentOptions* alignment, StageTimes* times) {
   const ResizedImage p0 = PadForNetwork(image0), p1 = PadForNetwork(image1);
   const int channels = network->config().in_channels;
   torch::InferenceMode guard;
@@ -104,7 +112,45 @@ Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::M
       network->forward(ImageToTensor(p0.image, channels, device),
                        ImageToTensor(p1.image, channels, device), ValidSize(p0), ValidSize(p1),
                        times);
-  return KeptMatches(out, 0);
+  const auto start = std::chrono::steady_clock::now();
+  Matches m = FinalMatches(out, 0, image0, image1, alignment);
+  if (times)
+    (*times)["alignment"] =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return m;
+}
+
+std::vector<cv::Matx22f> KeptJacobians(const NetworkOutput& out, int64_t b) {
+  const auto keep = out.keep[b].to(torch::kCPU);
+  const int64_t n = keep.sum().item<int64_t>();
+  std::vector<cv::Matx22f> jacobians(n, cv::Matx22f::eye());
+  if (!out.segmented.H.defined() || n == 0) return jacobians;
+  const auto H = out.segmented.H[b].to(torch::kCPU, torch::kDouble).index({keep}).contiguous();
+  const auto P = out.P_s[b].to(torch::kCPU, torch::kDouble).index({keep}).contiguous();
+  const auto h = H.accessor<double, 3>();
+  const auto p = P.accessor<double, 2>();
+  for (int64_t i = 0; i < n; ++i) {
+    const double x = p[i][0], y = p[i][1];
+    const double w = h[i][2][0] * x + h[i][2][1] * y + h[i][2][2];
+    if (!(std::abs(w) > 1e-9)) continue;
+    const double u = (h[i][0][0] * x + h[i][0][1] * y + h[i][0][2]) / w;
+    const double v = (h[i][1][0] * x + h[i][1][1] * y + h[i][1][2]) / w;
+    const cv::Matx22f J(static_cast<float>((h[i][0][0] - u * h[i][2][0]) / w),
+                        static_cast<float>((h[i][0][1] - u * h[i][2][1]) / w),
+                        static_cast<float>((h[i][1][0] - v * h[i][2][0]) / w),
+                        static_cast<float>((h[i][1][1] - v * h[i][2][1]) / w));
+    // A degenerate or wild hypothesis (folding, beyond 8x zoom) aligns nothing: identity.
+    const double det = cv::determinant(J);
+    if (std::isfinite(det) && det > 1.0 / 64 && det < 64) jacobians[i] = J;
+  }
+  return jacobians;
+}
+
+Matches FinalMatches(const NetworkOutput& out, int64_t b, const cv::Mat& image0,
+                     const cv::Mat& image1, const PatchAlignmentOptions* alignment) {
+  Matches m = KeptMatches(out, b);
+  if (alignment) AlignPatches(image0, image1, KeptJacobians(out, b), m, *alignment);
+  return m;
 }
 
 Matches KeptMatches(const NetworkOutput& out, int64_t b) {

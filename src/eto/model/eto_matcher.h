@@ -16,9 +16,21 @@ std::unique_ptr<Matcher> CreateEtoMatcher(const MatcherOptions& options);
 // the network saw), confidence = coarse x fine.
 Matches KeptMatches(const NetworkOutput& out, int64_t b);
 
+// d(x1)/d(x0) at each kept match of pair b (KeptMatches' order): the Jacobian at the source of
+// the homography hypothesis its unit picked; the identity without hypotheses (base8).
+std::vector<cv::Matx22f> KeptJacobians(const NetworkOutput& out, int64_t b);
+
+// KeptMatches of pair b, then (given `alignment`: the eto matcher's default) their targets
+// moved by patch alignment (eto/geometry/patch_alignment.h) between image0 and image1, the
+// images the network saw (unpadded, in the matches' pixels).
+Matches FinalMatches(const NetworkOutput& out, int64_t b, const cv::Mat& image0,
+                     const cv::Mat& image1, const PatchAlignmentOptions* alignment);
+
 // Runs a network on two 8-bit images already at matching resolution (padded to multiples
-// of 32 internally); matches in the images' pixels, confidence = coarse x fine.
+// of 32 internally), then FinalMatches: matches in the images' pixels, confidence = coarse x
+// fine. `times` gets the network's stages and "alignment".
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
-                         const torch::Device& device, bool bf16, StageTimes* times = nullptr);
+                         const torch::Device& device, bool bf16,
+                         const PatchAlignmentOptions* alignment, StageTimes* times = nullptr);
 
 }  // namespace eto::model

@@ -461,8 +461,9 @@ TEST(MatchWithNetwork, KeepsPixelConventionForOddSizesAndIsDeterministic) {
   EtoNetwork net = KeepAllNetwork(5);
   const cv::Mat a = eto::testing::MakeTexturedImage({100, 70}, 1);
   const cv::Mat b = eto::testing::MakeTexturedImage({90, 81}, 2);
-  const Matches m1 = MatchWithNetwork(net, a, b, torch::kCPU, false);
-  const Matches m2 = MatchWithNetwork(net, a, b, torch::kCPU, false);
+  const PatchAlignmentOptions align;
+  const Matches m1 = MatchWithNetwork(net, a, b, torch::kCPU, false, &align);
+  const Matches m2 = MatchWithNetwork(net, a, b, torch::kCPU, false, &align);
   ASSERT_GT(m1.size(), 0u);
   ASSERT_EQ(m1.size(), m2.size());
   for (size_t i = 0; i < m1.size(); ++i) {

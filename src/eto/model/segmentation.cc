@@ -109,8 +109,8 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
 
   const auto picked_cell = torch::gather(s.cand_cell.unsqueeze(0).expand({B, N2, kCandidates}), 2,
                                          s.pick.unsqueeze(-1)).squeeze(-1);         // [B, N2]
-  const auto H = torch::gather(hyp.H, 1, picked_cell.view({B, N2, 1, 1}).expand({B, N2, 3, 3}));
-  s.P_t = ApplyHomographies(H, s.P_s.unsqueeze(-2)).squeeze(-2);
+  s.H = torch::gather(hyp.H, 1, picked_cell.view({B, N2, 1, 1}).expand({B, N2, 3, 3}));
+  s.P_t = ApplyHomographies(s.H, s.P_s.unsqueeze(-2)).squeeze(-2);
   s.conf = torch::gather(hyp.conf, 1, picked_cell);
   return s;
 }

@@ -22,6 +22,7 @@ struct Segmented {
   torch::Tensor P_t;        // [B, N2, 2] their targets under the picked hypotheses
   torch::Tensor conf;       // [B, N2] confidence of the picked hypothesis
   torch::Tensor pick;       // [B, N2] picked candidate in [0, 9) (long)
+  torch::Tensor H;          // [B, N2, 3, 3] the picked hypotheses (image-0 -> image-1 pixels)
   torch::Tensor scores;     // [B, N2, 9] candidate scores (undefined without segmentation)
   torch::Tensor cand_cell;  // [N2, 9] coarse cell index of each candidate (clamped)
   torch::Tensor cand_valid; // [N2, 9] candidate lies inside the coarse grid

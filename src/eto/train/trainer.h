@@ -11,6 +11,9 @@
 #include "eto/model/config.h"
 #include "eto/train/distributed.h"
 #include "eto/train/losses.h"
+#ifdef ETO_WITH_OPENCV
+#include "eto/geometry/patch_alignment.h"
+#endif
 
 namespace eto::train {
 
@@ -87,6 +90,7 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
                    bool show_progress = true, int stop_after = 0,
                    const DistributedOptions& distributed = {});
 
+#ifdef ETO_WITH_OPENCV  // RANSAC and patch alignment: OpenCV
 // Validation metrics of a network on synthetic pairs from held-apart photos (see Train):
 // corner accuracy of a RANSAC homography at 1/3/5 px, 1-px point accuracy, matches, and
 // `batch_metrics` (the training log's per-batch metrics, averaged, on these pairs).
@@ -95,8 +99,12 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
 // `foreground`: the share of pairs with a foreground layer (data::ForegroundOptions, the
 // recipe's sizes and motions); 0, as training runs validate, gives single-homography pairs.
 // Corner errors are the background's; point accuracy uses each layer's homography.
+// `align`: the matches as the eto matcher returns them (patch alignment after the network,
+// MatcherOptions::align_patches); false: the network's own targets.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
-                        const TrainConfig& config, double foreground = 0);
+                        const TrainConfig& config, double foreground = 0, bool align = true,
+                        const PatchAlignmentOptions& alignment = {});
+#endif
 
 // Writes the inference weights of a checkpoint (a checkpoint folder, or a training output
 // folder holding one) to `out`, with training metadata.

@@ -37,10 +37,18 @@ std::vector<double> LayeredErrors(const data::GroundTruth& gt, int64_t b, int64_
   return errors;
 }
 
+// Image b of a batch [B, C, H, W] in [0, 1] as a gray CV_32F image (for patch alignment).
+cv::Mat GrayImage(const torch::Tensor& images, int64_t b) {
+  const auto g = images[b].mean(0).to(torch::kCPU, torch::kFloat).contiguous();
+  return cv::Mat(static_cast<int>(g.size(0)), static_cast<int>(g.size(1)), CV_32F, g.data_ptr<float>())
+      .clone();
+}
+
 }  // namespace
 
 nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& photos,
-                        const TrainConfig& c, double foreground) {
+                        const TrainConfig& c, double foreground, bool align,
+                        const PatchAlignmentOptions& alignment) {
   const bool was_training = net->is_training();
   net->eval();
   torch::NoGradGuard no_grad;
@@ -69,7 +77,11 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
       batch_metrics[name] += value;
     ++batches;
     for (size_t b = 0; b < idx.size(); ++b) {
-      const Matches m = model::KeptMatches(out, static_cast<int64_t>(b));
+      const auto bi = static_cast<int64_t>(b);
+      const Matches m =
+          align ? model::FinalMatches(out, bi, GrayImage(batch.image0, bi),
+                                      GrayImage(batch.image1, bi), &alignment)
+                : model::KeptMatches(out, bi);
       const auto& p0 = m.keypoints0;
       const auto& p1 = m.keypoints1;
       const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();

@@ -1,0 +1,187 @@
+#include "eto/geometry/patch_alignment.h"
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <optional>
+
+#include "eto/util/check.h"
+
+namespace eto {
+
+void PatchAlignmentOptions::Check() const {
+  ETO_REQUIRE(radius >= 1 && radius <= 16, "patch alignment: radius in [1, 16], got {}", radius);
+  ETO_REQUIRE(iterations >= 1 && iterations <= 50, "patch alignment: iterations in [1, 50], got {}",
+              iterations);
+  ETO_REQUIRE(max_shift_px > 0 && blur_sigma >= 0 && min_texture >= 0,
+              "patch alignment: need max_shift_px > 0, blur_sigma >= 0, min_texture >= 0");
+}
+
+namespace {
+
+cv::Mat SmoothGray(const cv::Mat& image, double sigma) {
+  ETO_REQUIRE(!image.empty() && (image.channels() == 1 || image.channels() == 3),
+              "patch alignment: need a non-empty 1- or 3-channel image");
+  cv::Mat gray, f;
+  if (image.channels() == 3) {
+    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  } else {
+    gray = image;
+  }
+  // Intensities in [0, 1] whatever the depth (the flatness tests below are absolute).
+  gray.convertTo(f, CV_32F, gray.depth() == CV_8U ? 1.0 / 255 : 1.0);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(), sigma, sigma, cv::BORDER_REPLICATE);
+  return f;
+}
+
+// Bilinear read of a CV_32F image at (x, y); the caller keeps (x, y) in [0, w-1] x [0, h-1].
+inline float Sample(const cv::Mat& m, float x, float y) {
+  const int x0 = std::min(static_cast<int>(x), m.cols - 2);
+  const int y0 = std::min(static_cast<int>(y), m.rows - 2);
+  const float ax = x - x0, ay = y - y0;
+  const float* r0 = m.ptr<float>(y0) + x0;
+  const float* r1 = m.ptr<float>(y0 + 1) + x0;
+  return (1 - ay) * ((1 - ax) * r0[0] + ax * r0[1]) + ay * ((1 - ax) * r1[0] + ax * r1[1]);
+}
+
+inline bool Inside(const cv::Mat& m, float x, float y) {
+  return x >= 0 && y >= 0 && x <= m.cols - 1 && y <= m.rows - 1;
+}
+
+// Zero-mean, unit-norm copy of v in place; false when v is (nearly) constant.
+bool Normalise(std::vector<float>& v) {
+  double mean = 0;
+  for (float x : v) mean += x;
+  mean /= v.size();
+  double norm = 0;
+  for (float& x : v) {
+    x -= static_cast<float>(mean);
+    norm += static_cast<double>(x) * x;
+  }
+  norm = std::sqrt(norm);
+  if (norm < 2e-3 * std::sqrt(static_cast<double>(v.size()))) return false;
+  for (float& x : v) x = static_cast<float>(x / norm);
+  return true;
+}
+
+struct Aligner {
+  const cv::Mat &g0, &g1, &gx1, &gy1;
+  const PatchAlignmentOptions& o;
+  std::vector<cv::Point2f> offsets;  // patch sample offsets u, row-major
+
+  // Image 1's patch at p1 through J: samples, and gradients when gx / gy are given.
+  bool Patch(const cv::Point2f& p1, const cv::Matx22f& J, std::vector<float>& s,
+             std::vector<float>* gx, std::vector<float>* gy) const {
+    for (size_t k = 0; k < offsets.size(); ++k) {
+      const cv::Point2f u = offsets[k];
+      const float x = p1.x + J(0, 0) * u.x + J(0, 1) * u.y;
+      const float y = p1.y + J(1, 0) * u.x + J(1, 1) * u.y;
+      if (!Inside(g1, x, y)) return false;
+      s[k] = Sample(g1, x, y);
+      if (gx) (*gx)[k] = Sample(gx1, x, y), (*gy)[k] = Sample(gy1, x, y);
+    }
+    return true;
+  }
+
+  // The aligned target of one match, or nothing (keep the input position).
+  std::optional<cv::Point2f> Align(const cv::Point2f& p0, const cv::Point2f& p1,
+                                   const cv::Matx22f& J) const {
+    const size_t n = offsets.size();
+    std::vector<float> t(n), s(n), gx(n), gy(n);
+    for (size_t k = 0; k < n; ++k) {
+      const float x = p0.x + offsets[k].x, y = p0.y + offsets[k].y;
+      if (!Inside(g0, x, y)) return std::nullopt;
+      t[k] = Sample(g0, x, y);
+    }
+    if (!Normalise(t)) return std::nullopt;
+    cv::Point2f d(0, 0);
+    double zncc0 = 0;
+    for (int it = 0; it < o.iterations; ++it) {
+      if (!Patch(p1 + d, J, s, &gx, &gy)) return std::nullopt;
+      double ms = 0, mx = 0, my = 0;
+      for (size_t k = 0; k < n; ++k) ms += s[k], mx += gx[k], my += gy[k];
+      ms /= n, mx /= n, my /= n;
+      double var = 0;
+      for (size_t k = 0; k < n; ++k) var += (s[k] - ms) * (s[k] - ms);
+      const double sigma = std::sqrt(var);
+      if (sigma < 2e-3 * std::sqrt(static_cast<double>(n))) return std::nullopt;
+      // r = s^ - t^, dr/dd = (grad - mean grad) / sigma (the normalisation held fixed).
+      double Hxx = 0, Hxy = 0, Hyy = 0, bx = 0, by = 0, zncc = 0;
+      for (size_t k = 0; k < n; ++k) {
+        const double sh = (s[k] - ms) / sigma;
+        const double r = sh - t[k];
+        const double ax = (gx[k] - mx) / sigma, ay = (gy[k] - my) / sigma;
+        Hxx += ax * ax, Hxy += ax * ay, Hyy += ay * ay;
+        bx += ax * r, by += ay * r;
+        zncc += sh * t[k];
+      }
+      const double det = Hxx * Hyy - Hxy * Hxy;
+      if (it == 0) {
+        zncc0 = zncc;
+        const double lmin = 0.5 * (Hxx + Hyy) - std::sqrt(0.25 * (Hxx - Hyy) * (Hxx - Hyy) + Hxy * Hxy);
+        if (lmin < o.min_texture || det <= 0) return std::nullopt;
+      }
+      const cv::Point2f step(static_cast<float>(-(Hyy * bx - Hxy * by) / det),
+                             static_cast<float>(-(Hxx * by - Hxy * bx) / det));
+      d += step;
+      if (std::hypot(d.x, d.y) > o.max_shift_px) return std::nullopt;
+      if (std::hypot(step.x, step.y) < 1e-3f) break;
+    }
+    // Keep the move only if it raised the correlation.
+    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s)) return std::nullopt;
+    double zncc = 0;
+    for (size_t k = 0; k < n; ++k) zncc += s[k] * t[k];
+    if (zncc <= zncc0) return std::nullopt;
+    return p1 + d;
+  }
+};
+
+}  // namespace
+
+PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
+                                 const std::vector<cv::Matx22f>& jacobians, Matches& matches,
+                                 const PatchAlignmentOptions& options) {
+  options.Check();
+  ETO_REQUIRE(jacobians.empty() || jacobians.size() == matches.size(),
+              "patch alignment: {} jacobians for {} matches", jacobians.size(), matches.size());
+  PatchAlignmentStats stats;
+  if (matches.empty()) return stats;
+  const cv::Mat g0 = SmoothGray(image0, options.blur_sigma);
+  const cv::Mat g1 = SmoothGray(image1, options.blur_sigma);
+  ETO_REQUIRE(g0.cols >= 2 && g0.rows >= 2 && g1.cols >= 2 && g1.rows >= 2,
+              "patch alignment: images must be at least 2x2");
+  cv::Mat gx1, gy1;  // central differences
+  cv::Sobel(g1, gx1, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(g1, gy1, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
+  Aligner aligner{g0, g1, gx1, gy1, options, {}};
+  for (int dy = -options.radius; dy <= options.radius; ++dy)
+    for (int dx = -options.radius; dx <= options.radius; ++dx)
+      aligner.offsets.emplace_back(static_cast<float>(dx), static_cast<float>(dy));
+
+  const int n = static_cast<int>(matches.size());
+  std::vector<float> shift(n, -1.f);  // -1: kept
+  cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) {
+      const cv::Matx22f J = jacobians.empty() ? cv::Matx22f::eye() : jacobians[i];
+      const cv::Point2f p1 = matches.keypoints1[i];
+      if (const auto q = aligner.Align(matches.keypoints0[i], p1, J)) {
+        matches.keypoints1[i] = *q;
+        shift[i] = std::hypot(q->x - p1.x, q->y - p1.y);
+      }
+    }
+  });
+  double total = 0;
+  for (float s : shift) {
+    if (s < 0) {
+      ++stats.kept;
+    } else {
+      ++stats.moved;
+      total += s;
+    }
+  }
+  stats.mean_shift_px = stats.moved ? total / stats.moved : 0.0;
+  return stats;
+}
+
+}  // namespace eto

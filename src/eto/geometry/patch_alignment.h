@@ -1,0 +1,49 @@
+// Sub-pixel alignment of matches by image patches (ours, beyond the paper).
+//
+// The network's last stage (the uni-directional refinement at 1/2, a soft-argmax over a 7x7
+// window of 2-px cells) places a target to ~1 px: matching an image with itself leaves a
+// median error of ~0.7 px. Patch alignment moves each target the rest of the way: the patch
+// of image 1 around keypoints1, sampled through the match's local linear map from image 0
+// (the Jacobian of its homography hypothesis), is aligned to the patch of image 0 around
+// keypoints0 by Gauss-Newton on the zero-normalised cross-correlation (ZNCC), i.e.
+// Lucas-Kanade on the translation with gain and bias normalised away. A match keeps its input
+// position when the alignment does not raise the ZNCC, moves it more than max_shift_px, or
+// sits on a patch without texture.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <vector>
+
+#include "eto/core/matches.h"
+
+namespace eto {
+
+// Defaults chosen on validation pairs (`eto validate --align-*`, 200 held-apart synthetic
+// pairs; docs/TRAINING.md), never on evaluation pairs.
+struct PatchAlignmentOptions {
+  int radius = 4;             // patches of (2 radius + 1)^2 samples
+  int iterations = 5;         // Gauss-Newton steps per match
+  double max_shift_px = 6.0;  // a target moved further keeps its input position
+  double blur_sigma = 1.0;    // Gaussian pre-smoothing of both images (0: none)
+  // Minimum smallest eigenvalue of the patch's normalised gradient matrix: flat or
+  // one-dimensional patches (edges) do not constrain both directions and keep their input.
+  double min_texture = 0.002;
+  void Check() const;
+};
+
+// What AlignPatches did.
+struct PatchAlignmentStats {
+  int moved = 0;       // targets moved
+  int kept = 0;        // targets left where they were (no gain, too far, no texture, border)
+  double mean_shift_px = 0;  // mean |move| of the moved ones
+};
+
+// image0, image1: the images the matches' coordinates refer to (8-bit or float, 1 or 3
+// channels; converted to gray). jacobians[i]: d(x1)/d(x0) at match i (empty: the identity
+// for every match). Moves matches.keypoints1 in place; keypoints0 stay.
+PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
+                                 const std::vector<cv::Matx22f>& jacobians, Matches& matches,
+                                 const PatchAlignmentOptions& options = {});
+
+}  // namespace eto

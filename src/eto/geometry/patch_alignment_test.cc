@@ -1,0 +1,95 @@
+// Patch alignment moves perturbed targets onto the true ones (through a local affine map,
+// under a change of gain and bias), leaves untextured patches alone and rejects bad input.
+#include "eto/geometry/patch_alignment.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+
+#include "eto/testing/scratch.h"
+#include "eto/util/check.h"
+
+namespace eto {
+namespace {
+
+cv::Point2f Apply(const cv::Matx33d& H, const cv::Point2f& p) {
+  const cv::Vec3d q = H * cv::Vec3d(p.x, p.y, 1.0);
+  return {static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2])};
+}
+
+// Matches on a grid of image 0 whose targets are the truth under H plus a random offset of up
+// to `perturb_px` in each coordinate.
+Matches PerturbedMatches(const cv::Matx33d& H, cv::Size size, float perturb_px,
+                         std::vector<cv::Point2f>& truth) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-perturb_px, perturb_px);
+  Matches m;
+  truth.clear();
+  for (int y = 40; y < size.height - 40; y += 16) {
+    for (int x = 40; x < size.width - 40; x += 16) {
+      const cv::Point2f p0(x + 0.5f, y + 0.5f);
+      truth.push_back(Apply(H, p0));
+      m.Add(p0, truth.back() + cv::Point2f(u(rng), u(rng)), 1.f);
+    }
+  }
+  return m;
+}
+
+double MedianError(const Matches& m, const std::vector<cv::Point2f>& truth) {
+  std::vector<double> e;
+  for (size_t i = 0; i < m.size(); ++i) e.push_back(cv::norm(m.keypoints1[i] - truth[i]));
+  std::nth_element(e.begin(), e.begin() + e.size() / 2, e.end());
+  return e[e.size() / 2];
+}
+
+TEST(AlignPatches, MovesPerturbedTargetsOntoTheTruthThroughTheLocalAffineMap) {
+  // Rotation ~8 degrees, zoom 0.9, sub-pixel shift; image 1 also darker and offset.
+  const cv::Matx33d H(0.89, -0.125, 20.3, 0.125, 0.89, -7.6, 0, 0, 1);
+  const cv::Size size(320, 240);
+  const cv::Mat a = testing::MakeTexturedImage(size, 5);
+  cv::Mat b = testing::WarpImage(a, H, size);
+  b.convertTo(b, -1, 0.6, 40);
+  std::vector<cv::Point2f> truth;
+  Matches m = PerturbedMatches(H, size, 2.0f, truth);
+  const double before = MedianError(m, truth);
+  const std::vector<cv::Matx22f> J(m.size(), cv::Matx22f(0.89f, -0.125f, 0.125f, 0.89f));
+  const PatchAlignmentStats s = AlignPatches(a, b, J, m);
+  EXPECT_GT(before, 1.0);
+  EXPECT_LT(MedianError(m, truth), 0.1) << "before " << before;
+  EXPECT_GT(s.moved, 0.8 * static_cast<double>(m.size()));
+  EXPECT_EQ(s.moved + s.kept, static_cast<int>(m.size()));
+  // keypoints0 never move.
+  EXPECT_FLOAT_EQ(m.keypoints0[0].x, 40.5f);
+}
+
+TEST(AlignPatches, LeavesUntexturedPatchesAndBordersAlone) {
+  const cv::Mat flat(120, 160, CV_8UC3, cv::Scalar(90, 100, 110));
+  Matches m;
+  m.Add({60, 60}, {61.3f, 59.2f}, 1.f);
+  m.Add({2, 2}, {2, 2}, 1.f);  // the patch would leave the image
+  const Matches before = m;
+  const PatchAlignmentStats s = AlignPatches(flat, flat, {}, m);
+  EXPECT_EQ(s.moved, 0);
+  EXPECT_EQ(s.kept, 2);
+  EXPECT_EQ(m.keypoints1, before.keypoints1);
+  Matches none;
+  EXPECT_EQ(AlignPatches(flat, flat, {}, none).kept, 0);
+}
+
+TEST(AlignPatches, RejectsBadInput) {
+  const cv::Mat a = testing::MakeTexturedImage({64, 64}, 1);
+  Matches m;
+  m.Add({30, 30}, {30, 30}, 1.f);
+  EXPECT_THROW(AlignPatches(a, a, std::vector<cv::Matx22f>(2), m), InvalidInput);
+  EXPECT_THROW(AlignPatches(cv::Mat(), a, {}, m), InvalidInput);
+  PatchAlignmentOptions o;
+  o.radius = 0;
+  EXPECT_THROW(AlignPatches(a, a, {}, m, o), InvalidInput);
+  o = {};
+  o.max_shift_px = -1;
+  EXPECT_THROW(o.Check(), InvalidInput);
+}
+
+}  // namespace
+}  // namespace eto
