@@ -15,6 +15,9 @@ void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& o) {
                   "eto: patches with less texture (smallest normalised gradient eigenvalue) keep "
                   "the network's target")
       ->capture_default_str();
+  cmd->add_option("--align-min-zncc", o.min_zncc,
+                  "eto: drop matches whose aligned patches correlate less (ZNCC; -1: keep all)")
+      ->capture_default_str();
 }
 
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help) {

@@ -14,8 +14,9 @@ void PatchAlignmentOptions::Check() const {
   ETO_REQUIRE(radius >= 1 && radius <= 16, "patch alignment: radius in [1, 16], got {}", radius);
   ETO_REQUIRE(iterations >= 1 && iterations <= 50, "patch alignment: iterations in [1, 50], got {}",
               iterations);
-  ETO_REQUIRE(max_shift_px > 0 && blur_sigma >= 0 && min_texture >= 0,
-              "patch alignment: need max_shift_px > 0, blur_sigma >= 0, min_texture >= 0");
+  ETO_REQUIRE(max_shift_px > 0 && blur_sigma >= 0 && min_texture >= 0 && min_zncc <= 1,
+              "patch alignment: need max_shift_px > 0, blur_sigma >= 0, min_texture >= 0, "
+              "min_zncc <= 1");
 }
 
 namespace {
@@ -84,56 +85,68 @@ struct Aligner {
     return true;
   }
 
-  // The aligned target of one match, or nothing (keep the input position).
-  std::optional<cv::Point2f> Align(const cv::Point2f& p0, const cv::Point2f& p1,
-                                   const cv::Matx22f& J) const {
+  // One match: where its target goes (`moved`) and the patches' correlation there, when the
+  // patches could be compared (inside both images, image 0's patch not flat).
+  struct Result {
+    bool moved = false;
+    cv::Point2f target;
+    std::optional<double> zncc;
+  };
+
+  Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J) const {
+    Result r;
     const size_t n = offsets.size();
     std::vector<float> t(n), s(n), gx(n), gy(n);
     for (size_t k = 0; k < n; ++k) {
       const float x = p0.x + offsets[k].x, y = p0.y + offsets[k].y;
-      if (!Inside(g0, x, y)) return std::nullopt;
+      if (!Inside(g0, x, y)) return r;
       t[k] = Sample(g0, x, y);
     }
-    if (!Normalise(t)) return std::nullopt;
+    if (!Normalise(t)) return r;
     cv::Point2f d(0, 0);
-    double zncc0 = 0;
     for (int it = 0; it < o.iterations; ++it) {
-      if (!Patch(p1 + d, J, s, &gx, &gy)) return std::nullopt;
+      if (!Patch(p1 + d, J, s, &gx, &gy)) return r;
       double ms = 0, mx = 0, my = 0;
       for (size_t k = 0; k < n; ++k) ms += s[k], mx += gx[k], my += gy[k];
       ms /= n, mx /= n, my /= n;
       double var = 0;
       for (size_t k = 0; k < n; ++k) var += (s[k] - ms) * (s[k] - ms);
       const double sigma = std::sqrt(var);
-      if (sigma < 2e-3 * std::sqrt(static_cast<double>(n))) return std::nullopt;
+      if (sigma < 2e-3 * std::sqrt(static_cast<double>(n))) {
+        if (it == 0) r.zncc = 0.0;  // a textured patch against a flat one: no correlation
+        return r;
+      }
       // r = s^ - t^, dr/dd = (grad - mean grad) / sigma (the normalisation held fixed).
       double Hxx = 0, Hxy = 0, Hyy = 0, bx = 0, by = 0, zncc = 0;
       for (size_t k = 0; k < n; ++k) {
         const double sh = (s[k] - ms) / sigma;
-        const double r = sh - t[k];
+        const double res = sh - t[k];
         const double ax = (gx[k] - mx) / sigma, ay = (gy[k] - my) / sigma;
         Hxx += ax * ax, Hxy += ax * ay, Hyy += ay * ay;
-        bx += ax * r, by += ay * r;
+        bx += ax * res, by += ay * res;
         zncc += sh * t[k];
       }
       const double det = Hxx * Hyy - Hxy * Hxy;
       if (it == 0) {
-        zncc0 = zncc;
+        r.zncc = zncc;  // at the input target
         const double lmin = 0.5 * (Hxx + Hyy) - std::sqrt(0.25 * (Hxx - Hyy) * (Hxx - Hyy) + Hxy * Hxy);
-        if (lmin < o.min_texture || det <= 0) return std::nullopt;
+        if (lmin < o.min_texture || det <= 0) return r;  // an edge: no 2-D alignment
       }
       const cv::Point2f step(static_cast<float>(-(Hyy * bx - Hxy * by) / det),
                              static_cast<float>(-(Hxx * by - Hxy * bx) / det));
       d += step;
-      if (std::hypot(d.x, d.y) > o.max_shift_px) return std::nullopt;
+      if (std::hypot(d.x, d.y) > o.max_shift_px) return r;
       if (std::hypot(step.x, step.y) < 1e-3f) break;
     }
     // Keep the move only if it raised the correlation.
-    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s)) return std::nullopt;
+    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s)) return r;
     double zncc = 0;
     for (size_t k = 0; k < n; ++k) zncc += s[k] * t[k];
-    if (zncc <= zncc0) return std::nullopt;
-    return p1 + d;
+    if (zncc <= *r.zncc) return r;
+    r.moved = true;
+    r.target = p1 + d;
+    r.zncc = zncc;
+    return r;
   }
 };
 
@@ -161,14 +174,17 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
 
   const int n = static_cast<int>(matches.size());
   std::vector<float> shift(n, -1.f);  // -1: kept
+  std::vector<char> drop(n, 0);
   cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
       const cv::Matx22f J = jacobians.empty() ? cv::Matx22f::eye() : jacobians[i];
       const cv::Point2f p1 = matches.keypoints1[i];
-      if (const auto q = aligner.Align(matches.keypoints0[i], p1, J)) {
-        matches.keypoints1[i] = *q;
-        shift[i] = std::hypot(q->x - p1.x, q->y - p1.y);
+      const Aligner::Result r = aligner.Align(matches.keypoints0[i], p1, J);
+      if (r.moved) {
+        matches.keypoints1[i] = r.target;
+        shift[i] = std::hypot(r.target.x - p1.x, r.target.y - p1.y);
       }
+      drop[i] = r.zncc && *r.zncc < options.min_zncc;
     }
   });
   double total = 0;
@@ -180,6 +196,16 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
       total += s;
     }
   }
+  Matches kept;
+  kept.Reserve(matches.size());
+  for (int i = 0; i < n; ++i) {
+    if (drop[i]) {
+      ++stats.dropped;
+    } else {
+      kept.Add(matches.keypoints0[i], matches.keypoints1[i], matches.confidence[i]);
+    }
+  }
+  if (stats.dropped) matches = std::move(kept);
   stats.mean_shift_px = stats.moved ? total / stats.moved : 0.0;
   return stats;
 }

@@ -29,6 +29,9 @@ struct PatchAlignmentOptions {
   // Minimum smallest eigenvalue of the patch's normalised gradient matrix: flat or
   // one-dimensional patches (edges) do not constrain both directions and keep their input.
   double min_texture = 0.002;
+  // Matches whose patches correlate less than this (ZNCC in [-1, 1], after alignment; image
+  // 0's patch not flat) are dropped as wrong; -1 drops none.
+  double min_zncc = 0.3;
   void Check() const;
 };
 
@@ -36,12 +39,14 @@ struct PatchAlignmentOptions {
 struct PatchAlignmentStats {
   int moved = 0;       // targets moved
   int kept = 0;        // targets left where they were (no gain, too far, no texture, border)
+  int dropped = 0;     // matches removed (min_zncc), of the moved and kept ones
   double mean_shift_px = 0;  // mean |move| of the moved ones
 };
 
 // image0, image1: the images the matches' coordinates refer to (8-bit or float, 1 or 3
 // channels; converted to gray). jacobians[i]: d(x1)/d(x0) at match i (empty: the identity
-// for every match). Moves matches.keypoints1 in place; keypoints0 stay.
+// for every match). Moves matches.keypoints1 in place (keypoints0 stay) and removes the
+// matches min_zncc drops.
 PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
                                  const std::vector<cv::Matx22f>& jacobians, Matches& matches,
                                  const PatchAlignmentOptions& options = {});

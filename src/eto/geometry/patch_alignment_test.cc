@@ -54,13 +54,40 @@ TEST(AlignPatches, MovesPerturbedTargetsOntoTheTruthThroughTheLocalAffineMap) {
   Matches m = PerturbedMatches(H, size, 2.0f, truth);
   const double before = MedianError(m, truth);
   const std::vector<cv::Matx22f> J(m.size(), cv::Matx22f(0.89f, -0.125f, 0.125f, 0.89f));
-  const PatchAlignmentStats s = AlignPatches(a, b, J, m);
+  PatchAlignmentOptions o;
+  o.min_zncc = -1;  // keep every match, so that they stay beside their truths
+  const PatchAlignmentStats s = AlignPatches(a, b, J, m, o);
   EXPECT_GT(before, 1.0);
   EXPECT_LT(MedianError(m, truth), 0.1) << "before " << before;
   EXPECT_GT(s.moved, 0.8 * static_cast<double>(m.size()));
   EXPECT_EQ(s.moved + s.kept, static_cast<int>(m.size()));
+  EXPECT_EQ(s.dropped, 0);
   // keypoints0 never move.
   EXPECT_FLOAT_EQ(m.keypoints0[0].x, 40.5f);
+}
+
+TEST(AlignPatches, MinZnccDropsWrongMatchesOnly) {
+  const cv::Matx33d H(1.02, 0.03, 5.2, -0.03, 1.02, 3.7, 0, 0, 1);
+  const cv::Size size(320, 240);
+  const cv::Mat a = testing::MakeTexturedImage(size, 8);
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  std::vector<cv::Point2f> truth;
+  Matches m = PerturbedMatches(H, size, 1.0f, truth);
+  const size_t right = m.size();
+  // Wrong matches: targets 25 px off, beyond what alignment may move.
+  for (size_t i = 0; i < 10; ++i) m.Add(m.keypoints0[i], truth[i] + cv::Point2f(25, -18), 1.f);
+  PatchAlignmentOptions o;
+  o.min_zncc = 0.6;
+  const PatchAlignmentStats s = AlignPatches(a, b, {}, m, o);
+  ASSERT_EQ(m.size(), right + 10 - s.dropped);
+  int wrong_left = 0, right_left = 0;
+  for (size_t i = 0; i < m.size(); ++i) {
+    const double e = cv::norm(m.keypoints1[i] - Apply(H, m.keypoints0[i]));
+    (e < 1.5 ? right_left : wrong_left) += 1;  // right ones: at most 1 px per axis off
+  }
+  // ZNCC is a test, not an oracle: most wrong matches go, almost every right one stays.
+  EXPECT_LE(wrong_left, 2);
+  EXPECT_GE(right_left, 0.95 * static_cast<double>(right));
 }
 
 TEST(AlignPatches, LeavesUntexturedPatchesAndBordersAlone) {
