@@ -15,6 +15,12 @@ void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& o) {
                   "eto: patches with less texture (smallest normalised gradient eigenvalue) keep "
                   "the network's target")
       ->capture_default_str();
+  cmd->add_option("--align-min-contrast", o.min_contrast,
+                  "eto: patches with a smaller intensity deviation (0-1 scale) keep the network's target")
+      ->capture_default_str();
+  cmd->add_option("--align-affine", o.affine,
+                  "eto: 1: sample image 1's patch through the match's hypothesis; 0: unwarped")
+      ->capture_default_str();
   cmd->add_option("--align-min-zncc", o.min_zncc,
                   "eto: drop matches whose aligned patches correlate less (ZNCC; -1: keep all)")
       ->capture_default_str();
@@ -38,8 +44,8 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
   cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
       ->capture_default_str();
   cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
-  cmd->add_flag("!--no-align", flags.options.align_patches,
-                "eto: keep the network's targets (no patch alignment after it)");
+  cmd->add_flag("--align", flags.options.align_patches,
+                "eto: patch alignment after the network (helps planar scenes, hurt ScanNet poses)");
   AddAlignmentFlags(cmd, flags.options.alignment);
   cmd->add_option("--coarse-threshold", flags.options.coarse_threshold,
                   "eto: coarse confidence threshold (default: the model's)");

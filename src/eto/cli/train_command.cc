@@ -72,7 +72,7 @@ void AddTrainCommand(CLI::App& app) {
     float coarse_threshold = -1.f, fine_threshold = -1.f;
     double foreground = 0;
     int seg_verify = -1;
-    int align = 1;
+    int align = 0;
     PatchAlignmentOptions alignment;
   };
   auto v = std::make_shared<ValidateArgs>();
@@ -97,8 +97,8 @@ void AddTrainCommand(CLI::App& app) {
                  "0: the paper's learned scores (default: the model's)")
       ->check(CLI::Range(0, 1));
   va->add_option("--align", v->align,
-                 "1: the matches after patch alignment, as the eto matcher returns them; 0: the "
-                 "network's own targets")
+                 "1: the matches after patch alignment (the eto matcher's --align); 0: the "
+                 "network's own targets, as the matcher returns them by default")
       ->check(CLI::Range(0, 1))
       ->capture_default_str();
   AddAlignmentFlags(va, v->alignment);

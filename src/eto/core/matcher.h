@@ -39,7 +39,8 @@ struct MatcherOptions {
   // eto: "f32" or "bf16" (bf16 autocast on the CPU).
   std::string dtype = "f32";
   // eto: move each target by patch alignment after the network (eto/geometry/patch_alignment.h).
-  bool align_patches = true;
+  // Off by default: it helps planar scenes (homography pairs) but lowered ScanNet pose AUC.
+  bool align_patches = false;
   PatchAlignmentOptions alignment;
   // eto: coarse and fine confidence thresholds; negative keeps the model's own.
   float coarse_threshold = -1.f;

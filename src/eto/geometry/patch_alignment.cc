@@ -51,7 +51,7 @@ inline bool Inside(const cv::Mat& m, float x, float y) {
 }
 
 // Zero-mean, unit-norm copy of v in place; false when v is (nearly) constant.
-bool Normalise(std::vector<float>& v) {
+bool Normalise(std::vector<float>& v, double min_std) {
   double mean = 0;
   for (float x : v) mean += x;
   mean /= v.size();
@@ -61,7 +61,7 @@ bool Normalise(std::vector<float>& v) {
     norm += static_cast<double>(x) * x;
   }
   norm = std::sqrt(norm);
-  if (norm < 2e-3 * std::sqrt(static_cast<double>(v.size()))) return false;
+  if (norm < min_std * std::sqrt(static_cast<double>(v.size()))) return false;
   for (float& x : v) x = static_cast<float>(x / norm);
   return true;
 }
@@ -102,7 +102,7 @@ struct Aligner {
       if (!Inside(g0, x, y)) return r;
       t[k] = Sample(g0, x, y);
     }
-    if (!Normalise(t)) return r;
+    if (!Normalise(t, o.min_contrast)) return r;
     cv::Point2f d(0, 0);
     for (int it = 0; it < o.iterations; ++it) {
       if (!Patch(p1 + d, J, s, &gx, &gy)) return r;
@@ -112,7 +112,7 @@ struct Aligner {
       double var = 0;
       for (size_t k = 0; k < n; ++k) var += (s[k] - ms) * (s[k] - ms);
       const double sigma = std::sqrt(var);
-      if (sigma < 2e-3 * std::sqrt(static_cast<double>(n))) {
+      if (sigma < o.min_contrast * std::sqrt(static_cast<double>(n))) {
         if (it == 0) r.zncc = 0.0;  // a textured patch against a flat one: no correlation
         return r;
       }
@@ -139,7 +139,7 @@ struct Aligner {
       if (std::hypot(step.x, step.y) < 1e-3f) break;
     }
     // Keep the move only if it raised the correlation.
-    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s)) return r;
+    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s, 1e-6)) return r;
     double zncc = 0;
     for (size_t k = 0; k < n; ++k) zncc += s[k] * t[k];
     if (zncc <= *r.zncc) return r;
@@ -177,7 +177,8 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
   std::vector<char> drop(n, 0);
   cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
-      const cv::Matx22f J = jacobians.empty() ? cv::Matx22f::eye() : jacobians[i];
+      const cv::Matx22f J =
+          jacobians.empty() || !options.affine ? cv::Matx22f::eye() : jacobians[i];
       const cv::Point2f p1 = matches.keypoints1[i];
       const Aligner::Result r = aligner.Align(matches.keypoints0[i], p1, J);
       if (r.moved) {

@@ -29,9 +29,14 @@ struct PatchAlignmentOptions {
   // Minimum smallest eigenvalue of the patch's normalised gradient matrix: flat or
   // one-dimensional patches (edges) do not constrain both directions and keep their input.
   double min_texture = 0.002;
+  // Minimum standard deviation of a patch's intensities (in [0, 1]): flatter patches (walls,
+  // sky, where noise and compression would be aligned) keep their input.
+  double min_contrast = 0.002;
   // Matches whose patches correlate less than this (ZNCC in [-1, 1], after alignment; image
   // 0's patch not flat) are dropped as wrong; -1 drops none.
   double min_zncc = 0.3;
+  // Sample image 1's patch through each match's Jacobian (false: the identity for all).
+  bool affine = true;
   void Check() const;
 };
 

@@ -99,10 +99,10 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
 // `foreground`: the share of pairs with a foreground layer (data::ForegroundOptions, the
 // recipe's sizes and motions); 0, as training runs validate, gives single-homography pairs.
 // Corner errors are the background's; point accuracy uses each layer's homography.
-// `align`: the matches as the eto matcher returns them (patch alignment after the network,
-// MatcherOptions::align_patches); false: the network's own targets.
+// `align`: patch alignment after the network (MatcherOptions::align_patches, off by default
+// as in the matcher); false: the network's own targets.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
-                        const TrainConfig& config, double foreground = 0, bool align = true,
+                        const TrainConfig& config, double foreground = 0, bool align = false,
                         const PatchAlignmentOptions& alignment = {});
 #endif
 
