@@ -111,7 +111,8 @@ void AddTrainCommand(CLI::App& app) {
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
-    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1, v->alignment).dump());
+    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1 ? &v->alignment : nullptr)
+                           .dump());
   });
 #endif
 }

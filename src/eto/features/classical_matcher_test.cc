@@ -2,12 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include <opencv2/core/persistence.hpp>
-
-#include <filesystem>
-
 #include "eto/geometry/homography.h"
-#include "eto/io/image_io.h"
 #include "eto/matchers/factory.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
@@ -67,16 +62,10 @@ TEST(ClassicalMatcher, KeypointsComeBackInOriginalPixelsWhenResizing) {
 }
 
 TEST(ClassicalMatcher, SolvesOpenCvGrafPair) {
-  const std::string dir = ETO_OPENCV_DATA;
-  ASSERT_TRUE(std::filesystem::exists(dir + "/graf1.png"))
-      << "opencv-doc is missing: run scripts/setup.sh";
-  cv::FileStorage fs(dir + "/H1to3p.xml", cv::FileStorage::READ);
-  cv::Mat H;
-  fs["H13"] >> H;
-  ASSERT_EQ(H.size(), cv::Size(3, 3));
-  const cv::Mat a = LoadImage(dir + "/graf1.png"), b = LoadImage(dir + "/graf3.png");
+  const auto graf = testing::OpenCvGrafPair();
+  ASSERT_TRUE(graf) << "opencv-doc is missing: run scripts/setup.sh";
   // A strong viewpoint change: fit with a tight 1-px threshold, judge at 3 px (HPatches).
-  const Solved s = Solve("sift", a, b, cv::Matx33d(H), 1.0);
+  const Solved s = Solve("sift", graf->image0, graf->image1, graf->H, 1.0);
   EXPECT_GT(s.matches, 300u);
   EXPECT_LT(s.corner_error, 3.0);
 }

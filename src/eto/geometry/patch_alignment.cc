@@ -14,9 +14,10 @@ void PatchAlignmentOptions::Check() const {
   ETO_REQUIRE(radius >= 1 && radius <= 16, "patch alignment: radius in [1, 16], got {}", radius);
   ETO_REQUIRE(iterations >= 1 && iterations <= 50, "patch alignment: iterations in [1, 50], got {}",
               iterations);
-  ETO_REQUIRE(max_shift_px > 0 && blur_sigma >= 0 && min_texture >= 0 && min_zncc <= 1,
+  ETO_REQUIRE(max_shift_px > 0 && blur_sigma >= 0 && min_texture >= 0 && min_contrast >= 0 &&
+                  min_zncc <= 1,
               "patch alignment: need max_shift_px > 0, blur_sigma >= 0, min_texture >= 0, "
-              "min_zncc <= 1");
+              "min_contrast >= 0, min_zncc <= 1");
 }
 
 namespace {

@@ -5,12 +5,9 @@
 
 #include <gtest/gtest.h>
 
-#include <opencv2/core/persistence.hpp>
-
 #include <filesystem>
 
 #include "eto/geometry/homography.h"
-#include "eto/io/image_io.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 
@@ -55,15 +52,9 @@ TEST(DefaultMatcher, RecoversAGeneratedWarp) {
 }
 
 TEST(DefaultMatcher, SolvesOpenCvGrafPair) {
-  const std::string dir = ETO_OPENCV_DATA;
-  ASSERT_TRUE(std::filesystem::exists(dir + "/graf1.png"))
-      << "opencv-doc is missing: run scripts/setup.sh";
-  cv::FileStorage fs(dir + "/H1to3p.xml", cv::FileStorage::READ);
-  cv::Mat H;
-  fs["H13"] >> H;
-  ASSERT_EQ(H.size(), cv::Size(3, 3));
-  const auto [error, matches] = DefaultMatcherCornerError(
-      LoadImage(dir + "/graf1.png"), LoadImage(dir + "/graf3.png"), cv::Matx33d(H));
+  const auto graf = testing::OpenCvGrafPair();
+  ASSERT_TRUE(graf) << "opencv-doc is missing: run scripts/setup.sh";
+  const auto [error, matches] = DefaultMatcherCornerError(graf->image0, graf->image1, graf->H);
   EXPECT_GT(matches, 1000u);
   EXPECT_LT(error, 5.0);
 }

@@ -1,7 +1,5 @@
 #include "eto/model/eto_matcher.h"
 
-#include <chrono>
-
 #include "eto/geometry/patch_alignment.h"
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
@@ -52,10 +50,6 @@ class EtoMatcher final : public Matcher {
 
   std::string Name() const override { return "eto"; }
 
-  const PatchAlignmentOptions* Alignment() const {
-    return options().align_patches ? &options().alignment : nullptr;
-  }
-
  protected:
   Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
     return MatchWithNetwork(network_, image0, image1, device_, bf16_, Alignment());
@@ -83,6 +77,10 @@ class EtoMatcher final : public Matcher {
   }
 
  private:
+  const PatchAlignmentOptions* Alignment() const {
+    return options().align_patches ? &options().alignment : nullptr;
+  }
+
   static torch::Device ParseDevice(const std::string& name) {
     try {
       torch::Device d(name);
@@ -112,12 +110,7 @@ Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::M
       network->forward(ImageToTensor(p0.image, channels, device),
                        ImageToTensor(p1.image, channels, device), ValidSize(p0), ValidSize(p1),
                        times);
-  const auto start = std::chrono::steady_clock::now();
-  Matches m = FinalMatches(out, 0, image0, image1, alignment);
-  if (times)
-    (*times)["alignment"] =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  return m;
+  return FinalMatches(out, 0, image0, image1, alignment);
 }
 
 std::vector<cv::Matx22f> KeptJacobians(const NetworkOutput& out, int64_t b) {

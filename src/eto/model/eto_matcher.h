@@ -28,7 +28,7 @@ Matches FinalMatches(const NetworkOutput& out, int64_t b, const cv::Mat& image0,
 
 // Runs a network on two 8-bit images already at matching resolution (padded to multiples
 // of 32 internally), then FinalMatches: matches in the images' pixels, confidence = coarse x
-// fine. `times` gets the network's stages and "alignment".
+// fine. `times` gets the network's stages.
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
                          const torch::Device& device, bool bf16,
                          const PatchAlignmentOptions* alignment, StageTimes* times = nullptr);

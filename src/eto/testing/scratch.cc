@@ -2,8 +2,12 @@
 
 #include <unistd.h>
 
+#include <opencv2/core/persistence.hpp>
+
 #include <cstdlib>
 #include <filesystem>
+
+#include "eto/io/image_io.h"
 
 namespace eto::testing {
 
@@ -23,6 +27,16 @@ std::string ScratchDir() {
   const auto dir = root / std::to_string(counter++);
   std::filesystem::create_directories(dir);
   return dir.string();
+}
+
+std::optional<KnownPair> OpenCvGrafPair() {
+  const std::string dir = ETO_OPENCV_DATA;
+  if (!std::filesystem::exists(dir + "/graf1.png")) return std::nullopt;
+  cv::FileStorage fs(dir + "/H1to3p.xml", cv::FileStorage::READ);
+  cv::Mat H;
+  fs["H13"] >> H;
+  if (H.size() != cv::Size(3, 3)) return std::nullopt;
+  return KnownPair{LoadImage(dir + "/graf1.png"), LoadImage(dir + "/graf3.png"), cv::Matx33d(H)};
 }
 
 }  // namespace eto::testing

@@ -99,11 +99,11 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
 // `foreground`: the share of pairs with a foreground layer (data::ForegroundOptions, the
 // recipe's sizes and motions); 0, as training runs validate, gives single-homography pairs.
 // Corner errors are the background's; point accuracy uses each layer's homography.
-// `align`: patch alignment after the network (MatcherOptions::align_patches, off by default
-// as in the matcher); false: the network's own targets.
+// `alignment`: patch alignment after the network with these options (the matcher's --align);
+// null, as in the matcher by default: the network's own targets.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
-                        const TrainConfig& config, double foreground = 0, bool align = false,
-                        const PatchAlignmentOptions& alignment = {});
+                        const TrainConfig& config, double foreground = 0,
+                        const PatchAlignmentOptions* alignment = nullptr);
 #endif
 
 // Writes the inference weights of a checkpoint (a checkpoint folder, or a training output

@@ -47,8 +47,8 @@ cv::Mat GrayImage(const torch::Tensor& images, int64_t b) {
 }  // namespace
 
 nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& photos,
-                        const TrainConfig& c, double foreground, bool align,
-                        const PatchAlignmentOptions& alignment) {
+                        const TrainConfig& c, double foreground,
+                        const PatchAlignmentOptions* alignment) {
   const bool was_training = net->is_training();
   net->eval();
   torch::NoGradGuard no_grad;
@@ -79,9 +79,9 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
     for (size_t b = 0; b < idx.size(); ++b) {
       const auto bi = static_cast<int64_t>(b);
       const Matches m =
-          align ? model::FinalMatches(out, bi, GrayImage(batch.image0, bi),
-                                      GrayImage(batch.image1, bi), &alignment)
-                : model::KeptMatches(out, bi);
+          alignment ? model::FinalMatches(out, bi, GrayImage(batch.image0, bi),
+                                          GrayImage(batch.image1, bi), alignment)
+                    : model::KeptMatches(out, bi);
       const auto& p0 = m.keypoints0;
       const auto& p1 = m.keypoints1;
       const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();
