@@ -69,6 +69,15 @@ std::string MatcherSignature(const MatcherOptions& o) {
     s += fmt::format(" model={} ({} bytes) dtype={} coarse_threshold={} fine_threshold={}",
                      std::filesystem::path(o.model_path).filename().string(), ec ? 0 : size,
                      o.dtype, o.coarse_threshold, o.fine_threshold);
+    // Settings added later appear only when set, so that older databases still resume.
+    if (o.peak_radius >= 0) s += fmt::format(" peak_radius={}", o.peak_radius);
+    if (o.align_patches) {
+      const PatchAlignmentOptions& a = o.alignment;
+      s += fmt::format(" align=radius:{},iterations:{},max_shift:{},blur:{},texture:{},contrast:{},"
+                       "affine:{},zncc:{}",
+                       a.radius, a.iterations, a.max_shift_px, a.blur_sigma, a.min_texture,
+                       a.min_contrast, a.affine, a.min_zncc);
+    }
   } else {
     s += fmt::format(" max_features={} ratio={} orb_ratio={} cross_check={}", o.max_features,
                      o.ratio, o.orb_ratio, o.cross_check);

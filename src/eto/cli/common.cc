@@ -51,6 +51,9 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
                   "eto: coarse confidence threshold (default: the model's)");
   cmd->add_option("--fine-threshold", flags.options.fine_threshold,
                   "eto: fine confidence threshold (default: the model's)");
+  cmd->add_option("--peak-radius", flags.options.peak_radius,
+                  "eto: refined target = soft-argmax over the window cells within this many "
+                  "cells of the peak; 0: the whole window (default: the model's)");
 }
 
 void AddResizeFlag(CLI::App* cmd, MatcherFlags& flags) {

@@ -1,6 +1,7 @@
 // eto model init --preset NAME [--variant NAME] [--seed N] --out FILE
 // eto model info FILE
-// eto model set FILE [--coarse X] [--fine Y] [--seg-verify 0|1] [--out FILE2]
+// eto model set FILE [--coarse X] [--fine Y] [--seg-verify 0|1] [--peak-radius R]
+//   [--out FILE2]
 //   (alias: set-thresholds)
 #include <fmt/format.h>
 
@@ -45,23 +46,26 @@ struct ThresholdArgs {
   std::string file, out;
   float coarse = -1.f, fine = -1.f;
   int seg_verify = -1;
+  int peak_radius = -1;
 };
 
 // The inference settings a model file's matcher uses by default (chosen on validation pairs
-// with `eto validate --coarse-threshold/--fine-threshold/--seg-verify`): thresholds and the
-// segmentation's scoring; the tensors are copied unchanged.
+// with `eto validate --coarse-threshold/--fine-threshold/--seg-verify/--peak-radius`):
+// thresholds, the segmentation's scoring and the refinement's soft-argmax; the tensors are
+// copied unchanged.
 void RunSetThresholds(const ThresholdArgs& a) {
-  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0 || a.seg_verify >= 0,
-              "give --coarse, --fine and/or --seg-verify");
+  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0 || a.seg_verify >= 0 || a.peak_radius >= 0,
+              "give --coarse, --fine, --seg-verify and/or --peak-radius");
   nlohmann::json meta;
   model::EtoNetwork network = model::LoadWeights(a.file, &meta);
   network->SetThresholds(a.coarse, a.fine);
   if (a.seg_verify >= 0) network->SetSegVerify(a.seg_verify == 1);
+  if (a.peak_radius >= 0) network->SetPeakRadius(a.peak_radius);
   const std::string out = a.out.empty() ? a.file : a.out;
   model::SaveWeights(out, network, meta);
-  fmt::print("wrote {}: coarse threshold {}, fine threshold {}, seg_verify {}\n", out,
-             network->config().coarse_threshold, network->config().fine_threshold,
-             network->config().seg_verify);
+  fmt::print("wrote {}: coarse threshold {}, fine threshold {}, seg_verify {}, peak_radius {}\n",
+             out, network->config().coarse_threshold, network->config().fine_threshold,
+             network->config().seg_verify, network->config().peak_radius);
 }
 
 }  // namespace
@@ -86,7 +90,8 @@ void AddModelCommand(CLI::App& app) {
 
   auto th = std::make_shared<ThresholdArgs>();
   CLI::App* tc = cmd->add_subcommand(
-      "set", "Set a weights file's inference settings: thresholds, segmentation scoring (tensors unchanged)");
+      "set", "Set a weights file's inference settings: thresholds, segmentation scoring, "
+             "refinement soft-argmax (tensors unchanged)");
   tc->alias("set-thresholds");
   tc->add_option("file", th->file, "weights file")->required();
   tc->add_option("--coarse", th->coarse, "coarse confidence threshold in [0, 1)");
@@ -94,6 +99,10 @@ void AddModelCommand(CLI::App& app) {
   tc->add_option("--seg-verify", th->seg_verify,
                  "1: score the segmentation's candidates against image 1, 0: the paper's scores")
       ->check(CLI::Range(0, 1));
+  tc->add_option("--peak-radius", th->peak_radius,
+                 "refined target = soft-argmax over the window cells within this many cells of "
+                 "the peak; 0: the whole window (the paper)")
+      ->check(CLI::Range(0, 7));
   tc->add_option("--out,-o", th->out, "write here instead of replacing FILE");
   tc->callback([th] { RunSetThresholds(*th); });
 }

@@ -72,6 +72,7 @@ void AddTrainCommand(CLI::App& app) {
     float coarse_threshold = -1.f, fine_threshold = -1.f;
     double foreground = 0;
     int seg_verify = -1;
+    int peak_radius = -1;
     int align = 0;
     PatchAlignmentOptions alignment;
   };
@@ -96,6 +97,9 @@ void AddTrainCommand(CLI::App& app) {
                  "1: score the segmentation's candidates against image 1 (EtoConfig::seg_verify), "
                  "0: the paper's learned scores (default: the model's)")
       ->check(CLI::Range(0, 1));
+  va->add_option("--peak-radius", v->peak_radius,
+                 "the refinement's soft-argmax over the cells within this many cells of the "
+                 "peak; 0: the whole window (default: the model's)");
   va->add_option("--align", v->align,
                  "1: the matches after patch alignment (the eto matcher's --align); 0: the "
                  "network's own targets, as the matcher returns them by default")
@@ -108,6 +112,7 @@ void AddTrainCommand(CLI::App& app) {
     model::EtoNetwork net = model::LoadWeights(v->model);
     net->SetThresholds(v->coarse_threshold, v->fine_threshold);
     if (v->seg_verify >= 0) net->SetSegVerify(v->seg_verify == 1);
+    if (v->peak_radius >= 0) net->SetPeakRadius(v->peak_radius);
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);

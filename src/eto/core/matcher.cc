@@ -26,6 +26,9 @@ void MatcherOptions::Check() const {
   ETO_REQUIRE(dtype == "f32" || dtype == "bf16", "dtype must be f32 or bf16, got '{}'", dtype);
   ETO_REQUIRE(coarse_threshold < 1.f && fine_threshold < 1.f,
               "confidence thresholds must be below 1 (negative: the model's own)");
+  ETO_REQUIRE(peak_radius <= 7,
+              "peak_radius must be at most 7 cells (negative: the model's own), got {}",
+              peak_radius);
 }
 
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {

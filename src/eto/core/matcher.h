@@ -45,6 +45,9 @@ struct MatcherOptions {
   // eto: coarse and fine confidence thresholds; negative keeps the model's own.
   float coarse_threshold = -1.f;
   float fine_threshold = -1.f;
+  // eto: the refinements' soft-argmax (model::EtoConfig::peak_radius: 0 the whole
+  // window, r the cells within r of the peak); negative keeps the model's own.
+  int peak_radius = -1;
 
   // Throws InvalidInput naming the bad field.
   void Check() const;

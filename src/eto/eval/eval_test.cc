@@ -63,8 +63,12 @@ TEST(EvaluateHomography, SiftSolvesGeneratedBenchmarkAtProtocolResolution) {
 // (whatever their resolution), for cameras with the given full-resolution intrinsics.
 class SceneMatcher : public Matcher {
  public:
-  SceneMatcher(cv::Matx33d K, cv::Size full, cv::Matx33d R, cv::Vec3d t, bool fail)
-      : Matcher(MatcherOptions{}), K_(K), full_(full), R_(R), t_(t), fail_(fail) {
+  // fail: no matches; wrong_share: that share of the targets moved 40 px down (off their
+  // epipolar lines).
+  SceneMatcher(cv::Matx33d K, cv::Size full, cv::Matx33d R, cv::Vec3d t, bool fail,
+               double wrong_share = 0)
+      : Matcher(MatcherOptions{}), K_(K), full_(full), R_(R), t_(t), fail_(fail),
+        wrong_share_(wrong_share) {
     options_.resize = ResizeOptions{};
   }
   std::string Name() const override { return "scene"; }
@@ -83,7 +87,9 @@ class SceneMatcher : public Matcher {
     for (int i = 0; i < 300; ++i) {
       const cv::Vec3d X0(u(rng) * 2, u(rng) * 1.5, depth(rng));
       const cv::Vec3d a = K * X0, b = K * (R_ * X0 + t_);
-      m.Add(cv::Point2f(a[0] / a[2], a[1] / a[2]), cv::Point2f(b[0] / b[2], b[1] / b[2]), 1.f);
+      const float wrong = i < wrong_share_ * 300 ? 40.f : 0.f;
+      m.Add(cv::Point2f(a[0] / a[2], a[1] / a[2]),
+            cv::Point2f(b[0] / b[2], b[1] / b[2] + wrong), 1.f);
     }
     return m;
   }
@@ -94,6 +100,7 @@ class SceneMatcher : public Matcher {
   cv::Matx33d R_;
   cv::Vec3d t_;
   bool fail_;
+  double wrong_share_;
 };
 
 TEST(EvaluatePose, ScalesIntrinsicsWithTheImagesAndScoresAuc) {
@@ -118,6 +125,13 @@ TEST(EvaluatePose, ScalesIntrinsicsWithTheImagesAndScoresAuc) {
   const PoseEvalReport r = EvaluatePose(good, pairs, o, false);
   for (const auto& row : r.per_pair) EXPECT_LT(row.pose_error, 0.1);
   EXPECT_GT(r.auc.at(5.0), 98.0);
+  EXPECT_DOUBLE_EQ(r.precision.at(1.0), 100.0);  // true matches lie on their epipolar lines
+  EXPECT_DOUBLE_EQ(r.per_pair[1].precision.at(5.0), 100.0);
+  // A quarter of the targets off their lines: the precision says so, whatever RANSAC finds.
+  SceneMatcher quarter(K, {1296, 968}, R, t, false, 0.25);
+  const PoseEvalReport q = EvaluatePose(quarter, pairs, o, false);
+  EXPECT_NEAR(q.precision.at(5.0), 75.0, 2.0);
+  EXPECT_NE(FormatTable(q).find("P@5px"), std::string::npos);
 
   SceneMatcher none(K, {1296, 968}, R, t, true);
   const PoseEvalReport f = EvaluatePose(none, pairs, o, false);
@@ -125,6 +139,8 @@ TEST(EvaluatePose, ScalesIntrinsicsWithTheImagesAndScoresAuc) {
   const nlohmann::json j = ToJson(f);
   EXPECT_TRUE(j["per_pair"][0]["pose_error_deg"].is_null());
   EXPECT_DOUBLE_EQ(j["auc"]["20"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(j["epipolar_precision"]["1"].get<double>(), 0.0);  // no matches: 0
+  EXPECT_DOUBLE_EQ(j["per_pair"][0]["epipolar_precision"]["5"].get<double>(), 0.0);
   EXPECT_EQ(j["pairs"], 2);
 }
 

@@ -19,6 +19,8 @@ void PoseEvalOptions::Check() const {
   pose.Check();
   ETO_REQUIRE(!auc_thresholds.empty(), "at least one AUC threshold is needed");
   for (double t : auc_thresholds) ETO_REQUIRE(t > 0.0, "AUC thresholds must be positive, got {}", t);
+  for (double t : precision_px)
+    ETO_REQUIRE(t > 0.0, "epipolar precision thresholds must be positive, got {}", t);
   ETO_REQUIRE(warmup >= 0, "warmup must be >= 0");
 }
 
@@ -31,6 +33,7 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
   ProgressBar bar(show_progress ? pairs.size() : 0, "eval pose");
   std::vector<double> errors, ms;
   double matches = 0;
+  int epipolar_pairs = 0;
   for (size_t i = 0; i < pairs.size(); ++i) {
     const PosePair& pair = pairs[i];
     const ResizedImage im0 = ResizeImage(LoadImage(pair.image0), options.resize);
@@ -55,6 +58,15 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
       row.translation_error = TranslationErrorDeg(pair.t, pose->t);
       row.pose_error = std::max(row.rotation_error, row.translation_error);
     }
+    // A pair without translation has no epipolar geometry: no precision for it.
+    if (cv::norm(pair.t) > 1e-12) {
+      const auto epi = EpipolarErrors(m.keypoints0, m.keypoints1, K0, K1, pair.R, pair.t);
+      for (double t : options.precision_px) {
+        row.precision[t] = 100.0 * FractionBelow(epi, t);
+        report.precision[t] += row.precision[t];
+      }
+      ++epipolar_pairs;
+    }
     errors.push_back(row.pose_error);
     ms.push_back(row.match_ms);
     matches += row.num_matches;
@@ -65,6 +77,7 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
   }
   bar.Finish();
   for (double t : options.auc_thresholds) report.auc[t] = 100.0 * CumulativeAuc(errors, t);
+  for (auto& [t, sum] : report.precision) sum /= epipolar_pairs;
   report.median_ms = Median(ms);
   report.mean_matches = pairs.empty() ? 0.0 : matches / pairs.size();
   return report;
@@ -80,10 +93,15 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
   nlohmann::json auc = nlohmann::json::object();
   for (const auto& [t, v] : report.auc) auc[fmt::format("{:g}", t)] = v;
   j["auc"] = auc;
+  nlohmann::json precision = nlohmann::json::object();
+  for (const auto& [t, v] : report.precision) precision[fmt::format("{:g}", t)] = v;
+  j["epipolar_precision"] = precision;
   j["median_ms"] = report.median_ms;
   j["mean_matches"] = report.mean_matches;
   nlohmann::json rows = nlohmann::json::array();
   for (const auto& r : report.per_pair) {
+    nlohmann::json pair_precision = nlohmann::json::object();
+    for (const auto& [t, v] : r.precision) pair_precision[fmt::format("{:g}", t)] = v;
     rows.push_back({{"image0", r.name0},
                     {"image1", r.name1},
                     {"matches", r.num_matches},
@@ -91,6 +109,7 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
                     {"R_error_deg", FiniteOrNull(r.rotation_error)},
                     {"t_error_deg", FiniteOrNull(r.translation_error)},
                     {"pose_error_deg", FiniteOrNull(r.pose_error)},
+                    {"epipolar_precision", pair_precision},
                     {"match_ms", r.match_ms}});
   }
   j["per_pair"] = rows;
@@ -106,6 +125,10 @@ std::string FormatTable(const PoseEvalReport& report) {
   for (const auto& [t, v] : report.auc) {
     head += fmt::format(" {:>8}", fmt::format("AUC@{:g}", t));
     vals += fmt::format(" {:>8.2f}", v);
+  }
+  for (const auto& [t, v] : report.precision) {
+    head += fmt::format(" {:>8}", fmt::format("P@{:g}px", t));
+    vals += fmt::format(" {:>7.1f}%", v);
   }
   out += head + fmt::format(" {:>9} {:>9}\n", "matches", "ms");
   out += vals + fmt::format(" {:>9.0f} {:>9.1f}\n", report.mean_matches, report.median_ms);

@@ -5,6 +5,11 @@
 // pose; pose error = max(rotation error, translation angle error folded for the sign).
 // A failed fit counts as an infinite error. Summary: AUC of the cumulative error curve at
 // 5 / 10 / 20 degrees (in %) and the median match time.
+// Epipolar precision (does not depend on RANSAC): the share of a pair's matches whose
+// symmetric epipolar distance under the TRUE pose (EpipolarErrors, pixels of the resized
+// images) is below 1 / 5 px, averaged over the pairs (a pair without matches counts 0). On
+// a handful of pairs the AUC swings with a few lucky RANSAC fits; the precision says how
+// many of the matches are right.
 #pragma once
 
 #include <nlohmann/json_fwd.hpp>
@@ -24,6 +29,7 @@ struct PoseEvalOptions {
   ResizeOptions resize = ResizeOptions::Parse("640x480");
   PoseOptions pose;
   std::vector<double> auc_thresholds = {5.0, 10.0, 20.0};
+  std::vector<double> precision_px = {1.0, 5.0};
   int warmup = 1;
 
   void Check() const;
@@ -36,6 +42,7 @@ struct PosePairResult {
   double rotation_error = 0.0;     // degrees; +inf when no pose was found
   double translation_error = 0.0;  // degrees; +inf when no pose was found
   double pose_error = 0.0;         // max of the two
+  std::map<double, double> precision;  // threshold (px) -> share of the matches in %
   double match_ms = 0.0;
 };
 
@@ -44,6 +51,7 @@ struct PoseEvalReport {
   PoseEvalOptions options;
   std::vector<PosePairResult> per_pair;
   std::map<double, double> auc;  // threshold (deg) -> AUC in %
+  std::map<double, double> precision;  // threshold (px) -> mean over the pairs, in %
   double median_ms = 0.0;
   double mean_matches = 0.0;
 };

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "eto/util/check.h"
 
@@ -93,6 +94,29 @@ double TranslationErrorDeg(const cv::Vec3d& t_gt, const cv::Vec3d& t_est) {
   const double c = std::clamp(t_gt.dot(t_est) / (ng * ne), -1.0, 1.0);
   const double e = std::acos(c) * kRadToDeg;
   return std::min(e, 180.0 - e);
+}
+
+std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
+                                   const std::vector<cv::Point2f>& points1,
+                                   const cv::Matx33d& K0, const cv::Matx33d& K1,
+                                   const cv::Matx33d& R, const cv::Vec3d& t) {
+  ETO_REQUIRE(points0.size() == points1.size(),
+              "epipolar errors need as many points in image 0 as in image 1 ({} vs {})",
+              points0.size(), points1.size());
+  ETO_REQUIRE(cv::norm(t) > 1e-12, "epipolar errors need a non-zero translation");
+  const cv::Matx33d tx(0, -t[2], t[1], t[2], 0, -t[0], -t[1], t[0], 0);
+  const cv::Matx33d F = K1.inv().t() * tx * R * K0.inv();
+  std::vector<double> errors;
+  errors.reserve(points0.size());
+  for (size_t i = 0; i < points0.size(); ++i) {
+    const cv::Vec3d x0(points0[i].x, points0[i].y, 1), x1(points1[i].x, points1[i].y, 1);
+    const cv::Vec3d l1 = F * x0, l0 = F.t() * x1;  // lines in image 1 and image 0
+    const double n1 = std::hypot(l1[0], l1[1]), n0 = std::hypot(l0[0], l0[1]);
+    const double r = std::abs(x1.dot(l1));
+    errors.push_back(n0 > 0 && n1 > 0 ? 0.5 * (r / n1 + r / n0)
+                                      : std::numeric_limits<double>::infinity());
+  }
+  return errors;
 }
 
 double PoseErrorDeg(const cv::Matx33d& R_gt, const cv::Vec3d& t_gt, const cv::Matx33d& R_est,

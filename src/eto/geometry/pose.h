@@ -44,6 +44,16 @@ double RotationErrorDeg(const cv::Matx33d& R_gt, const cv::Matx33d& R_est);
 // an essential-matrix translation is ambiguous. 0 when t_gt is (numerically) zero.
 double TranslationErrorDeg(const cv::Vec3d& t_gt, const cv::Vec3d& t_est);
 
+// Symmetric epipolar distance of each correspondence under the pose (R, t) with
+// intrinsics K0, K1, in pixels: the mean of the distance of points1[i] to the epipolar line
+// F points0[i] (image 1) and of points0[i] to F^T points1[i] (image 0), F = K1^-T [t]x R K0^-1.
+// A correspondence whose epipolar line is undefined (at an epipole) gets +inf. Throws
+// InvalidInput when the lists differ in length or t is zero (no epipolar geometry).
+std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
+                                   const std::vector<cv::Point2f>& points1,
+                                   const cv::Matx33d& K0, const cv::Matx33d& K1,
+                                   const cv::Matx33d& R, const cv::Vec3d& t);
+
 // max(rotation error, translation error), the pose error of the LoFTR/SuperGlue protocol.
 double PoseErrorDeg(const cv::Matx33d& R_gt, const cv::Vec3d& t_gt, const cv::Matx33d& R_est,
                     const cv::Vec3d& t_est);

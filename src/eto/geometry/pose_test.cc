@@ -6,6 +6,8 @@
 
 #include <random>
 
+#include "eto/util/check.h"
+
 namespace eto {
 namespace {
 
@@ -53,6 +55,30 @@ TEST(EstimateRelativePose, RecoversSyntheticSceneWithNoiseAndOutliers) {
     EXPECT_NEAR(cv::norm(pose->t), 1.0, 1e-6);
     EXPECT_GT(pose->num_inliers, 250) << ToString(e);
   }
+}
+
+// The true pose puts noise-free correspondences on their epipolar lines; moving a point
+// along the image-1 line changes nothing; moving it across by d pixels gives d in image 1
+// and about d in image 0 (equal focal lengths, small rotation), so their mean is about d.
+TEST(EpipolarErrors, ZeroOnTheLinesAndGrowWithTheDistanceAcross) {
+  const Scene s(50, 0.f, 0.0, 3);
+  const auto e = EpipolarErrors(s.p0, s.p1, s.K, s.K, s.R, s.t);
+  ASSERT_EQ(e.size(), 50u);
+  for (double v : e) EXPECT_LT(v, 1e-3);
+  const cv::Matx33d tx(0, -s.t[2], s.t[1], s.t[2], 0, -s.t[0], -s.t[1], s.t[0], 0);
+  const cv::Matx33d F = s.K.inv().t() * tx * s.R * s.K.inv();
+  std::vector<cv::Point2f> along = s.p1, across = s.p1;
+  for (size_t i = 0; i < s.p1.size(); ++i) {
+    const cv::Vec3d l = F * cv::Vec3d(s.p0[i].x, s.p0[i].y, 1);
+    const cv::Point2f n(static_cast<float>(l[0]), static_cast<float>(l[1]));
+    const cv::Point2f unit = n / std::hypot(n.x, n.y);
+    along[i] += cv::Point2f(-unit.y, unit.x) * 3.f;
+    across[i] += unit * 4.f;
+  }
+  for (double v : EpipolarErrors(s.p0, along, s.K, s.K, s.R, s.t)) EXPECT_LT(v, 1e-2);
+  for (double v : EpipolarErrors(s.p0, across, s.K, s.K, s.R, s.t)) EXPECT_NEAR(v, 4.0, 1.0);
+  EXPECT_THROW(EpipolarErrors(s.p0, {}, s.K, s.K, s.R, s.t), InvalidInput);
+  EXPECT_THROW(EpipolarErrors(s.p0, s.p1, s.K, s.K, s.R, {0, 0, 0}), InvalidInput);
 }
 
 TEST(EstimateRelativePose, TooFewPointsGiveNoPose) {

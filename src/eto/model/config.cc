@@ -1,5 +1,7 @@
 #include "eto/model/config.h"
 
+#include <algorithm>
+
 #include <fmt/ranges.h>
 
 #include <nlohmann/json.hpp>
@@ -34,8 +36,8 @@ constexpr Variant kVariants[] = {
 
 // Keys added after the first weights files were written, with the value that reproduces
 // the older networks when a file lacks them.
-const std::pair<const char*, nlohmann::json> kLaterKeys[] = {{"mid_window", 0},
-                                                              {"seg_verify", false}};
+const std::pair<const char*, nlohmann::json> kLaterKeys[] = {
+    {"mid_window", 0}, {"seg_verify", false}, {"peak_radius", 0}};
 
 }  // namespace
 
@@ -65,6 +67,12 @@ void EtoConfig::Check() const {
               "config: mid_window must be 0 (off) or odd, in [3, 15]");
   ETO_REQUIRE(mid_window == 0 || refinement == RefinementKind::kUni,
               "config: the middle refinement (mid_window > 0) needs the uni-directional refinement");
+  const int smallest_window = std::min(refinement == RefinementKind::kBasic ? basic_window : fine_window,
+                                       mid_window > 0 ? mid_window : fine_window);
+  ETO_REQUIRE(peak_radius >= 0 && peak_radius <= smallest_window / 2,
+              "config: peak_radius must be 0 (the whole window) or at most half the smallest "
+              "refinement window ({} cells), got {}",
+              smallest_window / 2, peak_radius);
   ETO_REQUIRE(basic_window >= 3 && basic_window <= 15 && basic_window % 2 == 1,
               "config: basic_window must be odd, in [3, 15]");
   ETO_REQUIRE(head_hidden >= 8 && head_hidden <= 4096 && seg_dim >= 4 && seg_dim <= 1024,
@@ -154,7 +162,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(EtoConfig, coarse, homography, segmentation, 
                                    dual_softmax_temperature, base8_threshold, m2_dim, m3_dim,
                                    corr_groups, corr_window, head_hidden, seg_dim, fine_window,
                                    basic_window, fine_heads, mid_window, seg_verify,
-                                   coarse_threshold, fine_threshold)
+                                   peak_radius, coarse_threshold, fine_threshold)
 
 nlohmann::json ToJson(const EtoConfig& c) { return c; }
 

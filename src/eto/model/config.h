@@ -74,6 +74,14 @@ struct EtoConfig {
   // cells (7: +-24 px) moves each coarse target, so that the true one falls inside the M3
   // window more often. 0 = off (the paper). Needs the uni-directional refinement.
   int mid_window = 0;
+  // Where the refinements put the target in their window's heat map (an inference setting
+  // like the thresholds; the weights do not depend on it). 0 (the paper, and how every
+  // shipped network was trained): the soft-argmax over the whole window. r > 0 (ours): the
+  // soft-argmax over the (2r + 1) x (2r + 1) cells around the heat map's peak, so that a
+  // second mode elsewhere in the window no longer pulls the target between the two. Applies
+  // to the M3 refinement (uni or basic) and the middle refinement alike (validation:
+  // docs/TRAINING.md).
+  int peak_radius = 0;
 
   // --- inference thresholds --------------------------------------------------------------
   float coarse_threshold = 0.4f;  // keep matches whose hypothesis confidence exceeds this

@@ -42,6 +42,7 @@ class EtoMatcher final : public Matcher {
                 "`eto model init` writes a randomly initialised one)");
     network_ = LoadWeights(options.model_path);
     network_->SetThresholds(options.coarse_threshold, options.fine_threshold);
+    if (options.peak_radius >= 0) network_->SetPeakRadius(options.peak_radius);
     network_->eval();
     FuseBatchNorms(*network_);
     network_->to(device_);

@@ -89,7 +89,7 @@ EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
   if (c.refinement == RefinementKind::kUni) uni_ = register_module("refine_uni", UniRefinement(c));
   if (c.mid_window > 0)
     mid_ = register_module("refine_mid", UniRefinement(c.m2_dim, c.mid_window, c.fine_heads,
-                                                       Lattice::Middle(), false));
+                                                       Lattice::Middle(), false, c.peak_radius));
   if (c.refinement == RefinementKind::kBasic)
     basic_ = register_module("refine_basic", BasicRefinement(c));
 }
@@ -264,6 +264,16 @@ void EtoNetworkImpl::SetSegVerify(bool verify) {
   config_.seg_verify = verify;
   config_.Check();
   if (segmentation_) segmentation_->SetVerify(verify);
+}
+
+void EtoNetworkImpl::SetPeakRadius(int radius) {
+  EtoConfig changed = config_;
+  changed.peak_radius = radius;
+  changed.Check();
+  config_ = changed;
+  for (UniRefinement* r : {&mid_, &uni_})
+    if (*r) (*r)->SetPeakRadius(radius);
+  if (basic_) basic_->SetPeakRadius(radius);
 }
 
 int64_t CountParameters(const torch::nn::Module& module) {

@@ -77,6 +77,9 @@ class EtoNetworkImpl : public torch::nn::Module {
   void SetThresholds(float coarse, float fine);
   // Switches the segmentation's scoring (EtoConfig::seg_verify); the weights are the same.
   void SetSegVerify(bool verify);
+  // Switches the refinements' soft-argmax (EtoConfig::peak_radius); same weights. Throws
+  // InvalidInput (and changes nothing) for a radius a window cannot hold.
+  void SetPeakRadius(int radius);
 
  private:
   // Everything after the backbone.

@@ -298,13 +298,78 @@ TEST(UniRefinement, MiddleRefinementRecoversLargeShiftOnTheUnitLattice) {
   EXPECT_FALSE(r.conf.defined());
 }
 
+// The peak soft-argmax: a heat map with two modes (0.55 at the peak cell, 0.45 three cells
+// away) puts the whole-window soft-argmax between them, the peak-radius one on the peak's
+// side; weights near the peak refine it below a cell; radius 0 is the plain soft-argmax.
+TEST(WindowSoftArgmax, FollowsThePeakNotTheSecondMode) {
+  const Lattice fine = Lattice::Fine();
+  const auto offsets = fine.WindowOffsets(7, torch::TensorOptions().dtype(torch::kFloat));
+  const auto cell = [](int x, int y) { return (y + 3) * 7 + (x + 3); };  // offset in cells
+  auto w = torch::zeros({1, 2, 49});
+  w[0][0][cell(1, 0)] = 0.55f;   // peak at (+2 px, 0)
+  w[0][0][cell(-2, 0)] = 0.45f;  // second mode at (-4 px, 0)
+  w[0][1][cell(0, 1)] = 0.6f;    // peak at (0, +2 px) with a neighbour at (0, 0)
+  w[0][1][cell(0, 0)] = 0.2f;
+  w[0][1][cell(3, -3)] = 0.2f;   // and a far corner
+  const auto whole = WindowSoftArgmax(w, offsets, fine.stride, 0);
+  EXPECT_TRUE(torch::allclose(whole, torch::matmul(w, offsets)));
+  EXPECT_NEAR(whole[0][0][0].item<float>(), 0.55f * 2 - 0.45f * 4, 1e-5);  // -0.7: between
+  const auto peak = WindowSoftArgmax(w, offsets, fine.stride, 1);
+  EXPECT_NEAR(peak[0][0][0].item<float>(), 2.0f, 1e-5);
+  EXPECT_NEAR(peak[0][0][1].item<float>(), 0.0f, 1e-5);
+  EXPECT_NEAR(peak[0][1][0].item<float>(), 0.0f, 1e-5);
+  EXPECT_NEAR(peak[0][1][1].item<float>(), 2.0f * 0.6f / 0.8f, 1e-5);  // 1.5: sub-cell
+  // The radius counts from the peak, not from the window's centre: radius 3 about the peak
+  // one row below the centre still leaves out the corner four rows above it.
+  EXPECT_NEAR(WindowSoftArgmax(w, offsets, fine.stride, 3)[0][1][1].item<float>(), 1.5f, 1e-5);
+}
+
+// The setting reaches both refinement paths (fused inference, batched autograd) in eval mode
+// and never the training loss; the config refuses radii the window cannot hold.
+TEST(WindowSoftArgmax, NetworkSettingReachesBothPaths) {
+  torch::manual_seed(5);
+  EtoConfig c = Tiny("full");
+  UniRefinement refine(c);
+  {
+    torch::NoGradGuard ng;
+    for (auto& p : refine->parameters()) p.uniform_(-1, 1);
+  }
+  const auto target = torch::randn({1, c.m3_dim, 12, 12});
+  const auto query = torch::randn({1, 5, c.m3_dim});
+  const auto P_t = torch::rand({1, 5, 2}) * 16 + 4;
+  refine->SetPeakRadius(1);
+  // Training mode: the whole window (the loss's soft-argmax), whatever the setting.
+  const Refined training = refine(query, target, P_t);
+  EXPECT_TRUE(torch::allclose(training.P_t,
+                              training.centre + torch::matmul(training.weights, training.offsets),
+                              1e-5, 1e-5));
+  refine->eval();
+  const Refined batched = refine(query, target, P_t);  // autograd on: the batched path
+  ASSERT_TRUE(batched.P_t.requires_grad());
+  torch::NoGradGuard ng;
+  const Refined fused = refine(query, target, P_t);
+  const auto expected = fused.centre + WindowSoftArgmax(fused.weights, fused.offsets, 2, 1);
+  EXPECT_FALSE(torch::allclose(fused.P_t, training.P_t, 1e-3, 1e-3));
+  EXPECT_TRUE(torch::allclose(fused.P_t, expected, 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(batched.P_t, expected, 1e-4, 1e-4));
+  c.peak_radius = 4;  // a 7 x 7 window has 3 cells each side
+  EXPECT_THROW(c.Check(), InvalidInput);
+  EtoNetwork net(Tiny("full"));
+  EXPECT_THROW(net->SetPeakRadius(4), InvalidInput);
+  EXPECT_EQ(net->config().peak_radius, 0);  // a refused setting leaves the network as it was
+  net->SetPeakRadius(2);
+  EXPECT_EQ(ConfigFromJson(ToJson(net->config())).peak_radius, 2);
+}
+
 TEST(EtoConfig, FilesWithoutLaterKeysLoadAsTheOlderNetwork) {
   nlohmann::json j = ToJson(Tiny("full"));
   j.erase("mid_window");
   j.erase("seg_verify");
+  j.erase("peak_radius");
   const EtoConfig c = ConfigFromJson(j);
   EXPECT_EQ(c.mid_window, 0);
   EXPECT_FALSE(c.seg_verify);
+  EXPECT_EQ(c.peak_radius, 0);
   EXPECT_EQ(c.VariantName(), "full");
   EtoConfig m2 = Tiny("full-m2");
   EXPECT_EQ(m2.mid_window, 7);

@@ -141,12 +141,26 @@ torch::Tensor Lattice::WindowOffsets(int window, const torch::TensorOptions& opt
 
 torch::Tensor SnapToFineCell(const torch::Tensor& xy) { return Lattice::Fine().Snap(xy); }
 
+torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor& offsets,
+                               int stride, int peak_radius) {
+  if (peak_radius <= 0) return torch::matmul(weights, offsets);
+  const int64_t K = offsets.size(0);
+  const auto peak = offsets.index_select(0, weights.argmax(-1).flatten())
+                        .view({weights.size(0), weights.size(1), 1, 2});
+  // Offsets are exact multiples of the stride: half a stride of slack is exact.
+  const auto near = (offsets.view({1, 1, K, 2}) - peak).abs().amax(-1) <
+                    (peak_radius + 0.5) * stride;
+  const auto w = weights * near.to(weights.scalar_type());
+  return torch::matmul(w, offsets) / w.sum(-1, true);  // the peak's own weight is > 0
+}
+
 UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
-    : UniRefinementImpl(c.m3_dim, c.fine_window, c.fine_heads, Lattice::Fine(), true) {}
+    : UniRefinementImpl(c.m3_dim, c.fine_window, c.fine_heads, Lattice::Fine(), true,
+                        c.peak_radius) {}
 
 UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice,
-                                     bool confidence)
-    : window_(window), heads_(heads), lattice_(lattice) {
+                                     bool confidence, int peak_radius)
+    : window_(window), heads_(heads), peak_radius_(peak_radius), lattice_(lattice) {
   q_ = register_module("q", torch::nn::Linear(C, C));
   kv_ = register_module("kv", torch::nn::Linear(C, C));
   if (confidence) {  // the confidence reads the attended message: merge exists only for it
@@ -174,7 +188,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
     const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
                                             q.view({B * N, C}), e, H, bool(conf_));
     r.weights = a.weights.view({B, N, K});
-    r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                     // soft-argmax
+    r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride, PeakRadius());
     if (conf_) {
       const auto message = CountedLinear(merge_, a.message.view({B, N, C}));
       r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
@@ -194,7 +208,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
       std::sqrt(double(D));                                                       // [BN, K, H]
   const auto attn = torch::softmax(logits, 1);                                  // over K
   r.weights = attn.mean(-1).view({B, N, K});
-  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);                       // soft-argmax
+  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride, PeakRadius());
   if (conf_) {
     // The attended message sum_k attn_kh (g + e)_kh: the diagonal head blocks of attn^T g,
     // plus attn_h^T e_h.
@@ -209,7 +223,8 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   return r;
 }
 
-BasicRefinementImpl::BasicRefinementImpl(const EtoConfig& c) : window_(c.basic_window) {
+BasicRefinementImpl::BasicRefinementImpl(const EtoConfig& c)
+    : window_(c.basic_window), peak_radius_(c.peak_radius) {
   self_ = register_module("self", AttentionLayer(c.m3_dim, c.fine_heads, false));
   cross_ = register_module("cross", AttentionLayer(c.m3_dim, c.fine_heads, false));
   conf_ = register_module("conf", torch::nn::Linear(2 * c.m3_dim, 1));
@@ -236,7 +251,8 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
   const auto heat = torch::softmax(logits, -1);                     // [B*N, K]
   const auto expected = torch::matmul(heat.unsqueeze(1), w1).squeeze(1);
   r.weights = heat.view({B, N, K});
-  r.P_t = r.centre + torch::matmul(r.weights, r.offsets);
+  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, kFineStride,
+                                      is_training() ? 0 : peak_radius_);
   r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1)))
                .view({B, N});
   return r;

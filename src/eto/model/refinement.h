@@ -40,6 +40,13 @@ struct Lattice {
 // Nearest 1/2-cell centre of pixel positions [.., 2] (Lattice::Fine().Snap).
 torch::Tensor SnapToFineCell(const torch::Tensor& xy);
 
+// The refined offset from a window's centre: the soft-argmax sum_k w_k offset_k of the heat
+// map weights [B, N, K] (each row sums to 1) over the window cells' offsets [K, 2], or, with
+// peak_radius r > 0 (EtoConfig::peak_radius), over the cells within r cells (Chebyshev)
+// of each row's peak only, their weights renormalised. stride: pixels between window cells.
+torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor& offsets,
+                               int stride, int peak_radius);
+
 // One query per match: the source M3 feature at P_s attends to the target M3 features of a
 // 7x7 window around P_t (snapped to a 1/2 cell); K and V share one projection; a learned
 // positional encoding marks the window offsets. Output: the soft-argmax of the attention
@@ -49,13 +56,19 @@ class UniRefinementImpl : public torch::nn::Module {
  public:
   // The paper's M3 refinement of `config`.
   explicit UniRefinementImpl(const EtoConfig& config);
-  UniRefinementImpl(int dim, int window, int heads, Lattice lattice, bool confidence);
+  UniRefinementImpl(int dim, int window, int heads, Lattice lattice, bool confidence,
+                    int peak_radius = 0);
   // query [B, N, dim]: source features at the matches' anchors; target [B, dim, h, w]: the
   // full target map of the lattice's level.
   Refined forward(const torch::Tensor& query, const torch::Tensor& target, const torch::Tensor& P_t);
+  // WindowSoftArgmax's peak radius (EtoConfig::peak_radius; checked by the config). An
+  // inference setting: in training mode the soft-argmax always spans the whole window (the
+  // paper's loss), whatever the setting.
+  void SetPeakRadius(int radius) { peak_radius_ = radius; }
 
  private:
-  int window_, heads_;
+  int PeakRadius() const { return is_training() ? 0 : peak_radius_; }
+  int window_, heads_, peak_radius_;
   Lattice lattice_;
   torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
   torch::Tensor window_embed_;  // [K, m3_dim]
@@ -70,9 +83,10 @@ class BasicRefinementImpl : public torch::nn::Module {
   explicit BasicRefinementImpl(const EtoConfig& config);
   Refined forward(const torch::Tensor& m3_0, const torch::Tensor& m3_1, const torch::Tensor& P_s,
                   const torch::Tensor& P_t);
+  void SetPeakRadius(int radius) { peak_radius_ = radius; }  // as UniRefinementImpl's
 
  private:
-  int window_;
+  int window_, peak_radius_;
   AttentionLayer self_{nullptr}, cross_{nullptr};
   torch::nn::Linear conf_{nullptr};
 };
