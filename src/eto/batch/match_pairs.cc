@@ -87,6 +87,10 @@ std::string MatcherSignature(const MatcherOptions& o) {
 
 MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
                              MatchDatabase& db, const MatchPairsOptions& options) {
+  ETO_REQUIRE(!matcher.options().view_search.Enabled(),
+              "match-pairs reuses each image's features across its pairs, which the view search "
+              "cannot (it matches new views of image 0): drop --view-scales / --view-rotations, "
+              "or match the hard pairs one by one with `eto match`");
   const auto start = std::chrono::steady_clock::now();
   MatchPairsSummary summary;
   summary.requested = pairs.size();

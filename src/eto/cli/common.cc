@@ -44,13 +44,28 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
   cmd->add_option("--device", flags.options.device, "eto: cpu, cuda or cuda:N")
       ->capture_default_str();
   cmd->add_option("--dtype", flags.options.dtype, "eto: f32 or bf16")->capture_default_str();
-  cmd->add_flag("--align", flags.options.align_patches,
-                "eto: patch alignment after the network (helps planar scenes, hurt ScanNet poses)");
+  cmd->add_flag("--align,!--no-align", flags.options.align_patches,
+                "eto: patch alignment after the network (default: on; --no-align returns the "
+                "network's own targets)");
   AddAlignmentFlags(cmd, flags.options.alignment);
   cmd->add_option("--coarse-threshold", flags.options.coarse_threshold,
                   "eto: coarse confidence threshold (default: the model's)");
   cmd->add_option("--fine-threshold", flags.options.fine_threshold,
                   "eto: fine confidence threshold (default: the model's)");
+  cmd->add_option_function<std::string>(
+         "--view-scales",
+         [&flags](const std::string& v) {
+           flags.options.view_search.scales = ViewSearchOptions::ParseScales(v);
+         },
+         "view search: scale ratios to try, e.g. 1,0.5,2 (< 1 shrinks image 0, > 1 image 1; "
+         "default 1: no search)");
+  cmd->add_option_function<std::string>(
+         "--view-rotations",
+         [&flags](const std::string& v) {
+           flags.options.view_search.rotations = ViewSearchOptions::ParseRotations(v);
+         },
+         "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,-90 "
+         "(default 0); the first view with enough fundamental-matrix inliers wins");
   cmd->add_option("--peak-radius", flags.options.peak_radius,
                   "eto: refined target = soft-argmax over the window cells within this many "
                   "cells of the peak; 0: the whole window (default: the model's)");

@@ -73,7 +73,7 @@ void AddTrainCommand(CLI::App& app) {
     double foreground = 0;
     int seg_verify = -1;
     int peak_radius = -1;
-    int align = 0;
+    int align = 1;
     PatchAlignmentOptions alignment;
   };
   auto v = std::make_shared<ValidateArgs>();
@@ -101,8 +101,8 @@ void AddTrainCommand(CLI::App& app) {
                  "the refinement's soft-argmax over the cells within this many cells of the "
                  "peak; 0: the whole window (default: the model's)");
   va->add_option("--align", v->align,
-                 "1: the matches after patch alignment (the eto matcher's --align); 0: the "
-                 "network's own targets, as the matcher returns them by default")
+                 "1: the matches after patch alignment, as the eto matcher returns them by "
+                 "default; 0: the network's own targets (the matcher's --no-align)")
       ->check(CLI::Range(0, 1))
       ->capture_default_str();
   AddAlignmentFlags(va, v->alignment);

@@ -1,5 +1,8 @@
 #include "eto/core/matcher.h"
 
+#include <algorithm>
+#include <map>
+
 #include "eto/util/check.h"
 
 namespace eto {
@@ -13,6 +16,18 @@ void MapToOriginal(std::vector<cv::Point2f>& points, const ImageTransform& t) {
     p = cv::Point2f(static_cast<float>(q.x), static_cast<float>(q.y));
   }
 }
+
+// Points of a view back in the pixels of the image it was made from.
+void MapFromView(std::vector<cv::Point2f>& points, const ImageView& view) {
+  const cv::Matx33d back = view.from_image.inv();
+  for (auto& p : points) {
+    const cv::Vec3d q = back * cv::Vec3d(p.x, p.y, 1.0);
+    p = cv::Point2f(static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2]));
+  }
+}
+
+// Views smaller than this (shorter side, pixels) are skipped: nothing left to match.
+constexpr int kMinViewSide = 32;
 
 }  // namespace
 
@@ -29,11 +44,13 @@ void MatcherOptions::Check() const {
   ETO_REQUIRE(peak_radius <= 7,
               "peak_radius must be at most 7 cells (negative: the model's own), got {}",
               peak_radius);
+  view_search.Check();
 }
 
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   ETO_REQUIRE(!image0.empty(), "image 0 is empty");
   ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  if (options_.view_search.Enabled()) return MatchViews(image0, image1);
   return MatchFeatures(*Extract(image0), *Extract(image1));
 }
 
@@ -42,6 +59,44 @@ std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
   auto features = ExtractResized(ResizeImage(ToUint8(image), options_.resize));
   features->original_size = image.size();
   return features;
+}
+
+Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
+  const ViewSearchOptions& s = options_.view_search;
+  const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
+  const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
+  const auto valid = [](const ResizedImage& r) { return r.image(cv::Rect({0, 0}, r.valid_size)); };
+  const auto features = [&](const ImageView& v) {
+    return ExtractResized(ResizedImage{v.image, v.image.size(), ImageTransform{}});
+  };
+  std::vector<std::pair<int, double>> views;  // (rotation, scale), in search order
+  for (int rotation : s.rotations)
+    for (double scale : s.scales) views.emplace_back(rotation, scale);
+  std::map<double, std::shared_ptr<ImageFeatures>> features1;  // image 1 by its scale
+  Matches best;
+  int best_inliers = -1;
+  for (const auto& [rotation, scale] : views) {
+    const ImageView v0 = MakeView(valid(r0), std::min(1.0, scale), rotation);
+    const ImageView v1 = MakeView(valid(r1), std::min(1.0, 1.0 / scale), 0);
+    if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
+      continue;
+    auto& f1 = features1[std::min(1.0, 1.0 / scale)];
+    if (!f1) f1 = features(v1);
+    Matches m = MatchExtracted(*features(v0), *f1);
+    MapFromView(m.keypoints0, v0);  // into the resized images' pixels
+    MapFromView(m.keypoints1, v1);
+    const int inliers = FundamentalInliers(m.keypoints0, m.keypoints1, s.ransac_px);
+    const bool accepted =
+        inliers >= s.min_inliers && inliers >= s.accept_inlier_ratio * static_cast<double>(m.size());
+    if (inliers > best_inliers) {
+      best_inliers = inliers;
+      best = std::move(m);
+    }
+    if (accepted) break;
+  }
+  MapToOriginal(best.keypoints0, r0.transform);
+  MapToOriginal(best.keypoints1, r1.transform);
+  return best;
 }
 
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {

@@ -99,8 +99,9 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
 // `foreground`: the share of pairs with a foreground layer (data::ForegroundOptions, the
 // recipe's sizes and motions); 0, as training runs validate, gives single-homography pairs.
 // Corner errors are the background's; point accuracy uses each layer's homography.
-// `alignment`: patch alignment after the network with these options (the matcher's --align);
-// null, as in the matcher by default: the network's own targets.
+// `alignment`: patch alignment after the network with these options (as the matcher does by
+// default); null: the network's own targets (the matcher's --no-align), which is what
+// training runs validate, so that their logs stay comparable across sessions.
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
                         const TrainConfig& config, double foreground = 0,
                         const PatchAlignmentOptions* alignment = nullptr);

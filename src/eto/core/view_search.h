@@ -1,0 +1,52 @@
+// View search (ours): match image 0 under several scales and quarter-turn rotations and keep
+// the view whose matches a fundamental matrix explains best. A network trained on moderate
+// scale changes and rotations then also matches pairs beyond them (a 2-3x zoom, a camera
+// turned on its side), at the price of one matching pass per view tried.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <vector>
+
+namespace eto {
+
+struct ViewSearchOptions {
+  // Scale ratios tried, in order: r < 1 shrinks image 0 by r (image 1 shows the scene
+  // smaller, e.g. zoomed out), r > 1 shrinks image 1 by 1 / r. Relative to the sizes after
+  // MatcherOptions::resize; nothing is ever enlarged. In [0.1, 10].
+  std::vector<double> scales = {1.0};
+  // Rotations of image 0 tried, in degrees counter-clockwise: 0, 90, 180 or 270 (-90).
+  std::vector<int> rotations = {0};
+  // Views are tried rotation by rotation, each with every scale, starting from (first
+  // rotation, first scale). The search stops at the first view whose matches have at least
+  // min_inliers fundamental-matrix inliers making up at least accept_inlier_ratio of them.
+  double accept_inlier_ratio = 0.5;
+  int min_inliers = 30;
+  // RANSAC threshold of the fundamental matrix, in pixels of image 1 after the resize.
+  double ransac_px = 2.0;
+
+  // More than the one identity view.
+  bool Enabled() const;
+  // Throws InvalidInput naming the bad field.
+  void Check() const;
+  // Parses "1,0.5,2" / "0,90,-90" (the CLI's lists); throws InvalidInput.
+  static std::vector<double> ParseScales(const std::string& text);
+  static std::vector<int> ParseRotations(const std::string& text);
+};
+
+// A view of an image: its pixels and the map from the image's pixels to the view's (the
+// pixel-centre convention of eto/image/image.h).
+struct ImageView {
+  cv::Mat image;
+  cv::Matx33d from_image = cv::Matx33d::eye();
+};
+
+// `image` shrunk by `scale` (<= 1, area interpolation) and then turned by `rotation`
+// degrees counter-clockwise (a multiple of 90).
+ImageView MakeView(const cv::Mat& image, double scale, int rotation);
+
+// Fundamental-matrix RANSAC inliers of correspondences (0 with fewer than 8).
+int FundamentalInliers(const std::vector<cv::Point2f>& points0,
+                       const std::vector<cv::Point2f>& points1, double threshold_px);
+
+}  // namespace eto

@@ -1,0 +1,120 @@
+// The view search: views map pixels exactly, the options refuse what they cannot do, and a
+// matcher searching views recovers a pair turned a quarter and zoomed out.
+#include "eto/core/view_search.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "eto/core/matcher.h"
+#include "eto/geometry/homography.h"
+#include "eto/image/image.h"
+#include "eto/matchers/factory.h"
+#include "eto/testing/scratch.h"
+#include "eto/util/check.h"
+
+namespace eto {
+namespace {
+
+cv::Point2d Apply(const cv::Matx33d& M, double x, double y) {
+  const cv::Vec3d q = M * cv::Vec3d(x, y, 1);
+  return {q[0] / q[2], q[1] / q[2]};
+}
+
+TEST(MakeView, RotationsMovePixelsWhereTheMapSays) {
+  cv::Mat image(7, 11, CV_8U);
+  cv::randu(image, 0, 256);
+  const cv::Mat before = image.clone();
+  for (int rotation : {0, 90, 180, 270, -90}) {
+    const ImageView v = MakeView(image, 1.0, rotation);
+    ASSERT_EQ(cv::norm(image, before, cv::NORM_INF), 0.0) << "the input changed";
+    const bool quarter = rotation == 90 || rotation == 270 || rotation == -90;
+    EXPECT_EQ(v.image.cols, quarter ? 7 : 11) << rotation;
+    for (int y = 0; y < image.rows; ++y)
+      for (int x = 0; x < image.cols; ++x) {
+        const cv::Point2d p = Apply(v.from_image, x, y);
+        const int px = static_cast<int>(std::lround(p.x)), py = static_cast<int>(std::lround(p.y));
+        ASSERT_NEAR(p.x, px, 1e-9);
+        ASSERT_EQ(v.image.at<uchar>(py, px), image.at<uchar>(y, x)) << rotation << " " << x << "," << y;
+      }
+  }
+  // 90 degrees counter-clockwise: the top-right corner goes to the top-left.
+  const cv::Point2d corner = Apply(MakeView(image, 1.0, 90).from_image, 10, 0);
+  EXPECT_NEAR(corner.x, 0, 1e-9);
+  EXPECT_NEAR(corner.y, 0, 1e-9);
+}
+
+TEST(MakeView, ScalingFollowsThePixelCentreConventionOfResize) {
+  const cv::Mat image = testing::MakeTexturedImage({200, 150}, 3);
+  const ImageView v = MakeView(image, 0.5, 0);
+  EXPECT_EQ(v.image.size(), cv::Size(100, 75));
+  const ResizedImage r = ResizeImage(image, ResizeOptions::Parse("100x75"));
+  EXPECT_LT(cv::norm(v.from_image - r.transform.Matrix()), 1e-12);
+  EXPECT_EQ(cv::norm(v.image, r.image(cv::Rect({0, 0}, r.valid_size)), cv::NORM_INF), 0.0);
+  // Scale, then turn: a point lands where the two maps in that order put it.
+  const ImageView both = MakeView(image, 0.5, 270);
+  const cv::Point2d p = Apply(both.from_image, 40, 20), s = Apply(r.transform.Matrix(), 40, 20);
+  EXPECT_NEAR(p.x, 75 - 1 - s.y, 1e-9);
+  EXPECT_NEAR(p.y, s.x, 1e-9);
+  EXPECT_THROW(MakeView(image, 1.5, 0), InvalidInput);
+  EXPECT_THROW(MakeView(image, 1.0, 45), InvalidInput);
+}
+
+TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
+  ViewSearchOptions o;
+  EXPECT_FALSE(o.Enabled());
+  o.Check();
+  EXPECT_EQ(ViewSearchOptions::ParseScales("1,0.5,2"), (std::vector<double>{1, 0.5, 2}));
+  EXPECT_EQ(ViewSearchOptions::ParseRotations("0,90,-90"), (std::vector<int>{0, 90, -90}));
+  EXPECT_THROW(ViewSearchOptions::ParseScales("1,half"), InvalidInput);
+  EXPECT_THROW(ViewSearchOptions::ParseRotations(""), InvalidInput);
+  o.rotations = {0, 45};
+  EXPECT_TRUE(o.Enabled());
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o.rotations = {0};
+  o.scales = {1, 0.01};
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o.scales = {0.5};  // one view, but not the identity
+  EXPECT_TRUE(o.Enabled());
+  o.Check();
+}
+
+// Image 1 is image 0 turned a quarter and shown at 0.55x: the default matcher searching
+// rotations and scales recovers the homography; a pair its first view already explains
+// returns exactly what it returns without the search.
+TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
+  const cv::Size size(480, 360);
+  const cv::Mat a = testing::MakeTexturedImage(size, 8);
+  const double s = 0.55, cx = 240, cy = 180;
+  // x1 = s R90 (x0 - c) + c, R90: (x, y) -> (y, -x).
+  const cv::Matx33d H(0, s, cx - s * cy, -s, 0, cy + s * cx, 0, 0, 1);
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  MatcherOptions o;
+  o.view_search.scales = {1, 0.5};
+  o.view_search.rotations = {0, 90, -90};
+  const auto matcher = CreateMatcher(o);
+  const Matches m = matcher->Match(a, b);
+  const auto fit = EstimateHomography(m.keypoints0, m.keypoints1, HomographyOptions{});
+  ASSERT_TRUE(fit);
+  EXPECT_GT(m.size(), 100u);
+  EXPECT_LT(MeanCornerError(fit->H, H, size), 3.0);
+  // For the record (not asserted: a better model may need no search): the one plain view.
+  const Matches one = CreateMatcher(MatcherOptions{})->Match(a, b);
+  const auto one_fit = EstimateHomography(one.keypoints0, one.keypoints1, HomographyOptions{});
+  std::printf("quarter turn at 0.55x: %zu matches, corner error %.2f px with the search, %.2f px "
+              "without\n", m.size(), MeanCornerError(fit->H, H, size),
+              one_fit ? MeanCornerError(one_fit->H, H, size) : -1.0);
+
+  const cv::Mat c = testing::WarpImage(a, cv::Matx33d(1, 0, 6, 0, 1, -4, 0, 0, 1), size);
+  const Matches searched = matcher->Match(a, c);
+  const Matches plain = CreateMatcher(MatcherOptions{})->Match(a, c);
+  ASSERT_EQ(searched.size(), plain.size());
+  for (size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_EQ(searched.keypoints0[i], plain.keypoints0[i]);
+    EXPECT_EQ(searched.keypoints1[i], plain.keypoints1[i]);
+  }
+}
+
+}  // namespace
+}  // namespace eto
