@@ -283,6 +283,10 @@ TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
       "--threads 1 match-pairs --method orb --images {} --exhaustive --out {}/killed.db", Images(), d));
   EXPECT_EQ(other.status, 2);
   EXPECT_NE(other.output.find("use the same options"), std::string::npos) << other.output;
+  // The view search redoes per-image work per view: match-pairs says so instead of ignoring it.
+  const auto search = RunEto(fmt::format("{} --view-rotations 0,90 --out {}/search.db", common, d));
+  EXPECT_EQ(search.status, 2);
+  EXPECT_NE(search.output.find("view search"), std::string::npos) << search.output;
 }
 
 TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
