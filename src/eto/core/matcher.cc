@@ -72,17 +72,25 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   std::vector<std::pair<int, double>> views;  // (rotation, scale), in search order
   for (int rotation : s.rotations)
     for (double scale : s.scales) views.emplace_back(rotation, scale);
-  std::map<double, std::shared_ptr<ImageFeatures>> features1;  // image 1 by its scale
+  // Image 1 is only ever shrunk, never turned: one view (and its features) per scale.
+  struct Image1View {
+    ImageView view;
+    std::shared_ptr<ImageFeatures> features;  // made once the view is big enough to match
+  };
+  std::map<double, Image1View> image1_views;
   Matches best;
   int best_inliers = -1;
   for (const auto& [rotation, scale] : views) {
+    const double scale1 = std::min(1.0, 1.0 / scale);
+    auto [it, made] = image1_views.try_emplace(scale1);
+    if (made) it->second.view = MakeView(valid(r1), scale1, 0);
+    Image1View& i1 = it->second;
+    const ImageView& v1 = i1.view;
     const ImageView v0 = MakeView(valid(r0), std::min(1.0, scale), rotation);
-    const ImageView v1 = MakeView(valid(r1), std::min(1.0, 1.0 / scale), 0);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
-    auto& f1 = features1[std::min(1.0, 1.0 / scale)];
-    if (!f1) f1 = features(v1);
-    Matches m = MatchExtracted(*features(v0), *f1);
+    if (!i1.features) i1.features = features(v1);
+    Matches m = MatchExtracted(*features(v0), *i1.features);
     MapFromView(m.keypoints0, v0);  // into the resized images' pixels
     MapFromView(m.keypoints1, v1);
     const int inliers = FundamentalInliers(m.keypoints0, m.keypoints1, s.ransac_px);

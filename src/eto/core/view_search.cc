@@ -8,6 +8,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "eto/image/image.h"
 #include "eto/util/check.h"
 
 namespace eto {
@@ -71,9 +72,9 @@ ImageView MakeView(const cv::Mat& image, double scale, int rotation) {
     const cv::Size size(std::max(1, static_cast<int>(std::lround(image.cols * scale))),
                         std::max(1, static_cast<int>(std::lround(image.rows * scale))));
     cv::resize(image, v.image, size, 0, 0, cv::INTER_AREA);
-    const double sx = static_cast<double>(size.width) / image.cols;
-    const double sy = static_cast<double>(size.height) / image.rows;
-    v.from_image = cv::Matx33d(sx, 0, 0.5 * sx - 0.5, 0, sy, 0.5 * sy - 0.5, 0, 0, 1);
+    v.from_image = ImageTransform{static_cast<double>(size.width) / image.cols,
+                                  static_cast<double>(size.height) / image.rows}
+                       .Matrix();
   } else {
     v.image = image;
   }
