@@ -324,6 +324,31 @@ TEST(WindowSoftArgmax, FollowsThePeakNotTheSecondMode) {
   EXPECT_NEAR(WindowSoftArgmax(w, offsets, fine.stride, 3)[0][1][1].item<float>(), 1.5f, 1e-5);
 }
 
+// The heat-map loss's target: a true target on a cell centre is that cell alone, one midway
+// between two cells splits evenly, and anywhere inside the window the split sums to 1 with
+// a soft-argmax exactly at the target (on both lattices); outside the window it loses mass.
+TEST(WindowTargetDistribution, IsTheBilinearSplitOfTheTarget) {
+  for (const Lattice lattice : {Lattice::Fine(), Lattice::Middle()}) {
+    const int s = lattice.stride;
+    const auto offsets = lattice.WindowOffsets(7, torch::TensorOptions().dtype(torch::kFloat));
+    const auto cell = [](int x, int y) { return (y + 3) * 7 + (x + 3); };
+    const auto on_cell = torch::tensor({{{1.0f * s, -2.0f * s}, {0.5f * s, 0.0f}}});
+    const auto q = WindowTargetDistribution(on_cell, offsets, s);  // [1, 2, 49]
+    EXPECT_NEAR(q[0][0][cell(1, -2)].item<float>(), 1.0f, 1e-6);
+    EXPECT_NEAR(q[0][0].sum().item<float>(), 1.0f, 1e-6);
+    EXPECT_NEAR(q[0][1][cell(0, 0)].item<float>(), 0.5f, 1e-6);
+    EXPECT_NEAR(q[0][1][cell(1, 0)].item<float>(), 0.5f, 1e-6);
+    torch::manual_seed(3);
+    const auto inside = (torch::rand({2, 50, 2}) * 6 - 3) * s;  // within +-3 cells
+    const auto split = WindowTargetDistribution(inside, offsets, s);
+    EXPECT_TRUE(torch::allclose(split.sum(-1), torch::ones({2, 50}), 1e-5, 1e-5));
+    EXPECT_TRUE(torch::allclose(WindowSoftArgmax(split, offsets, s, 0), inside, 1e-4, 1e-4));
+    EXPECT_LE((split > 0).sum(-1).max().item<int64_t>(), 4);
+    const auto outside = torch::tensor({{{3.5f * s, 0.0f}}});
+    EXPECT_NEAR(WindowTargetDistribution(outside, offsets, s).sum().item<float>(), 0.5f, 1e-6);
+  }
+}
+
 // The setting reaches both refinement paths (fused inference, batched autograd) in eval mode
 // and never the training loss; the config refuses radii the window cannot hold.
 TEST(WindowSoftArgmax, NetworkSettingReachesBothPaths) {

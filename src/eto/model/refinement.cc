@@ -154,6 +154,13 @@ torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor
   return torch::matmul(w, offsets) / w.sum(-1, true);  // the peak's own weight is > 0
 }
 
+torch::Tensor WindowTargetDistribution(const torch::Tensor& target_offset,
+                                       const torch::Tensor& offsets, int stride) {
+  const auto d = (target_offset.unsqueeze(-2) - offsets).abs() / double(stride);  // [B, N, K, 2]
+  const auto tent = (1.0 - d).clamp_min(0.0);
+  return tent.select(-1, 0) * tent.select(-1, 1);
+}
+
 UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
     : UniRefinementImpl(c.m3_dim, c.fine_window, c.fine_heads, Lattice::Fine(), true,
                         c.peak_radius) {}
@@ -175,6 +182,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   Refined r;
   const int64_t B = P_t.size(0), N = P_t.size(1);
   r.offsets = lattice_.WindowOffsets(window_, P_t.options());
+  r.stride = lattice_.stride;
   r.centre = lattice_.Snap(P_t);
   const int64_t K = r.offsets.size(0), C = target.size(1), H = heads_, D = C / H;
   // kv(f + e_k) = W f + (W e_k + b) = g + e: project the target map once (every window cell
@@ -235,6 +243,7 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
   Refined r;
   const int64_t B = P_s.size(0), N = P_s.size(1);
   r.offsets = Lattice::Fine().WindowOffsets(window_, P_s.options());
+  r.stride = kFineStride;
   r.centre = SnapToFineCell(P_t);
   const int64_t K = r.offsets.size(0);
   // Source window centred exactly on P_s (bilinear), target window on the snapped P_t.
@@ -251,7 +260,7 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
   const auto heat = torch::softmax(logits, -1);                     // [B*N, K]
   const auto expected = torch::matmul(heat.unsqueeze(1), w1).squeeze(1);
   r.weights = heat.view({B, N, K});
-  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, kFineStride,
+  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, r.stride,
                                       is_training() ? 0 : peak_radius_);
   r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1)))
                .view({B, N});

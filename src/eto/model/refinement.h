@@ -19,6 +19,7 @@ struct Refined {
   torch::Tensor centre;   // [B, N, 2] pixel centre of the target window
   torch::Tensor weights;  // [B, N, K] attention / heat map over the K window cells
   torch::Tensor offsets;  // [K, 2] pixel offsets of the window cells from the centre
+  int stride = 0;         // pixels between neighbouring window cells
 };
 
 // The points a refinement window may sit on: origin + stride * (i, j), one per cell of a
@@ -46,6 +47,14 @@ torch::Tensor SnapToFineCell(const torch::Tensor& xy);
 // of each row's peak only, their weights renormalised. stride: pixels between window cells.
 torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor& offsets,
                                int stride, int peak_radius);
+
+// The heat map a refinement should produce for a true target at `target_offset` [B, N, 2]
+// (pixels from the window centre): its bilinear split over the (up to) four window cells
+// around it, w_k = max(0, 1 - |dx_k| / stride) * max(0, 1 - |dy_k| / stride), [B, N, K].
+// Inside the window the weights sum to 1 and their soft-argmax is exactly the target; the
+// heat-map loss (train/losses.h) is the cross-entropy against it.
+torch::Tensor WindowTargetDistribution(const torch::Tensor& target_offset,
+                                       const torch::Tensor& offsets, int stride);
 
 // One query per match: the source M3 feature at P_s attends to the target M3 features of a
 // 7x7 window around P_t (snapped to a 1/2 cell); K and V share one projection; a learned

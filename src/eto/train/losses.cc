@@ -43,6 +43,17 @@ void AddRefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
   const auto l_rpos = MaskedMean((err / scale).pow(2), in_window);
   total = total + w_pos * l_rpos;
   terms.parts[middle ? "mid_position" : "refine_position"] = w_pos * l_rpos.item<double>();
+  // Heat-map term (ours): cross-entropy between the heat map and the bilinear split of the
+  // true target over its nearest window cells, so the mass gathers at the truth (one mode)
+  // instead of only averaging to it.
+  const double w_heat = middle ? o.w_mid_heatmap : o.w_refine_heatmap;
+  terms.metrics[prefix + "heat_at_truth"] =   // logged either way
+      MaskedMean(HeatMassAtTruth(r, gt_unit), in_window).item<double>();
+  if (w_heat > 0) {
+    const auto l_heat = MaskedMean(HeatmapCrossEntropy(r, gt_unit), in_window);
+    total = total + w_heat * l_heat;
+    terms.parts[prefix + "heatmap"] = w_heat * l_heat.item<double>();
+  }
   if (r.conf.defined()) {
     const auto positive =
         (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
@@ -89,6 +100,16 @@ LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& 
 
 }  // namespace
 
+torch::Tensor HeatmapCrossEntropy(const model::Refined& r, const torch::Tensor& gt) {
+  const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
+  return -(q * torch::log(r.weights.clamp_min(1e-6))).sum(-1);
+}
+
+torch::Tensor HeatMassAtTruth(const model::Refined& r, const torch::Tensor& gt) {
+  const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
+  return (r.weights.detach() * (q > 0).to(r.weights.scalar_type())).sum(-1);
+}
+
 Stage ParseStage(const std::string& name) {
   if (name == "coarse") return Stage::kCoarse;
   if (name == "fine") return Stage::kFine;
@@ -102,7 +123,8 @@ std::string ToString(Stage s) {
 
 void LossOptions::Check() const {
   ETO_REQUIRE(w_classify >= 0 && w_position >= 0 && w_confidence >= 0 && w_segmentation >= 0 &&
-                  w_refine_position >= 0 && w_refine_confidence >= 0 && w_mid_position >= 0,
+                  w_refine_position >= 0 && w_refine_confidence >= 0 && w_mid_position >= 0 &&
+                  w_refine_heatmap >= 0 && w_mid_heatmap >= 0,
               "loss weights must be >= 0");
   ETO_REQUIRE(theta1_cells >= 0, "theta1_cells must be >= 0");
   ETO_REQUIRE(position_scale_px > 0 && refine_scale_px > 0 && mid_scale_px > 0,

@@ -10,7 +10,9 @@
 //   L_r  refinement: L2 between the refined and the true target inside the window, and a
 //        BCE on the fine confidence (positive: true target in the window and error < 1.6 px).
 //        The middle refinement (ours, EtoConfig::mid_window) gets the same L2 inside its
-//        own window, with its own weight and scale.
+//        own window, with its own weight and scale. Ours, off by default: a cross-entropy
+//        of each heat map against the bilinear split of the true target over its window
+//        cells (w_refine_heatmap, w_mid_heatmap).
 #pragma once
 
 #include <torch/torch.h>
@@ -37,6 +39,9 @@ struct LossOptions {
   double w_segmentation = 5.0;
   double w_refine_position = 100.0, w_refine_confidence = 10.0;
   double w_mid_position = 100.0;  // ours: the middle refinement's L2
+  // Ours: cross-entropy of each refinement's heat map against the bilinear split of the
+  // true target (model::WindowTargetDistribution); 0 = off (the paper).
+  double w_refine_heatmap = 0.0, w_mid_heatmap = 0.0;
   // theta_1, in cells (Chebyshev distance between predicted and true target cell).
   int theta1_cells = 1;
   // Position errors are divided by these before squaring / weighting (pixels).
@@ -53,6 +58,14 @@ struct LossTerms {
   std::map<std::string, double> parts;          // each weighted term, for logs
   std::map<std::string, double> metrics;        // accuracies and errors, for logs
 };
+
+// The heat-map term of one refinement's matches, [B, N]: the cross-entropy of the heat map
+// r.weights against the bilinear split of the true targets gt [B, N, 2] over the window
+// cells (model::WindowTargetDistribution); meaningful where the truth is inside the window.
+torch::Tensor HeatmapCrossEntropy(const model::Refined& r, const torch::Tensor& gt);
+// The heat map's mass on the (up to four) cells around the true target, [B, N], no
+// gradient: 1 when the heat map is one mode at the truth.
+torch::Tensor HeatMassAtTruth(const model::Refined& r, const torch::Tensor& gt);
 
 // `gt` maps image-0 pixels to image-1 pixels (a homography, or depth + pose); `size` is
 // the (h, w) of image 1.

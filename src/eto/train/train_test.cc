@@ -191,6 +191,68 @@ TEST(Losses, MiddleRefinementFallsUnderGradientSteps) {
   EXPECT_LT(last, 0.6 * first) << first << " -> " << last;
 }
 
+// The heat-map term (off by default): absent at weight 0, logged under both refinements'
+// names when on, and at its minimum (the entropy of the target split) where the heat map is
+// that split.
+TEST(Losses, HeatmapTermIsTheCrossEntropyToTheTargetSplit) {
+  Fixture f("full-m2");
+  f.net->train();
+  model::NetworkOutput out = f.Forward();
+  const auto& cfg = f.net->config();
+  EXPECT_FALSE(ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kFine, {}).parts.count("heatmap"));
+  LossOptions o;
+  o.w_refine_heatmap = o.w_mid_heatmap = 10.0;
+  // Plant the fine windows on the truth and the heat maps at its split.
+  const auto gt = model::ApplyHomographies(f.batch.H, out.segmented.P_s);
+  auto& r = out.refined;
+  r.centre = model::SnapToFineCell(gt);
+  const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
+  r.weights = q;
+  const auto valid = std::get<1>(f.Gt().Map(out.segmented.P_s));
+  ASSERT_GT(valid.sum().item<int64_t>(), 0);
+  const LossTerms t = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kFine, o);
+  ASSERT_TRUE(t.parts.count("mid_heatmap"));
+  EXPECT_NEAR(t.metrics.at("heat_at_truth"), 1.0, 1e-5);
+  const auto entropy = -(q * torch::log(q.clamp_min(1e-6))).sum(-1);
+  const double floor = (entropy * valid).sum().item<double>() / valid.sum().item<double>();
+  EXPECT_NEAR(t.parts.at("heatmap"), 10.0 * floor, 1e-3);
+  // A heat map one cell off the truth costs more.
+  r.weights = q.roll(1, -1);
+  EXPECT_GT(ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kFine, o).parts.at("heatmap"),
+            10.0 * floor + 10.0);
+}
+
+// Under gradient steps on the heat-map term alone, a refinement learns to put its heat map's
+// mass on the cells around the true target: random features, a query that is the target's
+// own feature, the coarse estimate up to 4 px off.
+TEST(Losses, HeatmapTermGathersTheMassAtTheTruth) {
+  torch::manual_seed(7);
+  const model::Lattice fine = model::Lattice::Fine();
+  model::UniRefinement refine(16, 7, 2, fine, false);
+  const int64_t n = 64, side = 16;                               // a 32 x 32 px image
+  const auto target = torch::randn({1, 16, side, side});
+  const auto cells = torch::randint(3, side - 3, {1, n, 2}, torch::kLong);
+  const auto truth = cells.to(torch::kFloat) * fine.stride + fine.origin;
+  const auto flat = (cells.select(-1, 1) * side + cells.select(-1, 0)).view({-1});
+  const auto query = target.view({16, side * side}).index_select(1, flat).t().unsqueeze(0);
+  const auto P_t = truth + (torch::rand({1, n, 2}) * 8 - 4);
+  torch::optim::Adam opt(refine->parameters(), torch::optim::AdamOptions(1e-2));
+  double first_ce = 0, last_ce = 0, first_mass = 0, last_mass = 0;
+  for (int i = 0; i < 60; ++i) {
+    const model::Refined r = refine(query, target, P_t);
+    const auto ce = HeatmapCrossEntropy(r, truth).mean();
+    const double mass = HeatMassAtTruth(r, truth).mean().item<double>();
+    opt.zero_grad();
+    ce.backward();
+    opt.step();
+    (i == 0 ? first_ce : last_ce) = ce.item<double>();
+    (i == 0 ? first_mass : last_mass) = mass;
+  }
+  EXPECT_LT(last_ce, 0.5 * first_ce) << first_ce << " -> " << last_ce;
+  EXPECT_LT(first_mass, 0.1);
+  EXPECT_GT(last_mass, 0.6);
+}
+
 TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
   TrainConfig c = TinyRecipe();
   c.pairs.foreground.probability = 0.5;  // two-layer pairs: their ground truth path too
