@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <map>
 
+#include "eto/geometry/homography.h"
 #include "eto/util/check.h"
 
 namespace eto {
@@ -20,10 +21,7 @@ void MapToOriginal(std::vector<cv::Point2f>& points, const ImageTransform& t) {
 // Points of a view back in the pixels of the image it was made from.
 void MapFromView(std::vector<cv::Point2f>& points, const ImageView& view) {
   const cv::Matx33d back = view.from_image.inv();
-  for (auto& p : points) {
-    const cv::Vec3d q = back * cv::Vec3d(p.x, p.y, 1.0);
-    p = cv::Point2f(static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2]));
-  }
+  for (auto& p : points) p = cv::Point2f(ApplyHomography(back, p));
 }
 
 // Views smaller than this (shorter side, pixels) are skipped: nothing left to match.

@@ -47,10 +47,11 @@ void AddRefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
   // true target over its nearest window cells, so the mass gathers at the truth (one mode)
   // instead of only averaging to it.
   const double w_heat = middle ? o.w_mid_heatmap : o.w_refine_heatmap;
+  const auto split = model::WindowTargetDistribution(gt_unit - r.centre, r.offsets, r.stride);
   terms.metrics[prefix + "heat_at_truth"] =   // logged either way
-      MaskedMean(HeatMassAtTruth(r, gt_unit), in_window).item<double>();
+      MaskedMean(HeatMassAtTruth(r.weights, split), in_window).item<double>();
   if (w_heat > 0) {
-    const auto l_heat = MaskedMean(HeatmapCrossEntropy(r, gt_unit), in_window);
+    const auto l_heat = MaskedMean(HeatmapCrossEntropy(r.weights, split), in_window);
     total = total + w_heat * l_heat;
     terms.parts[prefix + "heatmap"] = w_heat * l_heat.item<double>();
   }
@@ -100,14 +101,12 @@ LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& 
 
 }  // namespace
 
-torch::Tensor HeatmapCrossEntropy(const model::Refined& r, const torch::Tensor& gt) {
-  const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
-  return -(q * torch::log(r.weights.clamp_min(1e-6))).sum(-1);
+torch::Tensor HeatmapCrossEntropy(const torch::Tensor& weights, const torch::Tensor& split) {
+  return -(split * torch::log(weights.clamp_min(1e-6))).sum(-1);
 }
 
-torch::Tensor HeatMassAtTruth(const model::Refined& r, const torch::Tensor& gt) {
-  const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
-  return (r.weights.detach() * (q > 0).to(r.weights.scalar_type())).sum(-1);
+torch::Tensor HeatMassAtTruth(const torch::Tensor& weights, const torch::Tensor& split) {
+  return (weights.detach() * (split > 0).to(weights.scalar_type())).sum(-1);
 }
 
 Stage ParseStage(const std::string& name) {

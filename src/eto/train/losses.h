@@ -59,13 +59,15 @@ struct LossTerms {
   std::map<std::string, double> metrics;        // accuracies and errors, for logs
 };
 
-// The heat-map term of one refinement's matches, [B, N]: the cross-entropy of the heat map
-// r.weights against the bilinear split of the true targets gt [B, N, 2] over the window
-// cells (model::WindowTargetDistribution); meaningful where the truth is inside the window.
-torch::Tensor HeatmapCrossEntropy(const model::Refined& r, const torch::Tensor& gt);
-// The heat map's mass on the (up to four) cells around the true target, [B, N], no
-// gradient: 1 when the heat map is one mode at the truth.
-torch::Tensor HeatMassAtTruth(const model::Refined& r, const torch::Tensor& gt);
+// `split` [B, N, K]: the bilinear split of the true targets over a refinement's window cells,
+// model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride); `weights`: the
+// refinement's heat maps (Refined::weights). Both meaningful where the truth is inside the
+// window.
+// The heat-map term, [B, N]: the cross-entropy of the heat maps against the split.
+torch::Tensor HeatmapCrossEntropy(const torch::Tensor& weights, const torch::Tensor& split);
+// The heat maps' mass on the (up to four) cells of the split, [B, N], no gradient: 1 when a
+// heat map is one mode at the truth.
+torch::Tensor HeatMassAtTruth(const torch::Tensor& weights, const torch::Tensor& split);
 
 // `gt` maps image-0 pixels to image-1 pixels (a homography, or depth + pose); `size` is
 // the (h, w) of image 1.

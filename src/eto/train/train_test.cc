@@ -240,8 +240,9 @@ TEST(Losses, HeatmapTermGathersTheMassAtTheTruth) {
   double first_ce = 0, last_ce = 0, first_mass = 0, last_mass = 0;
   for (int i = 0; i < 60; ++i) {
     const model::Refined r = refine(query, target, P_t);
-    const auto ce = HeatmapCrossEntropy(r, truth).mean();
-    const double mass = HeatMassAtTruth(r, truth).mean().item<double>();
+    const auto split = model::WindowTargetDistribution(truth - r.centre, r.offsets, r.stride);
+    const auto ce = HeatmapCrossEntropy(r.weights, split).mean();
+    const double mass = HeatMassAtTruth(r.weights, split).mean().item<double>();
     opt.zero_grad();
     ce.backward();
     opt.step();
