@@ -89,6 +89,7 @@ set(ETO_SOURCES ${ETO_CORE_SOURCES}
   src/eto/geometry/patch_alignment.cc
   src/eto/geometry/pose.cc
   src/eto/core/matcher.cc
+  src/eto/core/rewarp.cc
   src/eto/core/view_search.cc
   src/eto/features/classical_matcher.cc
   src/eto/matchers/factory.cc
@@ -197,6 +198,7 @@ if(ETO_BUILD_TESTS)
     src/eto/geometry/homography_test.cc
     src/eto/geometry/patch_alignment_test.cc
     src/eto/geometry/pose_test.cc
+    src/eto/core/rewarp_test.cc
     src/eto/core/view_search_test.cc
     src/eto/features/classical_matcher_test.cc
     src/eto/matchers/factory_test.cc

@@ -66,6 +66,18 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
          },
          "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,-90 "
          "(default 0); the first view with enough fundamental-matrix inliers wins");
+  cmd->add_option_function<std::string>(
+         "--rewarp",
+         [&flags](const std::string& v) {
+           flags.options.rewarp.mode = RewarpOptions::ParseMode(v);
+         },
+         "match again with image 0 warped into near alignment by the first pass's homography, "
+         "for pairs it bends by at least --rewarp-min-distortion: auto (eto does, the classical "
+         "methods do not; the default), on (every method) or off");
+  cmd->add_option("--rewarp-min-distortion", flags.options.rewarp.min_distortion,
+                  "rewarp: only pairs whose homography moves image 0's corners this far from a "
+                  "translation (fraction of its diagonal; 0: every pair)")
+      ->capture_default_str();
   cmd->add_option("--peak-radius", flags.options.peak_radius,
                   "eto: refined target = soft-argmax over the window cells within this many "
                   "cells of the peak; 0: the whole window (default: the model's)");

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include <filesystem>
+#include <fstream>
 #include <memory>
 
 #include "eto/cli/commands.h"
@@ -205,13 +206,46 @@ void AddPackPhotosCommand(CLI::App& app) {
   });
 }
 
+namespace {
+
+// A recipe's pairs as an evaluation set in ReadHomographyPairs' format (eto/eval/pairs.h),
+// group "synthetic": the images as 8-bit PNGs, x1 ~ H x0 in their pixels.
+void WriteEvalPairs(const train::TrainConfig& c, bool validation, int first, int count,
+                    const std::string& out) {
+  const data::PhotoCollection photos(c.photos, c.pairs.in_channels, c.cache_side,
+                                     c.validation_every);
+  std::filesystem::create_directories(out);
+  const std::string list_path = out + "/pairs.txt";
+  std::ofstream list(list_path);
+  ETO_REQUIRE(list.good(), "could not write {}", list_path);
+  list << "# image0 image1 H00 H01 H02 H10 H11 H12 H20 H21 H22 group (x1 ~ H x0, pixels)\n";
+  const auto to_u8 = [](const torch::Tensor& x) { return x[0].mul(255).round().to(torch::kUInt8); };
+  for (int i = first; i < first + count; ++i) {
+    const data::PairBatch b = data::MakePairs(photos, validation, {i}, c.seed, c.pairs);
+    const std::string stem = fmt::format("pair_{:06d}", i);
+    for (int k = 0; k < 2; ++k) {
+      const cv::Mat image = ToMat(to_u8(k == 0 ? b.image0 : b.image1));
+      const std::string path = fmt::format("{}/{}_{}.png", out, stem, k);
+      ETO_REQUIRE(cv::imwrite(path, image), "could not write {}", path);
+    }
+    const auto H = b.H[0].to(torch::kDouble).contiguous();
+    list << fmt::format("{0}_0.png {0}_1.png", stem);
+    for (int k = 0; k < 9; ++k) list << fmt::format(" {:.10g}", H.data_ptr<double>()[k]);
+    list << " synthetic\n";
+  }
+  ETO_REQUIRE(list.good(), "could not write {}", list_path);
+  fmt::print("wrote {} pairs and {}\n", count, list_path);
+}
+
+}  // namespace
+
 // The pairs a recipe trains on (or validates with), drawn side by side with the ground
 // truth of a sparse grid of points: to see what a recipe's ranges and layers produce.
 void AddSamplePairsCommand(CLI::App& app) {
   struct Args {
     std::string config, out;
     int count = 8, first = 0, step = 24;
-    bool validation = false;
+    bool validation = false, eval_list = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* cmd = app.add_subcommand(
@@ -227,8 +261,17 @@ void AddSamplePairsCommand(CLI::App& app) {
   cmd->add_option("--grid", a->step, "spacing of the drawn ground-truth points (px)")
       ->capture_default_str()->check(CLI::Range(4, 1000));
   cmd->add_flag("--validation", a->validation, "pairs from the held-apart photos instead");
+  cmd->add_flag("--eval-list", a->eval_list,
+                "write an evaluation set instead: pair_NNNNNN_0.png / _1.png and pairs.txt "
+                "with each true homography, for `eto eval homography --pairs OUT/pairs.txt` "
+                "(the recipe's foreground layer is left out: its pixels follow no one homography)");
   cmd->callback([a] {
-    const train::TrainConfig c = train::LoadTrainConfig(a->config);
+    train::TrainConfig c = train::LoadTrainConfig(a->config);
+    if (a->eval_list) {
+      c.pairs.foreground.probability = 0;
+      WriteEvalPairs(c, a->validation, a->first, a->count, a->out);
+      return;
+    }
     const data::PhotoCollection photos(c.photos, c.pairs.in_channels, c.cache_side,
                                        c.validation_every);
     std::filesystem::create_directories(a->out);

@@ -24,6 +24,18 @@ void MapFromView(std::vector<cv::Point2f>& points, const ImageView& view) {
   for (auto& p : points) p = cv::Point2f(ApplyHomography(back, p));
 }
 
+// The part of a resized image that shows the image (without the padding).
+cv::Mat Valid(const ResizedImage& r) { return r.image(cv::Rect({0, 0}, r.valid_size)); }
+
+// Keeps the matches whose flag is set.
+void KeepFlagged(Matches& m, const std::vector<bool>& keep) {
+  Matches kept;
+  kept.Reserve(m.size());
+  for (size_t i = 0; i < m.size(); ++i)
+    if (keep[i]) kept.Add(m.keypoints0[i], m.keypoints1[i], m.confidence[i]);
+  m = std::move(kept);
+}
+
 // Views smaller than this (shorter side, pixels) are skipped: nothing left to match.
 constexpr int kMinViewSide = 32;
 
@@ -43,6 +55,7 @@ void MatcherOptions::Check() const {
               "peak_radius must be at most 7 cells (negative: the model's own), got {}",
               peak_radius);
   view_search.Check();
+  rewarp.Check();
 }
 
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
@@ -63,7 +76,6 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   const ViewSearchOptions& s = options_.view_search;
   const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
   const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
-  const auto valid = [](const ResizedImage& r) { return r.image(cv::Rect({0, 0}, r.valid_size)); };
   const auto features = [&](const ImageView& v) {
     return ExtractResized(ResizedImage{v.image, v.image.size(), ImageTransform{}});
   };
@@ -81,10 +93,10 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   for (const auto& [rotation, scale] : views) {
     const double scale1 = std::min(1.0, 1.0 / scale);
     auto [it, made] = image1_views.try_emplace(scale1);
-    if (made) it->second.view = MakeView(valid(r1), scale1, 0);
+    if (made) it->second.view = MakeView(Valid(r1), scale1, 0);
     Image1View& i1 = it->second;
     const ImageView& v1 = i1.view;
-    const ImageView v0 = MakeView(valid(r0), std::min(1.0, scale), rotation);
+    const ImageView v0 = MakeView(Valid(r0), std::min(1.0, scale), rotation);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
     if (!i1.features) i1.features = features(v1);
@@ -100,6 +112,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     }
     if (accepted) break;
   }
+  if (Rewarps()) best = Rewarped(Valid(r0), Valid(r1), std::move(best));
   MapToOriginal(best.keypoints0, r0.transform);
   MapToOriginal(best.keypoints1, r1.transform);
   return best;
@@ -107,9 +120,47 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
 
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
   Matches m = MatchExtracted(features0, features1);
+  if (Rewarps())
+    m = Rewarped(Valid(features0.resized), Valid(features1.resized), std::move(m), &features1);
   MapToOriginal(m.keypoints0, features0.resized.transform);
   MapToOriginal(m.keypoints1, features1.resized.transform);
   return m;
+}
+
+bool Matcher::Rewarps() const {
+  return options_.rewarp.mode == RewarpOptions::Mode::kOn ||
+         (options_.rewarp.mode == RewarpOptions::Mode::kAuto && RewarpsByDefault());
+}
+
+Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
+                          const ImageFeatures* features1) {
+  const RewarpOptions& o = options_.rewarp;
+  const std::optional<RewarpPlan> plan =
+      PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), image1.size(), o);
+  if (!plan) return first;
+  const ImageView view = WarpView(image0, plan->H, image1.size());
+  const auto extract = [&](const cv::Mat& image) {
+    return ExtractResized(ResizedImage{image, image.size(), ImageTransform{}});
+  };
+  std::shared_ptr<ImageFeatures> made;  // image 1's extract, when not given
+  if (!features1) {
+    made = extract(image1);
+    features1 = made.get();
+  }
+  Matches second = MatchExtracted(*extract(view.image), *features1);
+  // Image 0's keypoints back in its own pixels; those off it matched the black surround (or
+  // the edge of the warp) and go.
+  MapFromView(second.keypoints0, view);
+  std::vector<bool> inside(second.size());
+  for (size_t i = 0; i < second.size(); ++i) {
+    const cv::Point2f& p = second.keypoints0[i];
+    inside[i] = p.x >= 0 && p.y >= 0 && p.x <= image0.cols - 1 && p.y <= image0.rows - 1;
+  }
+  KeepFlagged(second, inside);
+  if (FundamentalInliers(second.keypoints0, second.keypoints1, o.ransac_px) <=
+      FundamentalInliers(first.keypoints0, first.keypoints1, o.ransac_px))
+    return first;
+  return second;
 }
 
 std::shared_ptr<ImageFeatures> Matcher::ExtractResized(ResizedImage resized) {

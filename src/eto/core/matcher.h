@@ -9,6 +9,7 @@
 #include <string>
 
 #include "eto/core/matches.h"
+#include "eto/core/rewarp.h"
 #include "eto/core/view_search.h"
 #include "eto/geometry/patch_alignment.h"
 #include "eto/image/image.h"
@@ -55,6 +56,10 @@ struct MatcherOptions {
   // (eto/core/view_search.h). Off by default (one view); Match() only, not the
   // Extract/MatchFeatures pair (whose per-image work it would redo per view).
   ViewSearchOptions view_search;
+  // A second pass on the pair warped into near alignment by the first pass's homography
+  // (eto/core/rewarp.h), in Match() and MatchFeatures() alike, after the view search if that
+  // is on. By default eto's (mode auto); the classical methods match once unless mode is on.
+  RewarpOptions rewarp;
 
   // Throws InvalidInput naming the bad field.
   void Check() const;
@@ -95,6 +100,8 @@ class Matcher {
 
  protected:
   explicit Matcher(const MatcherOptions& options) : options_(options) {}
+  // Whether the rewarp's mode auto means a second pass for this method.
+  virtual bool RewarpsByDefault() const { return false; }
   // Matches two 8-bit (1 or 3 channel) images; keypoints in their own pixel coordinates.
   virtual Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) = 0;
   // Per-image work on the resized image. The default keeps just the image.
@@ -106,8 +113,15 @@ class Matcher {
   MatcherOptions options_;
 
  private:
+  // Whether this matcher matches twice (the rewarp's mode and RewarpsByDefault()).
+  bool Rewarps() const;
   // Match() with the view search on.
   Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1);
+  // The rewarp's second pass on two images (the valid parts of resized ones) given the first
+  // pass's matches in their pixels: returns the pass it keeps. features1, when given, is
+  // image 1's extract (image 1 is not warped).
+  Matches Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
+                   const ImageFeatures* features1 = nullptr);
 };
 
 }  // namespace eto
