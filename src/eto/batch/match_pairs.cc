@@ -59,6 +59,12 @@ void DrawPair(const std::string& dir, const ImagePair& pair, const ImageFeatures
   SaveImage(dir + "/" + name + ".png", DrawMatches(valid(f0), valid(f1), seen));
 }
 
+// The rewarp's settings, for a method that runs it (eto under auto, any method under on).
+std::string RewarpSignature(const RewarpOptions& r) {
+  return fmt::format(" rewarp=ransac:{},inliers:{},distortion:{}", r.ransac_px, r.min_inliers,
+                     r.min_distortion);
+}
+
 }  // namespace
 
 std::string MatcherSignature(const MatcherOptions& o) {
@@ -71,6 +77,7 @@ std::string MatcherSignature(const MatcherOptions& o) {
                      o.dtype, o.coarse_threshold, o.fine_threshold);
     // Settings added later appear only when set, so that older databases still resume.
     if (o.peak_radius >= 0) s += fmt::format(" peak_radius={}", o.peak_radius);
+    if (o.rewarp.use != StageUse::kOff) s += RewarpSignature(o.rewarp);
     if (o.align_patches) {
       const PatchAlignmentOptions& a = o.alignment;
       s += fmt::format(" align=radius:{},iterations:{},max_shift:{},blur:{},texture:{},contrast:{},"
@@ -81,16 +88,19 @@ std::string MatcherSignature(const MatcherOptions& o) {
   } else {
     s += fmt::format(" max_features={} ratio={} orb_ratio={} cross_check={}", o.max_features,
                      o.ratio, o.orb_ratio, o.cross_check);
+    if (o.rewarp.use == StageUse::kOn) s += RewarpSignature(o.rewarp);
   }
   return s;
 }
 
 MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
                              MatchDatabase& db, const MatchPairsOptions& options) {
-  ETO_REQUIRE(!matcher.options().view_search.Enabled(),
+  const ViewSearchOptions& views = matcher.options().view_search;
+  ETO_REQUIRE(views.use != StageUse::kOn || !views.HasViews(),
               "match-pairs reuses each image's features across its pairs, which the view search "
-              "cannot (it matches new views of image 0): drop --view-scales / --view-rotations, "
-              "or match the hard pairs one by one with `eto match`");
+              "cannot (it matches new views of image 0): drop --view-search on / --view-scales / "
+              "--view-rotations (the pairs then match in one view, rewarped), or match the hard "
+              "pairs one by one with `eto match`");
   const auto start = std::chrono::steady_clock::now();
   MatchPairsSummary summary;
   summary.requested = pairs.size();

@@ -53,24 +53,32 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
   cmd->add_option("--fine-threshold", flags.options.fine_threshold,
                   "eto: fine confidence threshold (default: the model's)");
   cmd->add_option_function<std::string>(
+         "--view-search",
+         [&flags](const std::string& v) {
+           flags.options.view_search.use = ParseStageUse(v, "--view-search");
+         },
+         "match image 0 also shrunk / turned when the first view's matches are not explained by "
+         "a fundamental matrix: auto (eto does, the classical methods do not; the default), on "
+         "(every method) or off");
+  cmd->add_option_function<std::string>(
          "--view-scales",
          [&flags](const std::string& v) {
            flags.options.view_search.scales = ViewSearchOptions::ParseScales(v);
+           flags.options.view_search.use = StageUse::kOn;
          },
          "view search: scale ratios to try, e.g. 1,0.5,2 (< 1 shrinks image 0, > 1 image 1; "
-         "default 1: no search)");
+         "default 1,0.5); giving them turns the search on for any method");
   cmd->add_option_function<std::string>(
          "--view-rotations",
          [&flags](const std::string& v) {
            flags.options.view_search.rotations = ViewSearchOptions::ParseRotations(v);
+           flags.options.view_search.use = StageUse::kOn;
          },
-         "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,-90 "
-         "(default 0); the first view with enough fundamental-matrix inliers wins");
+         "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,180,-90 "
+         "(default 0,90,-90); the first view with enough fundamental-matrix inliers wins");
   cmd->add_option_function<std::string>(
          "--rewarp",
-         [&flags](const std::string& v) {
-           flags.options.rewarp.mode = RewarpOptions::ParseMode(v);
-         },
+         [&flags](const std::string& v) { flags.options.rewarp.use = ParseStageUse(v, "--rewarp"); },
          "match again with image 0 warped into near alignment by the first pass's homography, "
          "for pairs it bends by at least --rewarp-min-distortion: auto (eto does, the classical "
          "methods do not; the default), on (every method) or off");

@@ -61,7 +61,8 @@ void MatcherOptions::Check() const {
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   ETO_REQUIRE(!image0.empty(), "image 0 is empty");
   ETO_REQUIRE(!image1.empty(), "image 1 is empty");
-  if (options_.view_search.Enabled()) return MatchViews(image0, image1);
+  if (options_.view_search.HasViews() && Runs(options_.view_search.use))
+    return MatchViews(image0, image1);
   return MatchFeatures(*Extract(image0), *Extract(image1));
 }
 
@@ -112,7 +113,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     }
     if (accepted) break;
   }
-  if (Rewarps()) best = Rewarped(Valid(r0), Valid(r1), std::move(best));
+  if (Runs(options_.rewarp.use)) best = Rewarped(Valid(r0), Valid(r1), std::move(best));
   MapToOriginal(best.keypoints0, r0.transform);
   MapToOriginal(best.keypoints1, r1.transform);
   return best;
@@ -120,16 +121,15 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
 
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
   Matches m = MatchExtracted(features0, features1);
-  if (Rewarps())
+  if (Runs(options_.rewarp.use))
     m = Rewarped(Valid(features0.resized), Valid(features1.resized), std::move(m), &features1);
   MapToOriginal(m.keypoints0, features0.resized.transform);
   MapToOriginal(m.keypoints1, features1.resized.transform);
   return m;
 }
 
-bool Matcher::Rewarps() const {
-  return options_.rewarp.mode == RewarpOptions::Mode::kOn ||
-         (options_.rewarp.mode == RewarpOptions::Mode::kAuto && RewarpsByDefault());
+bool Matcher::Runs(StageUse use) const {
+  return use == StageUse::kOn || (use == StageUse::kAuto && StagesByDefault());
 }
 
 Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,

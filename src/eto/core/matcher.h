@@ -52,13 +52,14 @@ struct MatcherOptions {
   // eto: the refinements' soft-argmax (model::EtoConfig::peak_radius: 0 the whole
   // window, r the cells within r of the peak); negative keeps the model's own.
   int peak_radius = -1;
-  // Any method: match image 0 under several scales / rotations and keep the best view
-  // (eto/core/view_search.h). Off by default (one view); Match() only, not the
-  // Extract/MatchFeatures pair (whose per-image work it would redo per view).
+  // Match image 0 under several scales / rotations and keep the best view
+  // (eto/core/view_search.h). By default eto's (use auto); the classical methods search only
+  // with use on. Match() only, not the Extract/MatchFeatures pair (whose per-image work it
+  // would redo per view): that pair matches the one view.
   ViewSearchOptions view_search;
   // A second pass on the pair warped into near alignment by the first pass's homography
   // (eto/core/rewarp.h), in Match() and MatchFeatures() alike, after the view search if that
-  // is on. By default eto's (mode auto); the classical methods match once unless mode is on.
+  // is on. By default eto's (use auto); the classical methods match once unless use is on.
   RewarpOptions rewarp;
 
   // Throws InvalidInput naming the bad field.
@@ -100,8 +101,8 @@ class Matcher {
 
  protected:
   explicit Matcher(const MatcherOptions& options) : options_(options) {}
-  // Whether the rewarp's mode auto means a second pass for this method.
-  virtual bool RewarpsByDefault() const { return false; }
+  // Whether StageUse::kAuto runs the optional stages (view search, rewarp) for this method.
+  virtual bool StagesByDefault() const { return false; }
   // Matches two 8-bit (1 or 3 channel) images; keypoints in their own pixel coordinates.
   virtual Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) = 0;
   // Per-image work on the resized image. The default keeps just the image.
@@ -113,8 +114,8 @@ class Matcher {
   MatcherOptions options_;
 
  private:
-  // Whether this matcher matches twice (the rewarp's mode and RewarpsByDefault()).
-  bool Rewarps() const;
+  // Whether this matcher runs a stage of the given use (per StagesByDefault()).
+  bool Runs(StageUse use) const;
   // Match() with the view search on.
   Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1);
   // The rewarp's second pass on two images (the valid parts of resized ones) given the first

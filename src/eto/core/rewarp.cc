@@ -6,11 +6,8 @@
 #include <array>
 #include <cmath>
 
-#include <fmt/format.h>
-
 #include "eto/geometry/homography.h"
 #include "eto/util/check.h"
-#include "eto/util/error.h"
 
 namespace eto {
 
@@ -35,13 +32,6 @@ void RewarpOptions::Check() const {
   ETO_REQUIRE(ransac_px > 0, "rewarp: ransac_px must be positive, got {}", ransac_px);
   ETO_REQUIRE(min_inliers >= 8, "rewarp: min_inliers must be at least 8, got {}", min_inliers);
   ETO_REQUIRE(min_distortion >= 0, "rewarp: min_distortion must be >= 0, got {}", min_distortion);
-}
-
-RewarpOptions::Mode RewarpOptions::ParseMode(const std::string& text) {
-  if (text == "auto") return Mode::kAuto;
-  if (text == "on") return Mode::kOn;
-  if (text == "off") return Mode::kOff;
-  throw InvalidInput(fmt::format("rewarp: '{}' is not a mode; use auto, on or off", text));
 }
 
 double HomographyDistortion(const cv::Matx33d& H, const cv::Size& size0) {

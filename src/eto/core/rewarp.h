@@ -15,7 +15,6 @@
 #include <opencv2/core.hpp>
 
 #include <optional>
-#include <string>
 #include <vector>
 
 #include "eto/core/view_search.h"
@@ -23,12 +22,8 @@
 namespace eto {
 
 struct RewarpOptions {
-  enum class Mode {
-    kAuto,  // the learned matcher (eto) matches twice, the classical baselines once
-    kOn,    // every method
-    kOff,   // one pass
-  };
-  Mode mode = Mode::kAuto;
+  // On by default for eto (models/README.md has the validation figures).
+  StageUse use = StageUse::kAuto;
   // RANSAC threshold of the first pass's homography fit and of the fundamental matrices
   // that compare the passes, in pixels of the (resized) images.
   double ransac_px = 3.0;
@@ -41,8 +36,6 @@ struct RewarpOptions {
 
   // Throws InvalidInput naming the bad field.
   void Check() const;
-  // Parses "auto", "on" or "off"; throws InvalidInput.
-  static Mode ParseMode(const std::string& text);
 };
 
 // How far H is from a translation: the largest distance between a corner of image 0 mapped

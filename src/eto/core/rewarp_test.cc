@@ -145,9 +145,11 @@ TEST(Rewarp, MakesAStronglyDeformedPairPrecise) {
   const cv::Mat a = testing::MakeTexturedImage(size, 5);
   const cv::Matx33d H = Similarity(1 / 2.2, 40, size, 3e-4, {12, -8});
   const cv::Mat b = testing::WarpImage(a, H, size);
-  const auto matcher = CreateMatcher(MatcherOptions{});  // eto rewarps by default
-  MatcherOptions once_options;
-  once_options.rewarp.mode = RewarpOptions::Mode::kOff;
+  MatcherOptions o;  // eto rewarps by default; the view search is another stage
+  o.view_search.use = StageUse::kOff;
+  const auto matcher = CreateMatcher(o);
+  MatcherOptions once_options = o;
+  once_options.rewarp.use = StageUse::kOff;
   const auto plain = CreateMatcher(once_options);
   const Quality once = Measure(plain->Match(a, b), H, size);
   const Matches m = matcher->Match(a, b);
@@ -170,17 +172,15 @@ TEST(Rewarp, MakesAStronglyDeformedPairPrecise) {
   }
 
   // The classical baselines match once under auto, twice only when asked.
-  MatcherOptions sift;
+  MatcherOptions sift = o;
   sift.method = "sift";
   const Matches sift_auto = CreateMatcher(sift)->Match(a, b);
-  sift.rewarp.mode = RewarpOptions::Mode::kOff;
+  sift.rewarp.use = StageUse::kOff;
   const Matches sift_once = CreateMatcher(sift)->Match(a, b);
-  sift.rewarp.mode = RewarpOptions::Mode::kOn;
+  sift.rewarp.use = StageUse::kOn;
   const Matches sift_twice = CreateMatcher(sift)->Match(a, b);
   EXPECT_EQ(sift_auto.keypoints1, sift_once.keypoints1);
   EXPECT_NE(sift_twice.keypoints1, sift_once.keypoints1);
-  EXPECT_EQ(RewarpOptions::ParseMode("on"), RewarpOptions::Mode::kOn);
-  EXPECT_THROW(RewarpOptions::ParseMode("yes"), InvalidInput);
 
   const cv::Mat c = testing::WarpImage(a, cv::Matx33d(1, 0, 6, 0, 1, -4, 0, 0, 1), size);
   const Matches rewarped = matcher->Match(a, c), one = plain->Match(a, c);

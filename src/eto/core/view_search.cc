@@ -10,6 +10,7 @@
 
 #include "eto/image/image.h"
 #include "eto/util/check.h"
+#include "eto/util/error.h"
 
 namespace eto {
 
@@ -37,7 +38,14 @@ std::vector<T> ParseList(const std::string& text, const char* what) {
 
 }  // namespace
 
-bool ViewSearchOptions::Enabled() const {
+StageUse ParseStageUse(const std::string& text, const char* stage) {
+  if (text == "auto") return StageUse::kAuto;
+  if (text == "on") return StageUse::kOn;
+  if (text == "off") return StageUse::kOff;
+  throw InvalidInput(fmt::format("{}: '{}' is not a choice; use auto, on or off", stage, text));
+}
+
+bool ViewSearchOptions::HasViews() const {
   return scales.size() > 1 || rotations.size() > 1 || (!scales.empty() && scales[0] != 1.0) ||
          (!rotations.empty() && NormalisedRotation(rotations[0]) != 0);
 }

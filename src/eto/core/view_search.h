@@ -1,22 +1,36 @@
 // View search (ours): match image 0 under several scales and quarter-turn rotations and keep
 // the view whose matches a fundamental matrix explains best. A network trained on moderate
 // scale changes and rotations then also matches pairs beyond them (a 2-3x zoom, a camera
-// turned on its side), at the price of one matching pass per view tried.
+// turned on its side), at the price of one matching pass per view tried; a pair the first
+// view explains costs that one pass.
 #pragma once
 
 #include <opencv2/core.hpp>
 
+#include <string>
 #include <vector>
 
 namespace eto {
 
+// Whether an optional matching stage (the view search, the rewarp) runs.
+enum class StageUse {
+  kAuto,  // for the learned matcher (eto), not for the classical baselines
+  kOn,    // for every method
+  kOff,
+};
+// Parses "auto", "on" or "off"; throws InvalidInput naming `stage`.
+StageUse ParseStageUse(const std::string& text, const char* stage);
+
 struct ViewSearchOptions {
+  // On by default for eto: on held-apart validation pairs it solved most pairs beyond the
+  // training ranges and cost nothing on the others (models/README.md).
+  StageUse use = StageUse::kAuto;
   // Scale ratios tried, in order: r < 1 shrinks image 0 by r (image 1 shows the scene
   // smaller, e.g. zoomed out), r > 1 shrinks image 1 by 1 / r. Relative to the sizes after
   // MatcherOptions::resize; nothing is ever enlarged. In [0.1, 10].
-  std::vector<double> scales = {1.0};
+  std::vector<double> scales = {1.0, 0.5};
   // Rotations of image 0 tried, in degrees counter-clockwise: 0, 90, 180 or 270 (-90).
-  std::vector<int> rotations = {0};
+  std::vector<int> rotations = {0, 90, -90};
   // Views are tried rotation by rotation, each with every scale, starting from (first
   // rotation, first scale). The search stops at the first view whose matches have at least
   // min_inliers fundamental-matrix inliers making up at least accept_inlier_ratio of them.
@@ -26,7 +40,7 @@ struct ViewSearchOptions {
   double ransac_px = 2.0;
 
   // More than the one identity view.
-  bool Enabled() const;
+  bool HasViews() const;
   // Throws InvalidInput naming the bad field.
   void Check() const;
   // Parses "1,0.5,2" / "0,90,-90" (the CLI's lists); throws InvalidInput.

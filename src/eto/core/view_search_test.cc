@@ -63,26 +63,31 @@ TEST(MakeView, ScalingFollowsThePixelCentreConventionOfResize) {
 
 TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
   ViewSearchOptions o;
-  EXPECT_FALSE(o.Enabled());
+  EXPECT_TRUE(o.HasViews());  // 1, 0.5 x 0, 90, -90
   o.Check();
+  o.scales = {1};
+  o.rotations = {0};
+  EXPECT_FALSE(o.HasViews());
+  EXPECT_EQ(ParseStageUse("off", "view search"), StageUse::kOff);
+  EXPECT_THROW(ParseStageUse("yes", "view search"), InvalidInput);
   EXPECT_EQ(ViewSearchOptions::ParseScales("1,0.5,2"), (std::vector<double>{1, 0.5, 2}));
   EXPECT_EQ(ViewSearchOptions::ParseRotations("0,90,-90"), (std::vector<int>{0, 90, -90}));
   EXPECT_THROW(ViewSearchOptions::ParseScales("1,half"), InvalidInput);
   EXPECT_THROW(ViewSearchOptions::ParseRotations(""), InvalidInput);
   o.rotations = {0, 45};
-  EXPECT_TRUE(o.Enabled());
+  EXPECT_TRUE(o.HasViews());
   EXPECT_THROW(o.Check(), InvalidInput);
   o.rotations = {0};
   o.scales = {1, 0.01};
   EXPECT_THROW(o.Check(), InvalidInput);
   o.scales = {0.5};  // one view, but not the identity
-  EXPECT_TRUE(o.Enabled());
+  EXPECT_TRUE(o.HasViews());
   o.Check();
 }
 
-// Image 1 is image 0 turned a quarter and shown at 0.55x: the default matcher searching
-// rotations and scales recovers the homography; a pair its first view already explains
-// returns exactly what it returns without the search.
+// Image 1 is image 0 turned a quarter and shown at 0.55x: the default matcher (which
+// searches rotations and scales) recovers the homography; a pair its first view already
+// explains returns exactly what it returns without the search.
 TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
   const cv::Size size(480, 360);
   const cv::Mat a = testing::MakeTexturedImage(size, 8);
@@ -90,17 +95,16 @@ TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
   // x1 = s R90 (x0 - c) + c, R90: (x, y) -> (y, -x).
   const cv::Matx33d H(0, s, cx - s * cy, -s, 0, cy + s * cx, 0, 0, 1);
   const cv::Mat b = testing::WarpImage(a, H, size);
-  MatcherOptions o;
-  o.view_search.scales = {1, 0.5};
-  o.view_search.rotations = {0, 90, -90};
-  const auto matcher = CreateMatcher(o);
+  const auto matcher = CreateMatcher(MatcherOptions{});
+  MatcherOptions one_view;
+  one_view.view_search.use = StageUse::kOff;
   const Matches m = matcher->Match(a, b);
   const auto fit = EstimateHomography(m.keypoints0, m.keypoints1, HomographyOptions{});
   ASSERT_TRUE(fit);
   EXPECT_GT(m.size(), 100u);
   EXPECT_LT(MeanCornerError(fit->H, H, size), 3.0);
   // For the record (not asserted: a better model may need no search): the one plain view.
-  const Matches one = CreateMatcher(MatcherOptions{})->Match(a, b);
+  const Matches one = CreateMatcher(one_view)->Match(a, b);
   const auto one_fit = EstimateHomography(one.keypoints0, one.keypoints1, HomographyOptions{});
   std::printf("quarter turn at 0.55x: %zu matches, corner error %.2f px with the search, %.2f px "
               "without\n", m.size(), MeanCornerError(fit->H, H, size),
@@ -108,7 +112,7 @@ TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
 
   const cv::Mat c = testing::WarpImage(a, cv::Matx33d(1, 0, 6, 0, 1, -4, 0, 0, 1), size);
   const Matches searched = matcher->Match(a, c);
-  const Matches plain = CreateMatcher(MatcherOptions{})->Match(a, c);
+  const Matches plain = CreateMatcher(one_view)->Match(a, c);
   ASSERT_EQ(searched.size(), plain.size());
   for (size_t i = 0; i < plain.size(); ++i) {
     EXPECT_EQ(searched.keypoints0[i], plain.keypoints0[i]);

@@ -52,8 +52,9 @@ class EtoMatcher final : public Matcher {
   std::string Name() const override { return "eto"; }
 
  protected:
-  // The network's targets are precise once a pair is nearly aligned (eto/core/rewarp.h).
-  bool RewarpsByDefault() const override { return true; }
+  // The view search and the rewarp: the network's targets are precise once a pair is nearly
+  // aligned (eto/core/view_search.h, eto/core/rewarp.h).
+  bool StagesByDefault() const override { return true; }
 
   Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) override {
     return MatchWithNetwork(network_, image0, image1, device_, bf16_, Alignment());
