@@ -77,9 +77,6 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   const ViewSearchOptions& s = options_.view_search;
   const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
   const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
-  const auto features = [&](const ImageView& v) {
-    return ExtractResized(ResizedImage{v.image, v.image.size(), ImageTransform{}});
-  };
   std::vector<std::pair<int, double>> views;  // (rotation, scale), in search order
   for (int rotation : s.rotations)
     for (double scale : s.scales) views.emplace_back(rotation, scale);
@@ -100,8 +97,8 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     const ImageView v0 = MakeView(Valid(r0), std::min(1.0, scale), rotation);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
-    if (!i1.features) i1.features = features(v1);
-    Matches m = MatchExtracted(*features(v0), *i1.features);
+    if (!i1.features) i1.features = ExtractAsIs(v1.image);
+    Matches m = MatchExtracted(*ExtractAsIs(v0.image), *i1.features);
     MapFromView(m.keypoints0, v0);  // into the resized images' pixels
     MapFromView(m.keypoints1, v1);
     const int inliers = FundamentalInliers(m.keypoints0, m.keypoints1, s.ransac_px);
@@ -113,7 +110,13 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     }
     if (accepted) break;
   }
-  if (Runs(options_.rewarp.use)) best = Rewarped(Valid(r0), Valid(r1), std::move(best));
+  if (Runs(options_.rewarp.use)) {
+    // Image 1's unshrunk view is image 1 itself: its features, if made, serve the rewarp.
+    const auto unshrunk = image1_views.find(1.0);
+    const ImageFeatures* features1 =
+        unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
+    best = Rewarped(Valid(r0), Valid(r1), std::move(best), features1);
+  }
   MapToOriginal(best.keypoints0, r0.transform);
   MapToOriginal(best.keypoints1, r1.transform);
   return best;
@@ -139,15 +142,12 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
       PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), image1.size(), o);
   if (!plan) return first;
   const ImageView view = WarpView(image0, plan->H, image1.size());
-  const auto extract = [&](const cv::Mat& image) {
-    return ExtractResized(ResizedImage{image, image.size(), ImageTransform{}});
-  };
   std::shared_ptr<ImageFeatures> made;  // image 1's extract, when not given
   if (!features1) {
-    made = extract(image1);
+    made = ExtractAsIs(image1);
     features1 = made.get();
   }
-  Matches second = MatchExtracted(*extract(view.image), *features1);
+  Matches second = MatchExtracted(*ExtractAsIs(view.image), *features1);
   // Image 0's keypoints back in its own pixels; those off it matched the black surround (or
   // the edge of the warp) and go.
   MapFromView(second.keypoints0, view);
@@ -161,6 +161,10 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
       FundamentalInliers(first.keypoints0, first.keypoints1, o.ransac_px))
     return first;
   return second;
+}
+
+std::shared_ptr<ImageFeatures> Matcher::ExtractAsIs(const cv::Mat& image) {
+  return ExtractResized(ResizedImage{image, image.size(), ImageTransform{}});
 }
 
 std::shared_ptr<ImageFeatures> Matcher::ExtractResized(ResizedImage resized) {

@@ -116,6 +116,8 @@ class Matcher {
  private:
   // Whether this matcher runs a stage of the given use (per StagesByDefault()).
   bool Runs(StageUse use) const;
+  // ExtractResized of an image already as the matcher should see it (a view, a warp).
+  std::shared_ptr<ImageFeatures> ExtractAsIs(const cv::Mat& image);
   // Match() with the view search on.
   Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1);
   // The rewarp's second pass on two images (the valid parts of resized ones) given the first

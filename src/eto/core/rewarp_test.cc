@@ -184,11 +184,8 @@ TEST(Rewarp, MakesAStronglyDeformedPairPrecise) {
 
   const cv::Mat c = testing::WarpImage(a, cv::Matx33d(1, 0, 6, 0, 1, -4, 0, 0, 1), size);
   const Matches rewarped = matcher->Match(a, c), one = plain->Match(a, c);
-  ASSERT_EQ(rewarped.size(), one.size());
-  for (size_t i = 0; i < one.size(); ++i) {
-    EXPECT_EQ(rewarped.keypoints0[i], one.keypoints0[i]);
-    EXPECT_EQ(rewarped.keypoints1[i], one.keypoints1[i]);
-  }
+  EXPECT_EQ(rewarped.keypoints0, one.keypoints0);
+  EXPECT_EQ(rewarped.keypoints1, one.keypoints1);
 }
 
 }  // namespace

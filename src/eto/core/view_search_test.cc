@@ -113,11 +113,8 @@ TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
   const cv::Mat c = testing::WarpImage(a, cv::Matx33d(1, 0, 6, 0, 1, -4, 0, 0, 1), size);
   const Matches searched = matcher->Match(a, c);
   const Matches plain = CreateMatcher(one_view)->Match(a, c);
-  ASSERT_EQ(searched.size(), plain.size());
-  for (size_t i = 0; i < plain.size(); ++i) {
-    EXPECT_EQ(searched.keypoints0[i], plain.keypoints0[i]);
-    EXPECT_EQ(searched.keypoints1[i], plain.keypoints1[i]);
-  }
+  EXPECT_EQ(searched.keypoints0, plain.keypoints0);
+  EXPECT_EQ(searched.keypoints1, plain.keypoints1);
 }
 
 }  // namespace
