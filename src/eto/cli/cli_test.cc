@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "eto/eval/pairs.h"
 #include "eto/io/image_io.h"
 #include "eto/model/weights.h"
 #include "eto/testing/cli_run.h"
@@ -173,6 +174,42 @@ TEST_F(Cli, SamplePairsWritesTheRecipesPairs) {
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/s/pair_000005.png"));
   r = Eto(fmt::format("sample-pairs --config {}/none.json --out {}/s", dir_, dir_));
   EXPECT_EQ(r.status, 2) << r.output;
+}
+
+// `eto sample-pairs --eval-list` writes an evaluation set whose homographies map each image 0
+// onto its image 1 (the foreground layer left out), readable by `eto eval homography`.
+TEST_F(Cli, SamplePairsWritesAnEvaluationSet) {
+  const std::string recipe = PhotoRecipe(R"(, "foreground": {"probability": 1.0})");
+  CliRun r = Eto(fmt::format("sample-pairs --config {} --out {}/e --count 3 --validation --eval-list",
+                             recipe, dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::vector<HomographyPair> pairs = ReadHomographyPairs(dir_ + "/e/pairs.txt");
+  ASSERT_EQ(pairs.size(), 3u);
+  for (const HomographyPair& p : pairs) {
+    const cv::Mat a = cv::imread(p.image0, cv::IMREAD_GRAYSCALE), b = cv::imread(p.image1, cv::IMREAD_GRAYSCALE);
+    ASSERT_EQ(a.size(), cv::Size(64, 64)) << p.image0;
+    EXPECT_EQ(p.group, "synthetic");
+    // Image 0 warped by H correlates with image 1 where it lands; unwarped it does not.
+    const auto correlation = [&](const cv::Matx33d& H) {
+      cv::Mat warped, mask;
+      cv::warpPerspective(a, warped, cv::Mat(H), b.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      cv::warpPerspective(cv::Mat(a.size(), CV_8U, cv::Scalar(255)), mask, cv::Mat(H), b.size(),
+                          cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+      cv::erode(mask, mask, cv::Mat(), {-1, -1}, 2);
+      cv::Mat x, y, result;
+      warped.convertTo(x, CV_32F);
+      b.convertTo(y, CV_32F);
+      cv::Scalar mx, sx, my, sy;
+      cv::meanStdDev(x, mx, sx, mask);
+      cv::meanStdDev(y, my, sy, mask);
+      cv::multiply(x - mx[0], y - my[0], result);
+      return cv::mean(result, mask)[0] / (sx[0] * sy[0] + 1e-9);
+    };
+    EXPECT_GT(correlation(p.H), 0.7) << p.image0;
+    EXPECT_GT(correlation(p.H), correlation(cv::Matx33d::eye()) + 0.2) << p.image0;
+  }
+  r = Eto(fmt::format("eval homography --pairs {}/e/pairs.txt --method sift --resize none -q", dir_));
+  EXPECT_EQ(r.status, 0) << r.output;
 }
 
 // `eto plot-log` draws a run's curves and prints window averages of its training metrics.
