@@ -77,6 +77,14 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
          "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,180,-90 "
          "(default 0,90,-90); the first view with enough fundamental-matrix inliers wins");
   cmd->add_option_function<std::string>(
+         "--view-tilts",
+         [&flags](const std::string& v) {
+           flags.options.view_search.tilts = ViewSearchOptions::ParseTilts(v);
+           flags.options.view_search.use = StageUse::kOn;
+         },
+         "view search: simulated tilts to try along x, e.g. 1,2.5,0.4 (> 1 narrows image 0 to "
+         "1/t of its width, < 1 image 1 to t; default 1: none)");
+  cmd->add_option_function<std::string>(
          "--rewarp",
          [&flags](const std::string& v) { flags.options.rewarp.use = ParseStageUse(v, "--rewarp"); },
          "match again with image 0 warped into near alignment by the first pass's homography, "

@@ -77,24 +77,31 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   const ViewSearchOptions& s = options_.view_search;
   const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
   const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
-  std::vector<std::pair<int, double>> views;  // (rotation, scale), in search order
+  struct View {
+    int rotation;
+    double scale, tilt;
+  };
+  std::vector<View> views;  // in search order
   for (int rotation : s.rotations)
-    for (double scale : s.scales) views.emplace_back(rotation, scale);
-  // Image 1 is only ever shrunk, never turned: one view (and its features) per scale.
+    for (double scale : s.scales)
+      for (double tilt : s.tilts) views.push_back({rotation, scale, tilt});
+  // Image 1 is only ever shrunk or narrowed, never turned: one view (and its features) per
+  // (scale, narrowing).
   struct Image1View {
     ImageView view;
     std::shared_ptr<ImageFeatures> features;  // made once the view is big enough to match
   };
-  std::map<double, Image1View> image1_views;
+  std::map<std::pair<double, double>, Image1View> image1_views;
   Matches best;
   int best_inliers = -1;
-  for (const auto& [rotation, scale] : views) {
-    const double scale1 = std::min(1.0, 1.0 / scale);
-    auto [it, made] = image1_views.try_emplace(scale1);
-    if (made) it->second.view = MakeView(Valid(r1), scale1, 0);
+  for (const auto& [rotation, scale, tilt] : views) {
+    const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
+    auto [it, made] = image1_views.try_emplace({scale1, narrow1});
+    if (made) it->second.view = MakeView(Valid(r1), scale1, 0, narrow1);
     Image1View& i1 = it->second;
     const ImageView& v1 = i1.view;
-    const ImageView v0 = MakeView(Valid(r0), std::min(1.0, scale), rotation);
+    const ImageView v0 =
+        MakeView(Valid(r0), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt));
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
     if (!i1.features) i1.features = ExtractAsIs(v1.image);
@@ -112,7 +119,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   }
   if (Runs(options_.rewarp.use)) {
     // Image 1's unshrunk view is image 1 itself: its features, if made, serve the rewarp.
-    const auto unshrunk = image1_views.find(1.0);
+    const auto unshrunk = image1_views.find({1.0, 1.0});
     const ImageFeatures* features1 =
         unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
     best = Rewarped(Valid(r0), Valid(r1), std::move(best), features1);

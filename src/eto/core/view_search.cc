@@ -46,13 +46,17 @@ StageUse ParseStageUse(const std::string& text, const char* stage) {
 }
 
 bool ViewSearchOptions::HasViews() const {
-  return scales.size() > 1 || rotations.size() > 1 || (!scales.empty() && scales[0] != 1.0) ||
-         (!rotations.empty() && NormalisedRotation(rotations[0]) != 0);
+  return scales.size() > 1 || rotations.size() > 1 || tilts.size() > 1 ||
+         (!scales.empty() && scales[0] != 1.0) ||
+         (!rotations.empty() && NormalisedRotation(rotations[0]) != 0) ||
+         (!tilts.empty() && tilts[0] != 1.0);
 }
 
 void ViewSearchOptions::Check() const {
-  ETO_REQUIRE(!scales.empty() && !rotations.empty(),
-              "view search: give at least one scale and one rotation (1 and 0: no search)");
+  ETO_REQUIRE(!scales.empty() && !rotations.empty() && !tilts.empty(),
+              "view search: give at least one scale, rotation and tilt (1, 0, 1: no search)");
+  for (double t : tilts)
+    ETO_REQUIRE(t >= 0.1 && t <= 10.0, "view search: tilts must lie in [0.1, 10], got {}", t);
   for (double s : scales)
     ETO_REQUIRE(s >= 0.1 && s <= 10.0, "view search: scales must lie in [0.1, 10], got {}", s);
   for (int r : rotations)
@@ -71,13 +75,18 @@ std::vector<int> ViewSearchOptions::ParseRotations(const std::string& text) {
   return ParseList<int>(text, "view rotations");
 }
 
-ImageView MakeView(const cv::Mat& image, double scale, int rotation) {
+std::vector<double> ViewSearchOptions::ParseTilts(const std::string& text) {
+  return ParseList<double>(text, "view tilts");
+}
+
+ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narrow) {
   ETO_REQUIRE(!image.empty(), "MakeView: the image is empty");
   ETO_REQUIRE(scale > 0 && scale <= 1, "MakeView: scale must lie in (0, 1], got {}", scale);
+  ETO_REQUIRE(narrow > 0 && narrow <= 1, "MakeView: narrow must lie in (0, 1], got {}", narrow);
   ETO_REQUIRE(rotation % 90 == 0, "MakeView: rotation must be a multiple of 90, got {}", rotation);
   ImageView v;
-  if (scale < 1) {
-    const cv::Size size(std::max(1, static_cast<int>(std::lround(image.cols * scale))),
+  if (scale < 1 || narrow < 1) {
+    const cv::Size size(std::max(1, static_cast<int>(std::lround(image.cols * scale * narrow))),
                         std::max(1, static_cast<int>(std::lround(image.rows * scale))));
     cv::resize(image, v.image, size, 0, 0, cv::INTER_AREA);
     v.from_image = ImageTransform{static_cast<double>(size.width) / image.cols,

@@ -31,8 +31,12 @@ struct ViewSearchOptions {
   std::vector<double> scales = {1.0, 0.5};
   // Rotations of image 0 tried, in degrees counter-clockwise: 0, 90, 180 or 270 (-90).
   std::vector<int> rotations = {0, 90, -90};
-  // Views are tried rotation by rotation, each with every scale, starting from (first
-  // rotation, first scale). The search stops at the first view whose matches have at least
+  // Tilts tried (ASIFT's simulated viewpoints, along the images' x axis): t > 1 narrows
+  // image 0 to 1 / t of its width (image 1 sees the scene foreshortened: a camera moved
+  // sideways round a facade), t < 1 narrows image 1 to t of its width. In [0.1, 10].
+  std::vector<double> tilts = {1.0};
+  // Views are tried rotation by rotation, each with every scale, each of those with every
+  // tilt, starting from (first rotation, first scale, first tilt). The search stops at the first view whose matches have at least
   // min_inliers fundamental-matrix inliers making up at least accept_inlier_ratio of them.
   double accept_inlier_ratio = 0.5;
   int min_inliers = 30;
@@ -46,6 +50,7 @@ struct ViewSearchOptions {
   // Parses "1,0.5,2" / "0,90,-90" (the CLI's lists); throws InvalidInput.
   static std::vector<double> ParseScales(const std::string& text);
   static std::vector<int> ParseRotations(const std::string& text);
+  static std::vector<double> ParseTilts(const std::string& text);
 };
 
 // A view of an image: its pixels and the map from the image's pixels to the view's (the
@@ -55,9 +60,9 @@ struct ImageView {
   cv::Matx33d from_image = cv::Matx33d::eye();
 };
 
-// `image` shrunk by `scale` (<= 1, area interpolation) and then turned by `rotation`
-// degrees counter-clockwise (a multiple of 90).
-ImageView MakeView(const cv::Mat& image, double scale, int rotation);
+// `image` shrunk by `scale` (<= 1, area interpolation; its width by scale * narrow, narrow
+// <= 1) and then turned by `rotation` degrees counter-clockwise (a multiple of 90).
+ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narrow = 1.0);
 
 // Fundamental-matrix RANSAC inliers of correspondences (0 with fewer than 8).
 int FundamentalInliers(const std::vector<cv::Point2f>& points0,

@@ -57,6 +57,12 @@ TEST(MakeView, ScalingFollowsThePixelCentreConventionOfResize) {
   const cv::Point2d p = Apply(both.from_image, 40, 20), s = Apply(r.transform.Matrix(), 40, 20);
   EXPECT_NEAR(p.x, 75 - 1 - s.y, 1e-9);
   EXPECT_NEAR(p.y, s.x, 1e-9);
+  // Narrowed: the width alone shrinks more, as a resize to that size does.
+  const ImageView narrow = MakeView(image, 1.0, 0, 0.4);
+  EXPECT_EQ(narrow.image.size(), cv::Size(80, 150));
+  const ResizedImage n = ResizeImage(image, ResizeOptions::Parse("80x150"));
+  EXPECT_LT(cv::norm(narrow.from_image - n.transform.Matrix()), 1e-12);
+  EXPECT_THROW(MakeView(image, 1.0, 0, 0), InvalidInput);
   EXPECT_THROW(MakeView(image, 1.5, 0), InvalidInput);
   EXPECT_THROW(MakeView(image, 1.0, 45), InvalidInput);
 }
@@ -74,6 +80,7 @@ TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
   EXPECT_EQ(ViewSearchOptions::ParseRotations("0,90,-90"), (std::vector<int>{0, 90, -90}));
   EXPECT_THROW(ViewSearchOptions::ParseScales("1,half"), InvalidInput);
   EXPECT_THROW(ViewSearchOptions::ParseRotations(""), InvalidInput);
+  EXPECT_EQ(ViewSearchOptions::ParseTilts("1,2.5,0.4"), (std::vector<double>{1, 2.5, 0.4}));
   o.rotations = {0, 45};
   EXPECT_TRUE(o.HasViews());
   EXPECT_THROW(o.Check(), InvalidInput);
@@ -83,6 +90,11 @@ TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
   o.scales = {0.5};  // one view, but not the identity
   EXPECT_TRUE(o.HasViews());
   o.Check();
+  o.scales = {1};
+  o.tilts = {2};
+  EXPECT_TRUE(o.HasViews());
+  o.tilts = {1, 20};
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 // Image 1 is image 0 turned a quarter and shown at 0.55x: the default matcher (which
@@ -115,6 +127,26 @@ TEST(ViewSearch, RecoversAQuarterTurnAndAZoomOut) {
   const Matches plain = CreateMatcher(one_view)->Match(a, c);
   EXPECT_EQ(searched.keypoints0, plain.keypoints0);
   EXPECT_EQ(searched.keypoints1, plain.keypoints1);
+}
+
+// Image 1 sees image 0's plane from far to the side: foreshortened to 0.2 of its width (and
+// tilted a little in depth). Searching tilts (ASIFT's simulated viewpoints) recovers it.
+TEST(ViewSearch, RecoversAForeshortenedView) {
+  const cv::Size size(480, 360);
+  const cv::Mat a = testing::MakeTexturedImage(size, 9);
+  const cv::Matx33d H(0.2, 0.02, 190, -0.03, 1.0, 0, 2e-4, 0, 1);
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  MatcherOptions o;
+  o.view_search.tilts = {1, 4};
+  const Matches m = CreateMatcher(o)->Match(a, b);
+  const auto fit = EstimateHomography(m.keypoints0, m.keypoints1, HomographyOptions{});
+  ASSERT_TRUE(fit);
+  EXPECT_LT(MeanCornerError(fit->H, H, size), 3.0);
+  const Matches plain = CreateMatcher(MatcherOptions{})->Match(a, b);
+  const auto plain_fit = EstimateHomography(plain.keypoints0, plain.keypoints1, HomographyOptions{});
+  std::printf("foreshortened to 0.2x: %zu matches, corner error %.2f px with tilts 1,4, %.2f px "
+              "with the default views\n", m.size(), MeanCornerError(fit->H, H, size),
+              plain_fit ? MeanCornerError(plain_fit->H, H, size) : -1.0);
 }
 
 }  // namespace
