@@ -60,30 +60,28 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
          "match image 0 also shrunk / turned when the first view's matches are not explained by "
          "a fundamental matrix: auto (eto does, the classical methods do not; the default), on "
          "(every method) or off");
-  cmd->add_option_function<std::string>(
-         "--view-scales",
-         [&flags](const std::string& v) {
-           flags.options.view_search.scales = ViewSearchOptions::ParseScales(v);
-           flags.options.view_search.use = StageUse::kOn;
-         },
-         "view search: scale ratios to try, e.g. 1,0.5,2 (< 1 shrinks image 0, > 1 image 1; "
-         "default 1,0.5); giving them turns the search on for any method");
-  cmd->add_option_function<std::string>(
-         "--view-rotations",
-         [&flags](const std::string& v) {
-           flags.options.view_search.rotations = ViewSearchOptions::ParseRotations(v);
-           flags.options.view_search.use = StageUse::kOn;
-         },
-         "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. 0,90,180,-90 "
-         "(default 0,90,-90); the first view with enough fundamental-matrix inliers wins");
-  cmd->add_option_function<std::string>(
-         "--view-tilts",
-         [&flags](const std::string& v) {
-           flags.options.view_search.tilts = ViewSearchOptions::ParseTilts(v);
-           flags.options.view_search.use = StageUse::kOn;
-         },
-         "view search: simulated tilts to try along x, e.g. 1,2.5,0.4 (> 1 narrows image 0 to "
-         "1/t of its width, < 1 image 1 to t; default 1: none)");
+  // A view list: parsed into the options, and giving one turns the search on.
+  const auto add_view_list = [&](const char* name, auto& list, auto parse, const char* help) {
+    cmd->add_option_function<std::string>(
+        name,
+        [&flags, &list, parse](const std::string& v) {
+          list = parse(v);
+          flags.options.view_search.use = StageUse::kOn;
+        },
+        help);
+  };
+  ViewSearchOptions& views = flags.options.view_search;
+  add_view_list("--view-scales", views.scales, ViewSearchOptions::ParseScales,
+                "view search: scale ratios to try, e.g. 1,0.5,2 (< 1 shrinks image 0, > 1 image "
+                "1; default 1,0.5); giving them (or the rotations, tilts) turns the search on for "
+                "any method");
+  add_view_list("--view-rotations", views.rotations, ViewSearchOptions::ParseRotations,
+                "view search: rotations of image 0 to try, degrees counter-clockwise, e.g. "
+                "0,90,180,-90 (default 0,90,-90); the first view with enough fundamental-matrix "
+                "inliers wins");
+  add_view_list("--view-tilts", views.tilts, ViewSearchOptions::ParseTilts,
+                "view search: simulated tilts to try along x, e.g. 1,2.5,0.4 (> 1 narrows image 0 "
+                "to 1/t of its width, < 1 image 1 to t; default 1: none)");
   cmd->add_option_function<std::string>(
          "--rewarp",
          [&flags](const std::string& v) { flags.options.rewarp.use = ParseStageUse(v, "--rewarp"); },
