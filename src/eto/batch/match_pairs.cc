@@ -53,10 +53,7 @@ void DrawPair(const std::string& dir, const ImagePair& pair, const ImageFeatures
   }
   std::string name = pair.name0 + "__" + pair.name1;
   std::replace(name.begin(), name.end(), '/', '_');
-  const auto valid = [](const ImageFeatures& f) {
-    return f.resized.image(cv::Rect({0, 0}, f.resized.valid_size));
-  };
-  SaveImage(dir + "/" + name + ".png", DrawMatches(valid(f0), valid(f1), seen));
+  SaveImage(dir + "/" + name + ".png", DrawMatches(f0.resized.Valid(), f1.resized.Valid(), seen));
 }
 
 // The rewarp's settings, for a method that runs it (eto under auto, any method under on).

@@ -147,6 +147,11 @@ cv::Mat ToMat(const torch::Tensor& chw) {
   return out;
 }
 
+// The first image of a [B, C, H, W] batch in [0, 1] as an 8-bit OpenCV image.
+cv::Mat PairImage(const torch::Tensor& images) {
+  return ToMat(images[0].mul(255).round().to(torch::kUInt8));
+}
+
 }  // namespace
 
 // eto pack-photos --photos DIR --out FILE.etop [--channels 3] [--cache-side 480]
@@ -210,21 +215,17 @@ namespace {
 
 // A recipe's pairs as an evaluation set in ReadHomographyPairs' format (eto/eval/pairs.h),
 // group "synthetic": the images as 8-bit PNGs, x1 ~ H x0 in their pixels.
-void WriteEvalPairs(const train::TrainConfig& c, bool validation, int first, int count,
-                    const std::string& out) {
-  const data::PhotoCollection photos(c.photos, c.pairs.in_channels, c.cache_side,
-                                     c.validation_every);
-  std::filesystem::create_directories(out);
+void WriteEvalPairs(const train::TrainConfig& c, const data::PhotoCollection& photos,
+                    bool validation, int first, int count, const std::string& out) {
   const std::string list_path = out + "/pairs.txt";
   std::ofstream list(list_path);
   ETO_REQUIRE(list.good(), "could not write {}", list_path);
   list << "# image0 image1 H00 H01 H02 H10 H11 H12 H20 H21 H22 group (x1 ~ H x0, pixels)\n";
-  const auto to_u8 = [](const torch::Tensor& x) { return x[0].mul(255).round().to(torch::kUInt8); };
   for (int i = first; i < first + count; ++i) {
     const data::PairBatch b = data::MakePairs(photos, validation, {i}, c.seed, c.pairs);
     const std::string stem = fmt::format("pair_{:06d}", i);
     for (int k = 0; k < 2; ++k) {
-      const cv::Mat image = ToMat(to_u8(k == 0 ? b.image0 : b.image1));
+      const cv::Mat image = PairImage(k == 0 ? b.image0 : b.image1);
       const std::string path = fmt::format("{}/{}_{}.png", out, stem, k);
       ETO_REQUIRE(cv::imwrite(path, image), "could not write {}", path);
     }
@@ -267,14 +268,14 @@ void AddSamplePairsCommand(CLI::App& app) {
                 "(the recipe's foreground layer is left out: its pixels follow no one homography)");
   cmd->callback([a] {
     train::TrainConfig c = train::LoadTrainConfig(a->config);
-    if (a->eval_list) {
-      c.pairs.foreground.probability = 0;
-      WriteEvalPairs(c, a->validation, a->first, a->count, a->out);
-      return;
-    }
     const data::PhotoCollection photos(c.photos, c.pairs.in_channels, c.cache_side,
                                        c.validation_every);
     std::filesystem::create_directories(a->out);
+    if (a->eval_list) {
+      c.pairs.foreground.probability = 0;
+      WriteEvalPairs(c, photos, a->validation, a->first, a->count, a->out);
+      return;
+    }
     const int w = c.pairs.width, h = c.pairs.height;
     for (int i = a->first; i < a->first + a->count; ++i) {
       const data::PairBatch b = data::MakePairs(photos, a->validation, {i}, c.seed, c.pairs);
@@ -284,9 +285,8 @@ void AddSamplePairsCommand(CLI::App& app) {
         for (int x = a->step / 2; x < w; x += a->step) pts.insert(pts.end(), {float(x), float(y)});
       const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat);
       const auto [q, valid] = gt->Map(p);
-      const auto to_u8 = [](const torch::Tensor& x) { return x[0].mul(255).round().to(torch::kUInt8); };
       cv::Mat canvas;
-      cv::hconcat(ToMat(to_u8(b.image0)), ToMat(to_u8(b.image1)), canvas);
+      cv::hconcat(PairImage(b.image0), PairImage(b.image1), canvas);
       if (canvas.channels() == 1) cv::cvtColor(canvas, canvas, cv::COLOR_GRAY2BGR);
       for (int64_t k = 0; k < p.size(1); ++k) {
         if (!valid[0][k].item<bool>()) continue;

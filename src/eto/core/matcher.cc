@@ -24,9 +24,6 @@ void MapFromView(std::vector<cv::Point2f>& points, const ImageView& view) {
   for (auto& p : points) p = cv::Point2f(ApplyHomography(back, p));
 }
 
-// The part of a resized image that shows the image (without the padding).
-cv::Mat Valid(const ResizedImage& r) { return r.image(cv::Rect({0, 0}, r.valid_size)); }
-
 // Keeps the matches whose flag is set.
 void KeepFlagged(Matches& m, const std::vector<bool>& keep) {
   Matches kept;
@@ -97,11 +94,11 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   for (const auto& [rotation, scale, tilt] : views) {
     const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
     auto [it, made] = image1_views.try_emplace({scale1, narrow1});
-    if (made) it->second.view = MakeView(Valid(r1), scale1, 0, narrow1);
+    if (made) it->second.view = MakeView(r1.Valid(), scale1, 0, narrow1);
     Image1View& i1 = it->second;
     const ImageView& v1 = i1.view;
     const ImageView v0 =
-        MakeView(Valid(r0), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt));
+        MakeView(r0.Valid(), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt));
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
     if (!i1.features) i1.features = ExtractAsIs(v1.image);
@@ -122,7 +119,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     const auto unshrunk = image1_views.find({1.0, 1.0});
     const ImageFeatures* features1 =
         unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
-    best = Rewarped(Valid(r0), Valid(r1), std::move(best), features1);
+    best = Rewarped(r0.Valid(), r1.Valid(), std::move(best), features1);
   }
   MapToOriginal(best.keypoints0, r0.transform);
   MapToOriginal(best.keypoints1, r1.transform);
@@ -132,7 +129,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
   Matches m = MatchExtracted(features0, features1);
   if (Runs(options_.rewarp.use))
-    m = Rewarped(Valid(features0.resized), Valid(features1.resized), std::move(m), &features1);
+    m = Rewarped(features0.resized.Valid(), features1.resized.Valid(), std::move(m), &features1);
   MapToOriginal(m.keypoints0, features0.resized.transform);
   MapToOriginal(m.keypoints1, features1.resized.transform);
   return m;
@@ -146,7 +143,7 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
                           const ImageFeatures* features1) {
   const RewarpOptions& o = options_.rewarp;
   const std::optional<RewarpPlan> plan =
-      PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), image1.size(), o);
+      PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), o);
   if (!plan) return first;
   const ImageView view = WarpView(image0, plan->H, image1.size());
   std::shared_ptr<ImageFeatures> made;  // image 1's extract, when not given

@@ -13,12 +13,6 @@ namespace eto {
 
 namespace {
 
-// Centres of the corner pixels of an image, in order around it.
-std::array<cv::Point2d, 4> Corners(const cv::Size& size) {
-  const double w = size.width - 1.0, h = size.height - 1.0;
-  return {cv::Point2d(0, 0), cv::Point2d(w, 0), cv::Point2d(w, h), cv::Point2d(0, h)};
-}
-
 // Largest area change kept: beyond it the warped image is mostly too small to match.
 constexpr double kMaxAreaRatio = 64.0;
 
@@ -38,18 +32,17 @@ double HomographyDistortion(const cv::Matx33d& H, const cv::Size& size0) {
   const cv::Point2d centre((size0.width - 1) / 2.0, (size0.height - 1) / 2.0);
   const cv::Point2d shift = ApplyHomography(H, centre) - centre;
   double worst = 0;
-  for (const cv::Point2d& c : Corners(size0))
+  for (const cv::Point2d& c : ImageCorners(size0))
     worst = std::max(worst, cv::norm(ApplyHomography(H, c) - (c + shift)));
   return worst / std::hypot(size0.width, size0.height);
 }
 
 std::optional<RewarpPlan> PlanRewarp(const std::vector<cv::Point2f>& points0,
                                      const std::vector<cv::Point2f>& points1,
-                                     const cv::Size& size0, const cv::Size& size1,
-                                     const RewarpOptions& options) {
+                                     const cv::Size& size0, const RewarpOptions& options) {
   options.Check();
   ETO_CHECK(points0.size() == points1.size(), "{} vs {} points", points0.size(), points1.size());
-  if (static_cast<int>(points0.size()) < options.min_inliers || size1.area() == 0) return std::nullopt;
+  if (static_cast<int>(points0.size()) < options.min_inliers) return std::nullopt;
   HomographyOptions fit_options;
   fit_options.threshold_px = options.ransac_px;
   const std::optional<HomographyFit> fit = EstimateHomography(points0, points1, fit_options);
@@ -58,7 +51,7 @@ std::optional<RewarpPlan> PlanRewarp(const std::vector<cv::Point2f>& points0,
   // Image 0's corners must stay in front (positive projective depth) and keep their turning
   // direction: otherwise H folds the image or sends part of it to infinity.
   std::array<cv::Point2d, 4> q;
-  const std::array<cv::Point2d, 4> c = Corners(size0);
+  const std::array<cv::Point2d, 4> c = ImageCorners(size0);
   for (int i = 0; i < 4; ++i) {
     const cv::Vec3d h = H * cv::Vec3d(c[i].x, c[i].y, 1.0);
     if (!(h[2] > 1e-12)) return std::nullopt;

@@ -50,14 +50,13 @@ struct RewarpPlan {
   double distortion = 0;
 };
 
-// The plan for the first pass's correspondences (pixels of images of size0 and size1), or
+// The plan for the first pass's correspondences (points0 in an image of size0), or
 // nullopt when there is nothing to gain or nothing to trust: too few homography inliers, a
 // homography that folds image 0 or sends part of it to infinity, an area change beyond
 // 64x, or a distortion under options.min_distortion.
 std::optional<RewarpPlan> PlanRewarp(const std::vector<cv::Point2f>& points0,
                                      const std::vector<cv::Point2f>& points1,
-                                     const cv::Size& size0, const cv::Size& size1,
-                                     const RewarpOptions& options);
+                                     const cv::Size& size0, const RewarpOptions& options);
 
 // `image` warped by `to_view` (a map of its pixels, pixel centres at integers) onto a
 // `canvas`-sized view, black where the image does not reach. A shrinking warp first

@@ -58,28 +58,28 @@ TEST(PlanRewarp, FindsTheHomographyAndRefusesWhatItCannotTrust) {
   std::vector<cv::Point2f> p0, p1;
   const cv::Matx33d out = Similarity(0.5, 30, size);  // image 1 zoomed out and turned
   Correspondences(out, size, size, p0, p1);
-  const auto plan = PlanRewarp(p0, p1, size, size, o);
+  const auto plan = PlanRewarp(p0, p1, size, o);
   ASSERT_TRUE(plan);
   EXPECT_LT(MeanCornerError(plan->H, out, size), 1e-3);
   EXPECT_EQ(plan->inliers, static_cast<int>(p0.size()));
-  const auto inverse = PlanRewarp(p1, p0, size, size, o);  // the same pair swapped: a zoom-in
+  const auto inverse = PlanRewarp(p1, p0, size, o);  // the same pair swapped: a zoom-in
   ASSERT_TRUE(inverse);
   EXPECT_LT(MeanCornerError(inverse->H, out.inv(), size), 1e-3);
 
   Correspondences(Similarity(1.02, 1, size, 0, {20, 5}), size, size, p0, p1);
-  EXPECT_FALSE(PlanRewarp(p0, p1, size, size, o)) << "a near translation is left alone";
+  EXPECT_FALSE(PlanRewarp(p0, p1, size, o)) << "a near translation is left alone";
   o.min_distortion = 0;
-  EXPECT_TRUE(PlanRewarp(p0, p1, size, size, o)) << "unless asked";
+  EXPECT_TRUE(PlanRewarp(p0, p1, size, o)) << "unless asked";
 
   const cv::Matx33d mirror(-1, 0, size.width - 1, 0, 1, 0, 0, 0, 1);
   Correspondences(mirror * Similarity(0.7, 20, size), size, size, p0, p1);
-  EXPECT_FALSE(PlanRewarp(p0, p1, size, size, o)) << "a mirror folds the image";
+  EXPECT_FALSE(PlanRewarp(p0, p1, size, o)) << "a mirror folds the image";
   Correspondences(Similarity(0.1, 0, size), size, size, p0, p1);
-  EXPECT_FALSE(PlanRewarp(p0, p1, size, size, o)) << "100x less area";
+  EXPECT_FALSE(PlanRewarp(p0, p1, size, o)) << "100x less area";
   Correspondences(out, size, size, p0, p1);
   p0.resize(10);
   p1.resize(10);
-  EXPECT_FALSE(PlanRewarp(p0, p1, size, size, o)) << "too few to trust";
+  EXPECT_FALSE(PlanRewarp(p0, p1, size, o)) << "too few to trust";
 
   o.min_inliers = 4;
   EXPECT_THROW(o.Check(), InvalidInput);

@@ -36,8 +36,9 @@ struct ViewSearchOptions {
   // sideways round a facade), t < 1 narrows image 1 to t of its width. In [0.1, 10].
   std::vector<double> tilts = {1.0};
   // Views are tried rotation by rotation, each with every scale, each of those with every
-  // tilt, starting from (first rotation, first scale, first tilt). The search stops at the first view whose matches have at least
-  // min_inliers fundamental-matrix inliers making up at least accept_inlier_ratio of them.
+  // tilt, starting from (first rotation, first scale, first tilt). The search stops at the
+  // first view whose matches have at least min_inliers fundamental-matrix inliers making up
+  // at least accept_inlier_ratio of them.
   double accept_inlier_ratio = 0.5;
   int min_inliers = 30;
   // RANSAC threshold of the fundamental matrix, in pixels of image 1 after the resize.

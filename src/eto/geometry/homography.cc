@@ -64,11 +64,14 @@ cv::Matx33d NormalizeHomography(const cv::Matx33d& H) {
   return H * (1.0 / n);
 }
 
+std::array<cv::Point2d, 4> ImageCorners(const cv::Size& size) {
+  const double w = size.width - 1.0, h = size.height - 1.0;
+  return {cv::Point2d(0, 0), cv::Point2d(w, 0), cv::Point2d(w, h), cv::Point2d(0, h)};
+}
+
 double MeanCornerError(const cv::Matx33d& H_est, const cv::Matx33d& H_gt, const cv::Size& size0) {
-  const double w = size0.width - 1.0, h = size0.height - 1.0;
-  const cv::Point2d corners[4] = {{0, 0}, {w, 0}, {w, h}, {0, h}};
   double sum = 0.0;
-  for (const auto& c : corners) {
+  for (const auto& c : ImageCorners(size0)) {
     const cv::Point2d d = ApplyHomography(H_est, c) - ApplyHomography(H_gt, c);
     sum += std::hypot(d.x, d.y);
   }

@@ -3,6 +3,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,6 +50,9 @@ cv::Point2d ApplyHomography(const cv::Matx33d& H, const cv::Point2d& p);
 // H scaled so H(2,2) = 1 (or by its Frobenius norm when H(2,2) is ~0). A homography is
 // only defined up to scale; this fixes one representative.
 cv::Matx33d NormalizeHomography(const cv::Matx33d& H);
+
+// The centres of an image's corner pixels, around it: (0,0), (w-1,0), (w-1,h-1), (0,h-1).
+std::array<cv::Point2d, 4> ImageCorners(const cv::Size& size);
 
 // Mean distance between the four image corners (centres of the corner pixels: (0,0),
 // (w-1,0), (w-1,h-1), (0,h-1)) of an image of `size0` warped by H_est and by H_gt, in pixels
