@@ -85,6 +85,7 @@ set(ETO_TORCH_SOURCES ${ETO_TORCH_CORE_SOURCES}
 set(ETO_SOURCES ${ETO_CORE_SOURCES}
   src/eto/image/image.cc
   src/eto/image/synthetic.cc
+  src/eto/data/room_scenes.cc
   src/eto/geometry/homography.cc
   src/eto/geometry/patch_alignment.cc
   src/eto/geometry/pose.cc
@@ -210,6 +211,7 @@ if(ETO_BUILD_TESTS)
     src/eto/model/network_test.cc
     src/eto/data/homography_pairs_test.cc
     src/eto/data/ground_truth_test.cc
+    src/eto/data/room_scenes_test.cc
     src/eto/train/train_test.cc
     src/eto/batch/batch_test.cc
     cmake/package_test.cc

@@ -43,6 +43,8 @@ void AddMatchPairsCommand(CLI::App& app);
 void AddPackPhotosCommand(CLI::App& app);
 // eto sample-pairs: a recipe's synthetic pairs with their ground truth, as PNGs.
 void AddSamplePairsCommand(CLI::App& app);
+// eto render-rooms: generated rooms with depth and poses (eto/data/room_scenes.h).
+void AddRenderRoomsCommand(CLI::App& app);
 #endif
 
 }  // namespace eto::cli

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   eto::cli::AddPlotCommand(app);
   eto::cli::AddPackPhotosCommand(app);
   eto::cli::AddSamplePairsCommand(app);
+  eto::cli::AddRenderRoomsCommand(app);
 #endif
   eto::cli::AddModelCommand(app);
   eto::cli::AddBenchCommand(app);

@@ -3,6 +3,7 @@
 // eto validate --config FILE --model FILE [--pairs N] (OpenCV build)
 // eto pack-photos --photos DIR --out FILE.etop (OpenCV build)
 // eto sample-pairs --config FILE --out DIR [--count N] [--first I] [--validation] (OpenCV build)
+// eto render-rooms --photos DIR --out ROOT [--rooms N] [--validation] (OpenCV build)
 #include <fmt/format.h>
 
 #include <filesystem>
@@ -130,6 +131,9 @@ void AddTrainCommand(CLI::App& app) {
 #include <opencv2/imgproc.hpp>
 
 #include "eto/data/ground_truth.h"
+#include "eto/data/room_scenes.h"
+#include "eto/image/image.h"
+#include "eto/util/progress.h"
 #include "eto/util/fs.h"
 
 namespace eto::cli {
@@ -303,6 +307,69 @@ void AddSamplePairsCommand(CLI::App& app) {
       ETO_REQUIRE(cv::imwrite(path, canvas), "could not write {}", path);
     }
     fmt::print("wrote {} pairs to {}\n", a->count, a->out);
+  });
+}
+
+// Generated rooms with depth and poses (eto/data/room_scenes.h): training pairs with 3D
+// geometry for `depth_pairs`, or a held-apart pose evaluation set.
+void AddRenderRoomsCommand(CLI::App& app) {
+  struct Args {
+    std::string photos, out, size = "640x480";
+    int64_t rooms = 100, first = 0;
+    int cache_side = 560, validation_every = 20;
+    bool validation = false;
+    data::RoomOptions room;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* cmd = app.add_subcommand(
+      "render-rooms",
+      "Render box-shaped rooms textured with photos, with depth and camera poses, in ScanNet's "
+      "layout: OUT/pairs.txt trains (depth_pairs, depth_layout scannet), OUT/pairs_with_gt.txt "
+      "evaluates (eto eval pose)");
+  cmd->add_option("--photos", a->photos, "folder of photos to texture the rooms with")->required();
+  cmd->add_option("--out,-o", a->out, "folder to write the rooms and pair lists into")->required();
+  cmd->add_option("--rooms,-n", a->rooms, "rooms to render")->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{1000000}));
+  cmd->add_option("--first", a->first, "index of the first room (rooms are drawn by seed and index)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--validation", a->validation,
+                "texture with the photos training holds apart (every --validation-every-th) "
+                "instead of the training ones: an evaluation set");
+  cmd->add_option("--validation-every", a->validation_every,
+                  "every n-th photo is held apart, as in the training recipes")->capture_default_str();
+  cmd->add_option("--cache-side", a->cache_side, "shorter side the photos are loaded at (px)")
+      ->capture_default_str();
+  cmd->add_option("--size", a->size, "view size WxH")->capture_default_str();
+  cmd->add_option("--views", a->room.views, "views per room")->capture_default_str();
+  cmd->add_option("--pairs-per-room", a->room.pairs_per_room, "at most this many pairs a room")
+      ->capture_default_str();
+  cmd->add_option("--min-overlap", a->room.min_overlap, "least covisible share of a kept pair")
+      ->capture_default_str();
+  cmd->add_option("--max-overlap", a->room.max_overlap, "largest covisible share of a kept pair")
+      ->capture_default_str();
+  cmd->add_option("--seed", a->room.seed, "seed of the rooms")->capture_default_str();
+  cmd->callback([a] {
+    const ResizeOptions size = ResizeOptions::Parse(a->size);
+    ETO_REQUIRE(size.mode == ResizeOptions::Mode::kFixed, "--size must be WxH, got '{}'", a->size);
+    a->room.width = size.width;
+    a->room.height = size.height;
+    a->room.Check();
+    const data::PhotoCollection collection(a->photos, 3, a->cache_side, a->validation_every);
+    const size_t n = a->validation ? collection.validation_size() : collection.train_size();
+    ETO_REQUIRE(n > 0, "'{}' has no {} photos", a->photos, a->validation ? "validation" : "training");
+    std::vector<cv::Mat> photos;
+    for (size_t i = 0; i < n; ++i)
+      photos.push_back(ToMat(a->validation ? collection.validation(i) : collection.train(i)));
+    std::filesystem::create_directories(a->out);
+    ProgressBar bar(static_cast<size_t>(a->rooms), "render rooms");
+    const int pairs = data::WriteRooms(photos, a->out, a->first, a->rooms, a->room,
+                                       [&](int64_t done, int so_far) {
+                                         bar.Update(done, fmt::format("{} pairs", so_far));
+                                       });
+    bar.Finish();
+    fmt::print("wrote {} rooms, {} pairs: {}/pairs.txt (training), {}/pairs_with_gt.txt "
+               "(eto eval pose)\n",
+               a->rooms, pairs, a->out, a->out);
   });
 }
 

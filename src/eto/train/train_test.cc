@@ -386,6 +386,25 @@ TEST(Trainer, TrainsOnDepthPosePairsInScanNetAndMegaDepthLayouts) {
   EXPECT_THROW(bad.Check(), InvalidInput);
 }
 
+TEST(Trainer, DepthShareSpreadsDepthStepsEvenly) {
+  TrainConfig c = TinyRecipe();
+  EXPECT_FALSE(IsDepthStep(c, 0));  // no depth pairs: homography pairs only
+  c.depth_pairs = "pairs.txt";
+  const auto count = [&](int steps) {
+    int n = 0;
+    for (int s = 0; s < steps; ++s) n += IsDepthStep(c, s);
+    return n;
+  };
+  EXPECT_EQ(count(10), 10);  // share 1: every step, as before the share existed
+  c.depth_share = 0.5;
+  EXPECT_EQ(count(10), 5);
+  EXPECT_NE(IsDepthStep(c, 0), IsDepthStep(c, 1));  // alternating
+  c.depth_share = 0.3;
+  EXPECT_EQ(count(100), 30);
+  c.depth_share = 0;
+  EXPECT_THROW(c.Check(), InvalidInput);
+}
+
 TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {
   const TrainConfig c = TinyRecipe();
   EXPECT_EQ(ToJson(TrainConfigFromJson(ToJson(c))), ToJson(c));

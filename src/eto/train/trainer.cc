@@ -123,6 +123,13 @@ void TrainConfig::Check() const {
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
   ETO_REQUIRE(depth_layout == "scannet" || depth_layout == "megadepth",
               "depth_layout must be scannet or megadepth, got '{}'", depth_layout);
+  ETO_REQUIRE(depth_share > 0 && depth_share <= 1, "depth_share must be in (0, 1], got {}",
+              depth_share);
+}
+
+bool IsDepthStep(const TrainConfig& c, int step) {
+  if (c.depth_pairs.empty()) return false;
+  return std::floor((step + 1) * c.depth_share) > std::floor(step * c.depth_share);
 }
 
 }  // namespace eto::train
@@ -155,7 +162,7 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
           {"foreground", c.pairs.foreground},
           {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
-          {"depth_pairs", c.depth_pairs},
+          {"depth_pairs", c.depth_pairs}, {"depth_share", c.depth_share},
           {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
           {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
@@ -199,6 +206,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("depth_layout").get_to(c.depth_layout);
     m.at("depth_root").get_to(c.depth_root);
     m.at("depth_pairs").get_to(c.depth_pairs);
+    m.at("depth_share").get_to(c.depth_share);
     m.at("stage").get_to(c.stage);
     m.at("batch_size").get_to(c.batch_size);
     m.at("steps").get_to(c.steps);
@@ -359,7 +367,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
       idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
     torch::Tensor image0, image1;
     std::unique_ptr<data::GroundTruth> gt;
-    if (depth_pairs) {
+    if (depth_pairs && IsDepthStep(c, step)) {
 #ifdef ETO_WITH_OPENCV
       auto b = depth_pairs->Load(idx, c.pairs, c.seed, device);
       image0 = b.image0;

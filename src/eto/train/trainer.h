@@ -39,6 +39,10 @@ struct TrainConfig {
   // set, training batches come from them (validation still uses synthetic pairs from
   // `photos`). depth_layout: "scannet" or "megadepth".
   std::string depth_layout = "scannet", depth_root, depth_pairs;
+  // With depth_pairs: the share of steps whose batch comes from them, in (0, 1]; the other
+  // steps train on homography pairs from `photos` (steps are assigned evenly: step s is a
+  // depth step when floor((s + 1) * share) > floor(s * share)).
+  double depth_share = 1.0;
   // Optimisation.
   std::string stage = "coarse";  // coarse, fine, end2end
   int batch_size = 4;
@@ -68,6 +72,8 @@ TrainConfig LoadTrainConfig(const std::string& path);
 
 // The learning rate at `step`: linear warm-up, then cosine decay to lr * min_lr_ratio.
 double LearningRate(const TrainConfig& c, int step);
+// Whether `step` trains on the depth pairs (see TrainConfig::depth_share).
+bool IsDepthStep(const TrainConfig& c, int step);
 
 struct TrainSummary {
   int steps_done = 0;
