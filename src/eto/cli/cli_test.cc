@@ -212,6 +212,27 @@ TEST_F(Cli, SamplePairsWritesAnEvaluationSet) {
   EXPECT_EQ(r.status, 0) << r.output;
 }
 
+// `eto render-rooms` writes rooms that `eval pose` evaluates and `train` trains on (half the
+// steps from the rooms, half from homography pairs).
+TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
+  const std::string recipe = PhotoRecipe(fmt::format(
+      R"(, "width": 160, "height": 128, "steps": 2, "depth_layout": "scannet",
+         "depth_root": "{0}/rooms", "depth_pairs": "{0}/rooms/pairs.txt", "depth_share": 0.5)",
+      dir_));
+  CliRun r = Eto(fmt::format("render-rooms --photos {0}/photos --validation-every 2 --cache-side 128 "
+                             "--out {0}/rooms --rooms 2 --size 160x128 --min-overlap 0.2",
+                             dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::vector<PosePair> pairs = ReadPosePairs(dir_ + "/rooms/pairs_with_gt.txt");
+  ASSERT_FALSE(pairs.empty()) << r.output;
+  EXPECT_EQ(cv::imread(pairs[0].image0).size(), cv::Size(160, 128));
+  r = Eto(fmt::format("eval pose --pairs {}/rooms/pairs_with_gt.txt --method sift --resize none -q", dir_));
+  EXPECT_EQ(r.status, 0) << r.output;
+  r = Eto(fmt::format("train --config {0} --out {1}/run --quiet", recipe, dir_));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("trained to step 2 of 2"), std::string::npos) << r.output;
+}
+
 // `eto plot-log` draws a run's curves and prints window averages of its training metrics.
 TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
   std::string log;
