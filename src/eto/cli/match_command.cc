@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "eto/cli/commands.h"
+#include "eto/image/image.h"
 #include "eto/io/image_io.h"
 #include "eto/io/matches_io.h"
 #include "eto/io/visualize.h"
@@ -32,8 +33,15 @@ void RunMatch(const MatchArgs& args) {
                  MatchInfo{args.image0, args.image1, matcher->Name(), image0.size(), image1.size(), ms});
   }
   if (!args.viz.empty()) SaveImage(args.viz, DrawMatches(image0, image1, matches));
-  fmt::print("{} matches ({} on {}x{} and {}x{}) in {:.1f} ms{}{}\n", matches.size(), matcher->Name(),
-             image0.cols, image0.rows, image1.cols, image1.rows, ms,
+  // The sizes matched at, when --resize changed them (the matches are in the originals' pixels).
+  const cv::Size s0 = ResizedSize(image0.size(), options.resize),
+                 s1 = ResizedSize(image1.size(), options.resize);
+  const std::string resized = s0 == image0.size() && s1 == image1.size()
+                                  ? ""
+                                  : fmt::format(", matched at {}x{} and {}x{}", s0.width,
+                                                s0.height, s1.width, s1.height);
+  fmt::print("{} matches ({} on {}x{} and {}x{}{}) in {:.1f} ms{}{}\n", matches.size(),
+             matcher->Name(), image0.cols, image0.rows, image1.cols, image1.rows, resized, ms,
              args.out.empty() ? "" : ", written to " + args.out,
              args.viz.empty() ? "" : ", picture in " + args.viz);
 }
