@@ -58,8 +58,11 @@ void DrawPair(const std::string& dir, const ImagePair& pair, const ImageFeatures
 
 // The rewarp's settings, for a method that runs it (eto under auto, any method under on).
 std::string RewarpSignature(const RewarpOptions& r) {
-  return fmt::format(" rewarp=ransac:{},inliers:{},distortion:{}", r.ransac_px, r.min_inliers,
-                     r.min_distortion);
+  std::string s = fmt::format(" rewarp=ransac:{},inliers:{},distortion:{}", r.ransac_px,
+                              r.min_inliers, r.min_distortion);
+  // Named only when not the default, so that databases from before the option resume.
+  if (r.compare_px != RewarpOptions{}.compare_px) s += fmt::format(",compare:{}", r.compare_px);
+  return s;
 }
 
 }  // namespace

@@ -67,6 +67,11 @@ TEST_F(Cli, MatchWritesJsonTextAndPicture) {
   ASSERT_EQ(t.status, 0) << t.output;
   const std::string text = ReadFile(dir_ + "/m.txt", "txt");
   EXPECT_GT(std::count(text.begin(), text.end(), '\n'), 100);
+  EXPECT_EQ(t.output.find("matched at"), std::string::npos) << t.output;  // not resized
+  const CliRun small = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --resize 320", dir_));
+  ASSERT_EQ(small.status, 0) << small.output;
+  EXPECT_NE(small.output.find("on 640x480 and 640x480, matched at 320x240 and 320x240"),
+            std::string::npos) << small.output;
 }
 
 TEST_F(Cli, BadInputsGiveClearErrorsAndExitCode2) {

@@ -92,6 +92,10 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
                   "rewarp: only pairs whose homography moves image 0's corners this far from a "
                   "translation (fraction of its diagonal; 0: every pair)")
       ->capture_default_str();
+  cmd->add_option("--rewarp-compare-px", flags.options.rewarp.compare_px,
+                  "rewarp: the second pass is kept when a fundamental matrix at this threshold "
+                  "(px) explains more of its matches than of the first pass's")
+      ->capture_default_str();
   cmd->add_option("--peak-radius", flags.options.peak_radius,
                   "eto: refined target = soft-argmax over the window cells within this many "
                   "cells of the peak; 0: the whole window (default: the model's)");

@@ -161,8 +161,8 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
     inside[i] = p.x >= 0 && p.y >= 0 && p.x <= image0.cols - 1 && p.y <= image0.rows - 1;
   }
   KeepFlagged(second, inside);
-  if (FundamentalInliers(second.keypoints0, second.keypoints1, o.ransac_px) <=
-      FundamentalInliers(first.keypoints0, first.keypoints1, o.ransac_px))
+  if (FundamentalInliers(second.keypoints0, second.keypoints1, o.compare_px) <=
+      FundamentalInliers(first.keypoints0, first.keypoints1, o.compare_px))
     return first;
   return second;
 }

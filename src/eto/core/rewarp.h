@@ -24,9 +24,10 @@ namespace eto {
 struct RewarpOptions {
   // On by default for eto (models/README.md has the validation figures).
   StageUse use = StageUse::kAuto;
-  // RANSAC threshold of the first pass's homography fit and of the fundamental matrices
-  // that compare the passes, in pixels of the (resized) images.
+  // RANSAC threshold of the first pass's homography fit, in pixels of the (resized) images.
   double ransac_px = 3.0;
+  // RANSAC threshold of the fundamental matrices that compare the two passes (pixels).
+  double compare_px = 3.0;
   // The homography needs at least this many inliers to be trusted.
   int min_inliers = 20;
   // Only pairs whose homography bends image 0 by at least this much are matched again

@@ -83,6 +83,9 @@ TEST(PlanRewarp, FindsTheHomographyAndRefusesWhatItCannotTrust) {
 
   o.min_inliers = 4;
   EXPECT_THROW(o.Check(), InvalidInput);
+  o = RewarpOptions{};
+  o.compare_px = 0;
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 TEST(WarpView, PutsEachPixelWhereItsMapSays) {
