@@ -246,7 +246,7 @@ RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const Ro
   const int n_boxes = std::uniform_int_distribution<int>(o.boxes_min, o.boxes_max)(rng);
   for (int b = 0; b < n_boxes; ++b) {
     cv::Vec3d size(uniform(o.box_min, o.box_max), uniform(o.box_min, o.box_max),
-                   uniform(o.box_min, std::min(o.box_max, room[2] - 1.0)));
+                   uniform(o.box_min, std::max(o.box_min, std::min(o.box_max, room[2] - 1.0))));
     cv::Vec3d lo(uniform(0.05, room[0] - size[0] - 0.05), uniform(0.05, room[1] - size[1] - 0.05),
                  0.0);
     if (uniform(0, 1) < 0.3) lo[2] = uniform(0.6, std::max(0.61, room[2] - size[2] - 0.3));
