@@ -60,8 +60,10 @@ void DrawPair(const std::string& dir, const ImagePair& pair, const ImageFeatures
 std::string RewarpSignature(const RewarpOptions& r) {
   std::string s = fmt::format(" rewarp=ransac:{},inliers:{},distortion:{}", r.ransac_px,
                               r.min_inliers, r.min_distortion);
-  // Named only when not the default, so that databases from before the option resume.
-  if (r.compare_px != RewarpOptions{}.compare_px) s += fmt::format(",compare:{}", r.compare_px);
+  // Named only when the passes are compared at another threshold than the homography's (as
+  // before these options), so that older databases resume.
+  if (r.compare_px != r.ransac_px)
+    s += fmt::format(",compare:{},planar:{}", r.compare_px, r.planar_share);
   return s;
 }
 

@@ -96,6 +96,11 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
                   "rewarp: the second pass is kept when a fundamental matrix at this threshold "
                   "(px) explains more of its matches than of the first pass's")
       ->capture_default_str();
+  cmd->add_option("--rewarp-planar-share", flags.options.rewarp.planar_share,
+                  "rewarp: --rewarp-compare-px applies to pairs whose homography explains at "
+                  "least this share of the first pass's matches; the others compare at 3 px (the "
+                  "homography's threshold)")
+      ->capture_default_str();
   cmd->add_option("--peak-radius", flags.options.peak_radius,
                   "eto: refined target = soft-argmax over the window cells within this many "
                   "cells of the peak; 0: the whole window (default: the model's)");

@@ -161,8 +161,10 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
     inside[i] = p.x >= 0 && p.y >= 0 && p.x <= image0.cols - 1 && p.y <= image0.rows - 1;
   }
   KeepFlagged(second, inside);
-  if (FundamentalInliers(second.keypoints0, second.keypoints1, o.compare_px) <=
-      FundamentalInliers(first.keypoints0, first.keypoints1, o.compare_px))
+  const bool planar = plan->inliers >= o.planar_share * static_cast<double>(first.size());
+  const double compare_px = planar ? o.compare_px : o.ransac_px;
+  if (FundamentalInliers(second.keypoints0, second.keypoints1, compare_px) <=
+      FundamentalInliers(first.keypoints0, first.keypoints1, compare_px))
     return first;
   return second;
 }

@@ -25,6 +25,8 @@ constexpr double kPreShrinkBelow = 0.75;
 void RewarpOptions::Check() const {
   ETO_REQUIRE(ransac_px > 0, "rewarp: ransac_px must be positive, got {}", ransac_px);
   ETO_REQUIRE(compare_px > 0, "rewarp: compare_px must be positive, got {}", compare_px);
+  ETO_REQUIRE(planar_share >= 0 && planar_share <= 1, "rewarp: planar_share must be in [0, 1], got {}",
+              planar_share);
   ETO_REQUIRE(min_inliers >= 8, "rewarp: min_inliers must be at least 8, got {}", min_inliers);
   ETO_REQUIRE(min_distortion >= 0, "rewarp: min_distortion must be >= 0, got {}", min_distortion);
 }

@@ -9,7 +9,8 @@
 // the zoom on its way back: on held-apart validation pairs the 1-px point accuracy fell
 // 48.4 -> 45.5 % where warping image 0 raised it to 64.7 %; models/README.md.)
 // The second pass is kept only when a fundamental matrix explains more of its matches than
-// of the first pass's, so a scene far from one plane keeps its first-pass matches.
+// of the first pass's (at 1 px when the scene is near-planar, 3 px otherwise), so a scene far
+// from one plane keeps its first-pass matches.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -26,8 +27,13 @@ struct RewarpOptions {
   StageUse use = StageUse::kAuto;
   // RANSAC threshold of the first pass's homography fit, in pixels of the (resized) images.
   double ransac_px = 3.0;
-  // RANSAC threshold of the fundamental matrices that compare the two passes (pixels).
-  double compare_px = 3.0;
+  // RANSAC threshold of the fundamental matrices that compare the two passes (pixels), for
+  // pairs whose homography explains at least planar_share of the first pass's matches (a
+  // near-planar scene); the others compare at ransac_px. The tight threshold favours a
+  // second pass with fewer but more precise matches; on a 3D scene it would favour the one
+  // plane the warp flattens, hence the share (session 10, models/README.md).
+  double compare_px = 1.0;
+  double planar_share = 0.5;
   // The homography needs at least this many inliers to be trusted.
   int min_inliers = 20;
   // Only pairs whose homography bends image 0 by at least this much are matched again

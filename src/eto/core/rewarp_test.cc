@@ -86,6 +86,9 @@ TEST(PlanRewarp, FindsTheHomographyAndRefusesWhatItCannotTrust) {
   o = RewarpOptions{};
   o.compare_px = 0;
   EXPECT_THROW(o.Check(), InvalidInput);
+  o = RewarpOptions{};
+  o.planar_share = 1.5;
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 TEST(WarpView, PutsEachPixelWhereItsMapSays) {
