@@ -13,6 +13,7 @@
 #include <random>
 #include <sstream>
 
+#include "eto/geometry/pose.h"
 #include "eto/image/image.h"
 #include "eto/io/image_io.h"
 #include "eto/model/image_tensor.h"
@@ -106,9 +107,8 @@ DepthPairs::View ScanNetPairs::ReadView(size_t index, int k) const {
 cv::Matx44d ScanNetPairs::RelativePose(size_t index) const {
   const Pair& pair = pairs_[index];
   const std::string dir = root_ + "/" + pair.scene;
-  // Camera-to-world poses P0, P1: X1 = P1^-1 P0 X0.
-  return ReadPose(dir + "/pose/" + pair.frame1 + ".txt").inv() *
-         ReadPose(dir + "/pose/" + pair.frame0 + ".txt");
+  return CameraToCamera(ReadPose(dir + "/pose/" + pair.frame0 + ".txt"),
+                        ReadPose(dir + "/pose/" + pair.frame1 + ".txt"));
 }
 
 std::string MegaDepthPairs::DepthPath(const std::string& image_path) {

@@ -12,6 +12,7 @@
 #include <limits>
 #include <random>
 
+#include "eto/geometry/pose.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 
@@ -228,10 +229,6 @@ void RoomOptions::Check() const {
   ETO_REQUIRE(supersample >= 1 && supersample <= 4, "supersample must be 1..4, got {}", supersample);
 }
 
-cv::Matx44d RelativePose(const cv::Matx44d& cam0_to_world, const cv::Matx44d& cam1_to_world) {
-  return cam1_to_world.inv() * cam0_to_world;
-}
-
 RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const RoomOptions& o) {
   o.Check();
   ETO_REQUIRE(!photos.empty(), "rooms need at least one photo to texture them");
@@ -356,7 +353,7 @@ int WriteRooms(const std::vector<cv::Mat>& photos, const std::string& root, int6
     }
     for (const auto& [i, j] : scene.pairs) {
       list += fmt::format("{} {:02d} {:02d}\n", name, i, j);
-      const cv::Matx44d T = RelativePose(scene.views[i].cam_to_world, scene.views[j].cam_to_world);
+      const cv::Matx44d T = CameraToCamera(scene.views[i].cam_to_world, scene.views[j].cam_to_world);
       gt_list += fmt::format("{0}/color/{1:02d}.jpg {0}/color/{2:02d}.jpg 0 0 {3} {3} {4}\n", name,
                              i, j, matrix_text(scene.K.val, 9), matrix_text(T.val, 16));
       ++pairs;

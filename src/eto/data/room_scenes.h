@@ -84,7 +84,4 @@ int WriteRooms(const std::vector<cv::Mat>& photos, const std::string& root, int6
                int64_t count, const RoomOptions& options,
                const std::function<void(int64_t, int)>& progress = {});
 
-// X1 = T X0 between two camera-to-world poses.
-cv::Matx44d RelativePose(const cv::Matx44d& cam0_to_world, const cv::Matx44d& cam1_to_world);
-
 }  // namespace eto::data

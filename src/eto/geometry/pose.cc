@@ -119,6 +119,10 @@ std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
   return errors;
 }
 
+cv::Matx44d CameraToCamera(const cv::Matx44d& cam0_to_world, const cv::Matx44d& cam1_to_world) {
+  return cam1_to_world.inv() * cam0_to_world;
+}
+
 double PoseErrorDeg(const cv::Matx33d& R_gt, const cv::Vec3d& t_gt, const cv::Matx33d& R_est,
                     const cv::Vec3d& t_est) {
   return std::max(RotationErrorDeg(R_gt, R_est), TranslationErrorDeg(t_gt, t_est));

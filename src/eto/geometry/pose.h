@@ -54,6 +54,10 @@ std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
                                    const cv::Matx33d& K0, const cv::Matx33d& K1,
                                    const cv::Matx33d& R, const cv::Vec3d& t);
 
+// The relative pose T_0to1 (X1 = T X0) of two cameras given as camera-to-world poses P0, P1
+// (ScanNet's pose files): P1^-1 P0.
+cv::Matx44d CameraToCamera(const cv::Matx44d& cam0_to_world, const cv::Matx44d& cam1_to_world);
+
 // max(rotation error, translation error), the pose error of the LoFTR/SuperGlue protocol.
 double PoseErrorDeg(const cv::Matx33d& R_gt, const cv::Vec3d& t_gt, const cv::Matx33d& R_est,
                     const cv::Vec3d& t_est);
