@@ -196,7 +196,8 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
     const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
                                             q.view({B * N, C}), e, H, bool(conf_));
     r.weights = a.weights.view({B, N, K});
-    r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride, PeakRadius());
+    r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride,
+                                        SoftArgmaxRadius(*this, peak_radius_));
     if (conf_) {
       const auto message = CountedLinear(merge_, a.message.view({B, N, C}));
       r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
@@ -216,7 +217,8 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
       std::sqrt(double(D));                                                       // [BN, K, H]
   const auto attn = torch::softmax(logits, 1);                                  // over K
   r.weights = attn.mean(-1).view({B, N, K});
-  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride, PeakRadius());
+  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride,
+                                      SoftArgmaxRadius(*this, peak_radius_));
   if (conf_) {
     // The attended message sum_k attn_kh (g + e)_kh: the diagonal head blocks of attn^T g,
     // plus attn_h^T e_h.
@@ -261,7 +263,7 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
   const auto expected = torch::matmul(heat.unsqueeze(1), w1).squeeze(1);
   r.weights = heat.view({B, N, K});
   r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, r.stride,
-                                      is_training() ? 0 : peak_radius_);
+                                      SoftArgmaxRadius(*this, peak_radius_));
   r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1)))
                .view({B, N});
   return r;

@@ -48,6 +48,13 @@ torch::Tensor SnapToFineCell(const torch::Tensor& xy);
 torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor& offsets,
                                int stride, int peak_radius);
 
+// The peak radius a refinement module's WindowSoftArgmax uses: its inference setting
+// `peak_radius` in eval mode; 0 (the whole window, the paper's loss) in training mode,
+// whatever the setting.
+inline int SoftArgmaxRadius(const torch::nn::Module& module, int peak_radius) {
+  return module.is_training() ? 0 : peak_radius;
+}
+
 // The heat map a refinement should produce for a true target at `target_offset` [B, N, 2]
 // (pixels from the window centre): its bilinear split over the (up to) four window cells
 // around it, w_k = max(0, 1 - |dx_k| / stride) * max(0, 1 - |dy_k| / stride), [B, N, K].
@@ -70,13 +77,11 @@ class UniRefinementImpl : public torch::nn::Module {
   // query [B, N, dim]: source features at the matches' anchors; target [B, dim, h, w]: the
   // full target map of the lattice's level.
   Refined forward(const torch::Tensor& query, const torch::Tensor& target, const torch::Tensor& P_t);
-  // WindowSoftArgmax's peak radius (EtoConfig::peak_radius; checked by the config). An
-  // inference setting: in training mode the soft-argmax always spans the whole window (the
-  // paper's loss), whatever the setting.
+  // WindowSoftArgmax's peak radius at inference (EtoConfig::peak_radius; checked by the
+  // config; SoftArgmaxRadius).
   void SetPeakRadius(int radius) { peak_radius_ = radius; }
 
  private:
-  int PeakRadius() const { return is_training() ? 0 : peak_radius_; }
   int window_, heads_, peak_radius_;
   Lattice lattice_;
   torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};

@@ -1,7 +1,9 @@
 #include "eto/train/trainer.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cmath>
@@ -121,8 +123,9 @@ void TrainConfig::Check() const {
   ETO_REQUIRE(log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
               "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
-  ETO_REQUIRE(depth_layout == "scannet" || depth_layout == "megadepth",
-              "depth_layout must be scannet or megadepth, got '{}'", depth_layout);
+  const std::vector<std::string> layouts = data::DepthLayoutNames();
+  ETO_REQUIRE(std::find(layouts.begin(), layouts.end(), depth_layout) != layouts.end(),
+              "depth_layout must be {}, got '{}'", fmt::join(layouts, " or "), depth_layout);
   ETO_REQUIRE(depth_share > 0 && depth_share <= 1, "depth_share must be in (0, 1], got {}",
               depth_share);
 }
