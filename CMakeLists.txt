@@ -147,7 +147,7 @@ target_link_libraries(eto PRIVATE eto_lib CLI11::CLI11)
 # ETO_MODEL (cache) overrides it; left empty, a build directory follows the shipped model
 # when a newer one replaces it (a cached path would keep naming the old file).
 set(ETO_MODEL "" CACHE FILEPATH "weights file the eto method uses without --model (empty: the shipped model)")
-set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-e2e-448/checkpoint/model.etow")
+set(ETO_DEFAULT_MODEL "${CMAKE_CURRENT_SOURCE_DIR}/models/training/cpu-rooms-mix/checkpoint/model.etow")
 if(ETO_MODEL)
   set(ETO_DEFAULT_MODEL "${ETO_MODEL}")
 endif()
