@@ -80,8 +80,12 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
                 "0,90,180,-90 (default 0,90,-90); the first view with enough fundamental-matrix "
                 "inliers wins");
   add_view_list("--view-tilts", views.tilts, ViewSearchOptions::ParseTilts,
-                "view search: simulated tilts to try along x, e.g. 1,2.5,0.4 (> 1 narrows image 0 "
-                "to 1/t of its width, < 1 image 1 to t; default 1: none)");
+                "view search: simulated tilts to try, e.g. 1,2.5,0.4 (> 1 narrows image 0 to 1/t "
+                "along each --view-tilt-directions, < 1 image 1 to t; default 1: none)");
+  add_view_list("--view-tilt-directions", views.tilt_directions,
+                ViewSearchOptions::ParseTiltDirections,
+                "view search: directions the tilts narrow along, degrees counter-clockwise from x "
+                "in [0, 180), e.g. 0,45,90,135 (ASIFT's; default 0: the width only)");
   cmd->add_option_function<std::string>(
          "--rewarp",
          [&flags](const std::string& v) { flags.options.rewarp.use = ParseStageUse(v, "--rewarp"); },

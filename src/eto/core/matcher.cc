@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <tuple>
 
 #include "eto/geometry/homography.h"
 #include "eto/util/check.h"
@@ -76,29 +77,34 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
   struct View {
     int rotation;
-    double scale, tilt;
+    double scale, tilt, direction;
   };
   std::vector<View> views;  // in search order
   for (int rotation : s.rotations)
     for (double scale : s.scales)
-      for (double tilt : s.tilts) views.push_back({rotation, scale, tilt});
+      for (double tilt : s.tilts)
+        for (double direction : s.tilt_directions) {
+          views.push_back({rotation, scale, tilt, tilt == 1.0 ? 0.0 : direction});
+          if (tilt == 1.0) break;  // no tilt has no direction: one view
+        }
   // Image 1 is only ever shrunk or narrowed, never turned: one view (and its features) per
-  // (scale, narrowing).
+  // (scale, narrowing, direction).
   struct Image1View {
     ImageView view;
     std::shared_ptr<ImageFeatures> features;  // made once the view is big enough to match
   };
-  std::map<std::pair<double, double>, Image1View> image1_views;
+  std::map<std::tuple<double, double, double>, Image1View> image1_views;
   Matches best;
   int best_inliers = -1;
-  for (const auto& [rotation, scale, tilt] : views) {
+  for (const auto& [rotation, scale, tilt, direction] : views) {
     const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
-    auto [it, made] = image1_views.try_emplace({scale1, narrow1});
-    if (made) it->second.view = MakeView(r1.Valid(), scale1, 0, narrow1);
+    const double direction1 = narrow1 < 1 ? direction : 0.0;
+    auto [it, made] = image1_views.try_emplace({scale1, narrow1, direction1});
+    if (made) it->second.view = MakeView(r1.Valid(), scale1, 0, narrow1, direction1);
     Image1View& i1 = it->second;
     const ImageView& v1 = i1.view;
-    const ImageView v0 =
-        MakeView(r0.Valid(), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt));
+    const ImageView v0 = MakeView(r0.Valid(), std::min(1.0, scale), rotation,
+                                  std::min(1.0, 1.0 / tilt), direction);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
     if (!i1.features) i1.features = ExtractAsIs(v1.image);
@@ -116,7 +122,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   }
   if (Runs(options_.rewarp.use)) {
     // Image 1's unshrunk view is image 1 itself: its features, if made, serve the rewarp.
-    const auto unshrunk = image1_views.find({1.0, 1.0});
+    const auto unshrunk = image1_views.find({1.0, 1.0, 0.0});
     const ImageFeatures* features1 =
         unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
     best = Rewarped(r0.Valid(), r1.Valid(), std::move(best), features1);

@@ -35,8 +35,13 @@ struct ViewSearchOptions {
   // image 0 to 1 / t of its width (image 1 sees the scene foreshortened: a camera moved
   // sideways round a facade), t < 1 narrows image 1 to t of its width. In [0.1, 10].
   std::vector<double> tilts = {1.0};
+  // Directions the tilts narrow along, in degrees counter-clockwise from the x axis, in
+  // [0, 180): 0 narrows the width, 90 the height, 45 and 135 the diagonals. ASIFT samples
+  // them too: a plane seen from the side is foreshortened along whatever direction the camera
+  // moved in. Every tilt other than 1 is tried along each of them (tilt 1 once).
+  std::vector<double> tilt_directions = {0.0};
   // Views are tried rotation by rotation, each with every scale, each of those with every
-  // tilt, starting from (first rotation, first scale, first tilt). The search stops at the
+  // tilt (along every direction), starting from (first rotation, first scale, first tilt). The search stops at the
   // first view whose matches have at least min_inliers fundamental-matrix inliers making up
   // at least accept_inlier_ratio of them.
   double accept_inlier_ratio = 0.5;
@@ -52,6 +57,7 @@ struct ViewSearchOptions {
   static std::vector<double> ParseScales(const std::string& text);
   static std::vector<int> ParseRotations(const std::string& text);
   static std::vector<double> ParseTilts(const std::string& text);
+  static std::vector<double> ParseTiltDirections(const std::string& text);
 };
 
 // A view of an image: its pixels and the map from the image's pixels to the view's (the
@@ -61,9 +67,14 @@ struct ImageView {
   cv::Matx33d from_image = cv::Matx33d::eye();
 };
 
-// `image` shrunk by `scale` (<= 1, area interpolation; its width by scale * narrow, narrow
-// <= 1) and then turned by `rotation` degrees counter-clockwise (a multiple of 90).
-ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narrow = 1.0);
+// `image` shrunk by `scale` (<= 1, area interpolation), narrowed to `narrow` (<= 1) of its
+// extent along the direction `narrow_deg` (degrees counter-clockwise from x: 0 narrows the
+// width, 90 the height, both by the same area resize; other directions by an affine warp onto
+// the canvas that holds the whole narrowed image, black around it, after a Gaussian blur
+// along the direction of ASIFT's sigma 0.8 sqrt(1 / narrow^2 - 1) against aliasing), and then
+// turned by `rotation` degrees counter-clockwise (a multiple of 90).
+ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narrow = 1.0,
+                   double narrow_deg = 0.0);
 
 // Fundamental-matrix RANSAC inliers of correspondences (0 with fewer than 8).
 int FundamentalInliers(const std::vector<cv::Point2f>& points0,

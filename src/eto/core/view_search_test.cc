@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <opencv2/imgproc.hpp>
+
 #include <cmath>
 #include <random>
 
@@ -67,6 +69,44 @@ TEST(MakeView, ScalingFollowsThePixelCentreConventionOfResize) {
   EXPECT_THROW(MakeView(image, 1.0, 45), InvalidInput);
 }
 
+// Narrowing along a diagonal: the whole image lands on the canvas, a bright dot goes where the
+// map says, the extent along the direction shrinks by the factor and across it is kept.
+TEST(MakeView, NarrowingAlongADiagonalMovesPixelsWhereTheMapSays) {
+  cv::Mat image(120, 160, CV_8U, cv::Scalar(0));
+  cv::circle(image, {40, 30}, 3, cv::Scalar(255), cv::FILLED);
+  const ImageView v = MakeView(image, 1.0, 0, 0.25, 45);
+  // Corners of the extent map inside the canvas, touching its bounding box.
+  double lo_x = 1e9, lo_y = 1e9, hi_x = -1e9, hi_y = -1e9;
+  for (double x : {-0.5, 159.5})
+    for (double y : {-0.5, 119.5}) {
+      const cv::Point2d q = Apply(v.from_image, x, y);
+      lo_x = std::min(lo_x, q.x), hi_x = std::max(hi_x, q.x);
+      lo_y = std::min(lo_y, q.y), hi_y = std::max(hi_y, q.y);
+    }
+  EXPECT_NEAR(lo_x, -0.5, 1e-9);
+  EXPECT_NEAR(lo_y, -0.5, 1e-9);
+  EXPECT_LE(hi_x, v.image.cols - 0.5 + 1e-9);
+  EXPECT_LE(hi_y, v.image.rows - 0.5 + 1e-9);
+  EXPECT_GT(hi_x, v.image.cols - 1.5);
+  // The dot's centre of mass is where the map puts its centre.
+  const cv::Moments m = cv::moments(v.image);
+  ASSERT_GT(m.m00, 0);
+  const cv::Point2d dot = Apply(v.from_image, 40, 30);
+  EXPECT_NEAR(m.m10 / m.m00, dot.x, 0.3);
+  EXPECT_NEAR(m.m01 / m.m00, dot.y, 0.3);
+  // 45 degrees counter-clockwise is (1, -1) / sqrt(2) with y down: lengths along it shrink to
+  // a quarter, lengths across it (1, 1) are kept.
+  const auto length = [&](cv::Point2d a, cv::Point2d b) {
+    return cv::norm(Apply(v.from_image, b.x, b.y) - Apply(v.from_image, a.x, a.y));
+  };
+  EXPECT_NEAR(length({50, 50}, {60, 40}), 0.25 * std::hypot(10, 10), 1e-9);
+  EXPECT_NEAR(length({50, 50}, {60, 60}), std::hypot(10, 10), 1e-9);
+  // 90 degrees narrows the height exactly as a resize does.
+  const ImageView tall = MakeView(image, 1.0, 0, 0.5, 90);
+  EXPECT_EQ(tall.image.size(), cv::Size(160, 60));
+  EXPECT_THROW(MakeView(image, 1.0, 0, 0.5, 180), InvalidInput);
+}
+
 TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
   ViewSearchOptions o;
   EXPECT_TRUE(o.HasViews());  // 1, 0.5 x 0, 90, -90
@@ -94,6 +134,13 @@ TEST(ViewSearchOptions, ParsesListsAndRefusesWhatItCannotDo) {
   o.tilts = {2};
   EXPECT_TRUE(o.HasViews());
   o.tilts = {1, 20};
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o.tilts = {1, 4};
+  EXPECT_EQ(ViewSearchOptions::ParseTiltDirections("0,45,90,135"),
+            (std::vector<double>{0, 45, 90, 135}));
+  o.tilt_directions = {0, 180};
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o.tilt_directions = {};
   EXPECT_THROW(o.Check(), InvalidInput);
 }
 
@@ -147,6 +194,34 @@ TEST(ViewSearch, RecoversAForeshortenedView) {
   std::printf("foreshortened to 0.2x: %zu matches, corner error %.2f px with tilts 1,4, %.2f px "
               "with the default views\n", m.size(), MeanCornerError(fit->H, H, size),
               plain_fit ? MeanCornerError(plain_fit->H, H, size) : -1.0);
+}
+
+// The same foreshortening along a diagonal: image 1 sees image 0's plane squeezed to 0.2
+// along (1, -1) / sqrt(2) (a camera moved up and to the side). The tilts along the diagonals
+// undo it (0.22 px with the shipped model); along x alone they did not (124 px; printed, not
+// asserted: a better model may need no search).
+TEST(ViewSearch, RecoversAViewForeshortenedAlongADiagonal) {
+  const cv::Size size(480, 360);
+  const cv::Mat a = testing::MakeTexturedImage(size, 10);
+  const double k = 0.8, ux = std::sqrt(0.5), uy = -std::sqrt(0.5), cx = 240, cy = 180;
+  const cv::Matx22d A(1 - k * ux * ux, -k * ux * uy, -k * ux * uy, 1 - k * uy * uy);
+  const cv::Vec2d b0 = cv::Vec2d(cx, cy) - A * cv::Vec2d(cx, cy);
+  const cv::Matx33d H(A(0, 0), A(0, 1), b0[0], A(1, 0), A(1, 1), b0[1], 1e-4, -1e-4, 1);
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  MatcherOptions o;
+  o.view_search.tilts = {1, 4};
+  o.view_search.tilt_directions = {0, 45, 90, 135};
+  const Matches m = CreateMatcher(o)->Match(a, b);
+  const auto fit = EstimateHomography(m.keypoints0, m.keypoints1, HomographyOptions{});
+  ASSERT_TRUE(fit);
+  EXPECT_GT(m.size(), 100u);
+  EXPECT_LT(MeanCornerError(fit->H, H, size), 3.0);
+  o.view_search.tilt_directions = {0};
+  const Matches along_x = CreateMatcher(o)->Match(a, b);
+  const auto x_fit = EstimateHomography(along_x.keypoints0, along_x.keypoints1, HomographyOptions{});
+  std::printf("foreshortened to 0.2x along a diagonal: %zu matches, corner error %.2f px with "
+              "tilts 1,4 along 0,45,90,135; %.2f px along x only\n", m.size(),
+              MeanCornerError(fit->H, H, size), x_fit ? MeanCornerError(x_fit->H, H, size) : -1.0);
 }
 
 }  // namespace
