@@ -93,10 +93,20 @@ Mat3 SampleHomography(int w, int h, const HomographySamplerOptions& o, std::mt19
                      s * std::cos(r), 0, 0, 0, 1).finished();
     const double tx = Uniform(rng, -o.translation, o.translation) * 2.0;
     const double ty = Uniform(rng, -o.translation, o.translation) * 2.0;
+    // Tilt: T = R(-phi) diag(f, 1) R(phi), f = 1 / t (image 1 foreshortened) or t.
+    Mat3 T = Mat3::Identity();
+    if (o.tilt_max > 1) {
+      const double t = std::exp(Uniform(rng, 0.0, std::log(o.tilt_max)));
+      const double phi = Uniform(rng, 0.0, M_PI);
+      const double f = Uniform(rng, 0.0, 1.0) < 0.5 ? 1.0 / t : t;
+      const double c = std::cos(phi), sn = std::sin(phi);
+      const Mat3 R = (Mat3() << c, -sn, 0, sn, c, 0, 0, 0, 1).finished();
+      T = R.transpose() * (Mat3() << f, 0, 0, 0, 1, 0, 0, 0, 1).finished() * R;
+    }
     // In coordinates centred on the image and scaled by half its longer side.
     const Mat3 N = (Mat3() << 1 / half, 0, 0, 0, 1 / half, 0, 0, 0, 1).finished() *
                    Translation(-cx, -cy);
-    const Mat3 Hn = Translation(tx, ty) * RS * P;
+    const Mat3 Hn = Translation(tx, ty) * RS * T * P;
     Mat3 H = N.inverse() * Hn * N;
     H /= H(2, 2);
     const double overlap =
@@ -226,6 +236,7 @@ void HomographySamplerOptions::Check() const {
   ETO_REQUIRE(perspective >= 0 && perspective < 1, "homography: perspective in [0, 1)");
   ETO_REQUIRE(translation >= 0 && translation <= 1, "homography: translation in [0, 1]");
   ETO_REQUIRE(min_overlap >= 0 && min_overlap <= 1, "homography: min_overlap in [0, 1]");
+  ETO_REQUIRE(tilt_max >= 1 && tilt_max <= 10, "homography: tilt_max in [1, 10] (1: no tilt)");
 }
 
 void PhotometricOptions::Check() const {

@@ -30,6 +30,11 @@ struct HomographySamplerOptions {
   // image 0 seen in image 1, so that a zoomed-out image 1 (all of image 0 in a small part of
   // it: Oxford's boat at 2-3x) is drawn as well.
   bool overlap_either = false;
+  // ASIFT's tilt (ours; for strongly foreshortened evaluation sets and wider training): image 1
+  // sees the scene foreshortened to 1/t along a random direction, t log-uniform in
+  // [1, tilt_max], or, with probability 1/2, image 0 does (image 1 stretched t along it). 1:
+  // none, and no random draws (so recipes without it give the pairs they gave before).
+  double tilt_max = 1.0;
   void Check() const;
 };
 

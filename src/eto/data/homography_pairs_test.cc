@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <Eigen/SVD>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -85,6 +86,41 @@ TEST(RandomHomography, OverlapEitherDrawsZoomedOutImage1) {
     EXPECT_LT(Overlap(H, 256, 192), 0.4) << seed;
     EXPECT_GE(Overlap(H.inverse(), 256, 192), o.min_overlap) << seed;
   }
+}
+
+TEST(RandomHomography, TiltForeshortensAlongARandomDirectionEitherWay) {
+  HomographySamplerOptions o;
+  o.scale_min = o.scale_max = 1.0;
+  o.rotation_deg = 0;
+  o.perspective = 0;
+  o.translation = 0;
+  o.min_overlap = 0.2;
+  o.overlap_either = true;
+  const Eigen::Matrix3d plain = RandomHomography(256, 192, o, 3);
+  EXPECT_TRUE(plain.isIdentity(1e-12));  // nothing to draw: the identity
+  o.tilt_max = 4;
+  int shrink = 0, stretch = 0, strong = 0;
+  for (uint64_t seed = 0; seed < 40; ++seed) {
+    const Eigen::Matrix3d H = RandomHomography(256, 192, o, seed);
+    EXPECT_EQ((H - RandomHomography(256, 192, o, seed)).norm(), 0.0);
+    EXPECT_NEAR(H(2, 0), 0, 1e-12);  // affine
+    // Singular values: 1 across the direction, f along it (f = 1 / t or t).
+    const Eigen::Vector2d sv =
+        Eigen::JacobiSVD<Eigen::Matrix2d>(H.topLeftCorner<2, 2>()).singularValues();
+    const bool one_first = std::abs(sv[0] - 1) < 1e-9, one_second = std::abs(sv[1] - 1) < 1e-9;
+    ASSERT_TRUE(one_first || one_second) << seed << ": " << sv.transpose();
+    const double f = one_first ? sv[1] : sv[0];
+    EXPECT_GE(std::max(f, 1 / f), 1 - 1e-9);
+    EXPECT_LE(std::max(f, 1 / f), 4 + 1e-9);
+    shrink += f < 1;
+    stretch += f > 1;
+    strong += std::max(f, 1 / f) > 2.5;
+  }
+  EXPECT_GT(shrink, 5);
+  EXPECT_GT(stretch, 5);
+  EXPECT_GT(strong, 5);
+  o.tilt_max = 0.5;
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 TEST(MakePairs, DeterministicAndImage1IsImage0SeenThroughH) {

@@ -140,7 +140,7 @@ bool IsDepthStep(const TrainConfig& c, int step) {
 namespace eto::data {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(HomographySamplerOptions, scale_min, scale_max, rotation_deg,
                                    perspective, translation, rotate90, min_overlap,
-                                   overlap_either)
+                                   overlap_either, tilt_max)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PhotometricOptions, brightness, contrast, gamma, noise,
                                    blur_prob, blur_sigma)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ForegroundOptions, probability, size_min, size_max, shift,
