@@ -82,11 +82,14 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   std::vector<View> views;  // in search order
   for (int rotation : s.rotations)
     for (double scale : s.scales)
-      for (double tilt : s.tilts)
-        for (double direction : s.tilt_directions) {
-          views.push_back({rotation, scale, tilt, tilt == 1.0 ? 0.0 : direction});
-          if (tilt == 1.0) break;  // no tilt has no direction: one view
+      for (double tilt : s.tilts) {
+        if (tilt == 1.0) {  // no tilt has no direction: one view
+          views.push_back({rotation, scale, tilt, 0.0});
+          continue;
         }
+        for (double direction : s.tilt_directions)
+          views.push_back({rotation, scale, tilt, direction});
+      }
   // Image 1 is only ever shrunk or narrowed, never turned: one view (and its features) per
   // (scale, narrowing, direction).
   struct Image1View {

@@ -132,8 +132,8 @@ ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narr
   ETO_REQUIRE(rotation % 90 == 0, "MakeView: rotation must be a multiple of 90, got {}", rotation);
   ImageView v;
   const bool along_axis = narrow == 1 || narrow_deg == 0 || narrow_deg == 90;
-  const double narrow_x = along_axis && narrow_deg == 0 ? narrow : 1.0;
-  const double narrow_y = along_axis && narrow_deg == 90 ? narrow : 1.0;
+  const double narrow_x = narrow_deg == 0 ? narrow : 1.0;
+  const double narrow_y = narrow_deg == 90 ? narrow : 1.0;
   if (scale < 1 || narrow_x < 1 || narrow_y < 1) {
     const cv::Size size(
         std::max(1, static_cast<int>(std::lround(image.cols * scale * narrow_x))),
