@@ -3,8 +3,9 @@
 #   (b) `eto validate` on 600 synthetic pairs of recipes/cpu-e2e-448.json (448x448),
 #   (c) 200 eval-synthetic pairs (640x480) and 200 wide ones (zoom 0.33-3, +-90 deg, tilt 0.45),
 #   (d) 106 generated room pairs with depth and pose (640x480),
+#   (f) the first 100 of 200 strongly foreshortened pairs (eval-synthetic-tilt: tilt up to 6, 640x480),
 # all made from the photos training holds apart (every 20th). Missing sets are generated first
-# (~7 min). Writes each command's output into OUT and prints one summary line per set.
+# (~8 min). Writes each command's output into OUT and prints one summary line per set.
 #   scripts/held-apart.sh MODEL OUT [THREADS]      (run from the repository root, after scripts/build.sh)
 set -euo pipefail
 if [[ $# -lt 2 ]]; then
@@ -23,6 +24,9 @@ mkdir -p "$out"
   --out "$sets/std" --count 200 --validation --eval-list
 [[ -f $sets/wide/pairs.txt ]] || $eto sample-pairs --config recipes/eval-synthetic-wide.json \
   --out "$sets/wide" --count 200 --validation --eval-list
+[[ -f $sets/tilt/pairs.txt ]] || $eto sample-pairs --config recipes/eval-synthetic-tilt.json \
+  --out "$sets/tilt" --count 200 --validation --eval-list
+[[ -f $sets/tilt/pairs100.txt ]] || head -101 "$sets/tilt/pairs.txt" > "$sets/tilt/pairs100.txt"
 [[ -f $sets/rooms/pairs_with_gt.txt ]] || $eto --threads "$threads" render-rooms --photos "$photos" \
   --out "$sets/rooms" --rooms 24 --validation --seed 1 --pairs-per-room 5
 
@@ -32,6 +36,8 @@ for s in std wide; do
   $eto --threads "$threads" eval homography --pairs "$sets/$s/pairs.txt" --method eto --model "$model" \
     --quiet > "$out/$s.txt"
 done
+$eto --threads "$threads" eval homography --pairs "$sets/tilt/pairs100.txt" --method eto --model "$model" \
+  --quiet > "$out/tilt.txt"
 $eto --threads "$threads" eval pose --pairs "$sets/rooms/pairs_with_gt.txt" --method eto --model "$model" \
   --quiet > "$out/rooms.txt"
 
@@ -41,7 +47,8 @@ out = sys.argv[1]
 v = json.load(open(f"{out}/validate.json"))
 print(f"(b) validate 600 (448x448)  <1/3/5 px {v['corner_acc_1']:.1f} / {v['corner_acc_3']:.1f} / "
       f"{v['corner_acc_5']:.1f} %, pt acc {v['point_acc_1px']:.1f} %, {v['mean_matches']:.0f} matches")
-for s, name in (("std", "(c) eval-synthetic 200"), ("wide", "    wide 200          ")):
+for s, name in (("std", "(c) eval-synthetic 200"), ("wide", "    wide 200          "),
+                ("tilt", "(f) tilt 100          ")):
     row = [l.split() for l in open(f"{out}/{s}.txt") if l.startswith("ALL")][0]
     print(f"{name}      <1/3/5 px {row[2]} / {row[3]} / {row[4]}, pt acc {row[5]}, "
           f"{row[6]} matches, {row[7]} ms")
