@@ -32,12 +32,10 @@ mkdir -p "$out"
 
 $eto --threads "$threads" validate --config recipes/cpu-e2e-448.json --model "$model" --pairs 600 \
   > "$out/validate.json" 2> "$out/validate.err"
-for s in std wide; do
-  $eto --threads "$threads" eval homography --pairs "$sets/$s/pairs.txt" --method eto --model "$model" \
-    --quiet > "$out/$s.txt"
+for list in std/pairs wide/pairs tilt/pairs100; do
+  $eto --threads "$threads" eval homography --pairs "$sets/$list.txt" --method eto --model "$model" \
+    --quiet > "$out/${list%%/*}.txt"
 done
-$eto --threads "$threads" eval homography --pairs "$sets/tilt/pairs100.txt" --method eto --model "$model" \
-  --quiet > "$out/tilt.txt"
 $eto --threads "$threads" eval pose --pairs "$sets/rooms/pairs_with_gt.txt" --method eto --model "$model" \
   --quiet > "$out/rooms.txt"
 
