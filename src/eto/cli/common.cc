@@ -24,6 +24,19 @@ void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& o) {
   cmd->add_option("--align-min-zncc", o.min_zncc,
                   "eto: drop matches whose aligned patches correlate less (ZNCC; -1: keep all)")
       ->capture_default_str();
+  cmd->add_option("--align-iterations", o.iterations,
+                  "eto: patch alignment's Gauss-Newton steps per match")
+      ->capture_default_str();
+  cmd->add_option("--align-blur", o.blur_sigma,
+                  "eto: Gaussian smoothing of both images before patch alignment (sigma, pixels; 0: none)")
+      ->capture_default_str();
+  cmd->add_option("--align-estimate-affine", o.estimate_affine,
+                  "eto: 1: estimate each patch's linear map with its shift (6 parameters, from the "
+                  "hypothesis' map); 0: the shift alone")
+      ->capture_default_str();
+  cmd->add_option("--align-affine-damping", o.affine_damping,
+                  "eto: with --align-estimate-affine 1, Levenberg damping of the linear map's entries")
+      ->capture_default_str();
 }
 
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help) {

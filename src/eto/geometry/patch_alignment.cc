@@ -18,6 +18,9 @@ void PatchAlignmentOptions::Check() const {
                   min_zncc <= 1,
               "patch alignment: need max_shift_px > 0, blur_sigma >= 0, min_texture >= 0, "
               "min_contrast >= 0, min_zncc <= 1");
+  ETO_REQUIRE(affine_damping >= 0 && max_affine_change > 0,
+              "patch alignment: need affine_damping >= 0 and max_affine_change > 0, got {} and {}",
+              affine_damping, max_affine_change);
 }
 
 namespace {
@@ -104,12 +107,18 @@ struct Aligner {
       t[k] = Sample(g0, x, y);
     }
     if (!Normalise(t, o.min_contrast)) return r;
+    // Parameters: the target's shift d and, with estimate_affine, the local linear map A
+    // (starting at J). One Gauss-Newton step solves the normal equations of the ZNCC residual
+    // r = s^ - t^ with the patch normalisation held fixed: dr/dp = (row - mean row) / sigma,
+    // rows [gx, gy] or [gx, gy, gx ux, gx uy, gy ux, gy uy].
+    const int np = o.estimate_affine ? 6 : 2;
     cv::Point2f d(0, 0);
+    cv::Matx22f A = J;
     for (int it = 0; it < o.iterations; ++it) {
-      if (!Patch(p1 + d, J, s, &gx, &gy)) return r;
-      double ms = 0, mx = 0, my = 0;
-      for (size_t k = 0; k < n; ++k) ms += s[k], mx += gx[k], my += gy[k];
-      ms /= n, mx /= n, my /= n;
+      if (!Patch(p1 + d, A, s, &gx, &gy)) return r;
+      double ms = 0;
+      for (size_t k = 0; k < n; ++k) ms += s[k];
+      ms /= n;
       double var = 0;
       for (size_t k = 0; k < n; ++k) var += (s[k] - ms) * (s[k] - ms);
       const double sigma = std::sqrt(var);
@@ -117,30 +126,60 @@ struct Aligner {
         if (it == 0) r.zncc = 0.0;  // a textured patch against a flat one: no correlation
         return r;
       }
-      // r = s^ - t^, dr/dd = (grad - mean grad) / sigma (the normalisation held fixed).
-      double Hxx = 0, Hxy = 0, Hyy = 0, bx = 0, by = 0, zncc = 0;
+      double row[6], mean_row[6] = {0, 0, 0, 0, 0, 0};
+      auto fill = [&](size_t k) {
+        const double ux = offsets[k].x, uy = offsets[k].y;
+        row[0] = gx[k], row[1] = gy[k];
+        row[2] = gx[k] * ux, row[3] = gx[k] * uy, row[4] = gy[k] * ux, row[5] = gy[k] * uy;
+      };
       for (size_t k = 0; k < n; ++k) {
+        fill(k);
+        for (int a = 0; a < np; ++a) mean_row[a] += row[a] / n;
+      }
+      cv::Matx66d H = cv::Matx66d::zeros();
+      cv::Vec6d b = cv::Vec6d::all(0);
+      double zncc = 0;
+      for (size_t k = 0; k < n; ++k) {
+        fill(k);
         const double sh = (s[k] - ms) / sigma;
         const double res = sh - t[k];
-        const double ax = (gx[k] - mx) / sigma, ay = (gy[k] - my) / sigma;
-        Hxx += ax * ax, Hxy += ax * ay, Hyy += ay * ay;
-        bx += ax * res, by += ay * res;
+        for (int a = 0; a < np; ++a) {
+          row[a] = (row[a] - mean_row[a]) / sigma;
+          b[a] += row[a] * res;
+          for (int c = 0; c <= a; ++c) H(a, c) += row[a] * row[c];
+        }
         zncc += sh * t[k];
       }
-      const double det = Hxx * Hyy - Hxy * Hxy;
+      for (int a = 0; a < np; ++a)
+        for (int c = 0; c < a; ++c) H(c, a) = H(a, c);
+      const double det = H(0, 0) * H(1, 1) - H(0, 1) * H(0, 1);
       if (it == 0) {
         r.zncc = zncc;  // at the input target
-        const double lmin = 0.5 * (Hxx + Hyy) - std::sqrt(0.25 * (Hxx - Hyy) * (Hxx - Hyy) + Hxy * Hxy);
+        const double lmin = 0.5 * (H(0, 0) + H(1, 1)) -
+                            std::sqrt(0.25 * (H(0, 0) - H(1, 1)) * (H(0, 0) - H(1, 1)) +
+                                      H(0, 1) * H(0, 1));
         if (lmin < o.min_texture || det <= 0) return r;  // an edge: no 2-D alignment
       }
-      const cv::Point2f step(static_cast<float>(-(Hyy * bx - Hxy * by) / det),
-                             static_cast<float>(-(Hxx * by - Hxy * bx) / det));
+      cv::Point2f step;
+      if (np == 2) {
+        step = cv::Point2f(static_cast<float>(-(H(1, 1) * b[0] - H(0, 1) * b[1]) / det),
+                           static_cast<float>(-(H(0, 0) * b[1] - H(0, 1) * b[0]) / det));
+      } else {
+        // Levenberg damping on the map's entries keeps a weakly textured patch's A near J.
+        for (int a = 2; a < 6; ++a) H(a, a) *= 1.0 + o.affine_damping;
+        cv::Vec6d delta;
+        if (!cv::solve(H, -b, delta, cv::DECOMP_CHOLESKY)) return r;
+        step = cv::Point2f(static_cast<float>(delta[0]), static_cast<float>(delta[1]));
+        A = A + cv::Matx22f(static_cast<float>(delta[2]), static_cast<float>(delta[3]),
+                            static_cast<float>(delta[4]), static_cast<float>(delta[5]));
+        if (cv::norm(A - J, cv::NORM_INF) > o.max_affine_change) return r;
+      }
       d += step;
       if (std::hypot(d.x, d.y) > o.max_shift_px) return r;
       if (std::hypot(step.x, step.y) < 1e-3f) break;
     }
     // Keep the move only if it raised the correlation.
-    if (!Patch(p1 + d, J, s, nullptr, nullptr) || !Normalise(s, 1e-6)) return r;
+    if (!Patch(p1 + d, A, s, nullptr, nullptr) || !Normalise(s, 1e-6)) return r;
     double zncc = 0;
     for (size_t k = 0; k < n; ++k) zncc += s[k] * t[k];
     if (zncc <= *r.zncc) return r;

@@ -6,7 +6,8 @@
 // of image 1 around keypoints1, sampled through the match's local linear map from image 0
 // (the Jacobian of its homography hypothesis), is aligned to the patch of image 0 around
 // keypoints0 by Gauss-Newton on the zero-normalised cross-correlation (ZNCC), i.e.
-// Lucas-Kanade on the translation with gain and bias normalised away. A match keeps its input
+// Lucas-Kanade on the translation (optionally also the linear map) with gain and bias
+// normalised away. A match keeps its input
 // position when the alignment does not raise the ZNCC, moves it more than max_shift_px, or
 // sits on a patch without texture.
 #pragma once
@@ -37,6 +38,14 @@ struct PatchAlignmentOptions {
   double min_zncc = 0.3;
   // Sample image 1's patch through each match's Jacobian (false: the identity for all).
   bool affine = true;
+  // Estimate the local linear map too (Gauss-Newton on 6 parameters, starting at the
+  // Jacobian), instead of the translation alone: for patches the hypothesis' map distorts
+  // (foreshortening, parallax, a wrong hypothesis). The map's entries are damped by
+  // affine_damping (Levenberg: their diagonal times 1 + damping); a match whose map moves
+  // more than max_affine_change (largest entry change) keeps its input position.
+  bool estimate_affine = false;
+  double affine_damping = 0.1;
+  double max_affine_change = 0.5;
   void Check() const;
 };
 

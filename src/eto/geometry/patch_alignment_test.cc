@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "eto/testing/scratch.h"
@@ -66,6 +67,30 @@ TEST(AlignPatches, MovesPerturbedTargetsOntoTheTruthThroughTheLocalAffineMap) {
   EXPECT_FLOAT_EQ(m.keypoints0[0].x, 40.5f);
 }
 
+TEST(AlignPatches, EstimatingTheLinearMapRecoversTargetsAWrongJacobianBiases) {
+  // Zoom 0.8 and a 14 degree rotation, but the matches' Jacobians say "identity" (a wrong
+  // hypothesis): the shift alone aligns distorted patches, the 6-parameter fit the true ones.
+  const double c = 0.8 * std::cos(0.245), s = 0.8 * std::sin(0.245);
+  const cv::Matx33d H(c, -s, 30.4, s, c, 12.7, 0, 0, 1);
+  const cv::Size size(320, 240);
+  const cv::Mat a = testing::MakeTexturedImage(size, 11);
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  std::vector<cv::Point2f> truth;
+  const Matches start = PerturbedMatches(H, size, 1.5f, truth);
+  PatchAlignmentOptions o;
+  o.min_zncc = -1;
+  o.radius = 6;
+  Matches shift_only = start, affine = start;
+  AlignPatches(a, b, {}, shift_only, o);
+  o.estimate_affine = true;
+  o.iterations = 10;
+  const PatchAlignmentStats st = AlignPatches(a, b, {}, affine, o);
+  EXPECT_GT(st.moved, 0.8 * static_cast<double>(start.size()));
+  EXPECT_LT(MedianError(affine, truth), 0.15);
+  EXPECT_LT(MedianError(affine, truth), 0.5 * MedianError(shift_only, truth))
+      << "shift only " << MedianError(shift_only, truth);
+}
+
 TEST(AlignPatches, MinZnccDropsWrongMatchesOnly) {
   const cv::Matx33d H(1.02, 0.03, 5.2, -0.03, 1.02, 3.7, 0, 0, 1);
   const cv::Size size(320, 240);
@@ -115,6 +140,9 @@ TEST(AlignPatches, RejectsBadInput) {
   EXPECT_THROW(AlignPatches(a, a, {}, m, o), InvalidInput);
   o = {};
   o.max_shift_px = -1;
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o = {};
+  o.affine_damping = -0.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
 
