@@ -86,6 +86,10 @@ std::string MatcherSignature(const MatcherOptions& o) {
                        "affine:{},zncc:{}",
                        a.radius, a.iterations, a.max_shift_px, a.blur_sigma, a.min_texture,
                        a.min_contrast, a.affine, a.min_zncc);
+      // Session 14's settings (the 6-parameter fit, sampling step, stopping step).
+      s += fmt::format(",step:{},fit_map:{},damping:{},max_map_change:{},converged:{}",
+                       a.sample_step, a.estimate_affine, a.affine_damping, a.max_affine_change,
+                       a.converged_px);
     }
   } else {
     s += fmt::format(" max_features={} ratio={} orb_ratio={} cross_check={}", o.max_features,

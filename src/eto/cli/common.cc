@@ -24,6 +24,9 @@ void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& o) {
   cmd->add_option("--align-min-zncc", o.min_zncc,
                   "eto: drop matches whose aligned patches correlate less (ZNCC; -1: keep all)")
       ->capture_default_str();
+  cmd->add_option("--align-step", o.sample_step,
+                  "eto: patch alignment samples its patches every this many pixels (divides the radius)")
+      ->capture_default_str();
   cmd->add_option("--align-iterations", o.iterations,
                   "eto: patch alignment's Gauss-Newton steps per match")
       ->capture_default_str();

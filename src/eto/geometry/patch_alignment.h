@@ -7,7 +7,8 @@
 // (the Jacobian of its homography hypothesis), is aligned to the patch of image 0 around
 // keypoints0 by Gauss-Newton on the zero-normalised cross-correlation (ZNCC), i.e.
 // Lucas-Kanade on the translation (optionally also the linear map) with gain and bias
-// normalised away. A match keeps its input
+// normalised away, in the inverse-compositional form (the linearisation on image 0's patch,
+// computed once per match). A match keeps its input
 // position when the alignment does not raise the ZNCC, moves it more than max_shift_px, or
 // sits on a patch without texture.
 #pragma once
@@ -21,10 +22,13 @@
 namespace eto {
 
 // Defaults chosen on validation pairs (`eto validate --align-*`, 200 held-apart synthetic
-// pairs; docs/TRAINING.md), never on evaluation pairs.
+// pairs; docs/TRAINING.md), never on evaluation pairs: session 6 (the shift alone, radius 4),
+// session 14 (the 6-parameter fit over a 25x25 patch sampled every 2 pixels).
 struct PatchAlignmentOptions {
-  int radius = 4;             // patches of (2 radius + 1)^2 samples
-  int iterations = 5;         // Gauss-Newton steps per match
+  int radius = 12;            // patches span [-radius, radius]^2 pixels around each point
+  int sample_step = 2;        // ... sampled every sample_step pixels ((2 radius / step + 1)^2 samples)
+  int iterations = 10;        // Gauss-Newton steps per match, at most
+  double converged_px = 1e-3; // a step moving the target less than this ends the iterations
   double max_shift_px = 6.0;  // a target moved further keeps its input position
   double blur_sigma = 1.0;    // Gaussian pre-smoothing of both images (0: none)
   // Minimum smallest eigenvalue of the patch's normalised gradient matrix: flat or
@@ -43,7 +47,7 @@ struct PatchAlignmentOptions {
   // (foreshortening, parallax, a wrong hypothesis). The map's entries are damped by
   // affine_damping (Levenberg: their diagonal times 1 + damping); a match whose map moves
   // more than max_affine_change (largest entry change) keeps its input position.
-  bool estimate_affine = false;
+  bool estimate_affine = true;
   double affine_damping = 0.1;
   double max_affine_change = 0.5;
   void Check() const;

@@ -80,10 +80,12 @@ TEST(AlignPatches, EstimatingTheLinearMapRecoversTargetsAWrongJacobianBiases) {
   PatchAlignmentOptions o;
   o.min_zncc = -1;
   o.radius = 6;
+  o.sample_step = 1;
+  o.iterations = 10;
+  o.estimate_affine = false;
   Matches shift_only = start, affine = start;
   AlignPatches(a, b, {}, shift_only, o);
   o.estimate_affine = true;
-  o.iterations = 10;
   const PatchAlignmentStats st = AlignPatches(a, b, {}, affine, o);
   EXPECT_GT(st.moved, 0.8 * static_cast<double>(start.size()));
   EXPECT_LT(MedianError(affine, truth), 0.15);
@@ -143,6 +145,9 @@ TEST(AlignPatches, RejectsBadInput) {
   EXPECT_THROW(o.Check(), InvalidInput);
   o = {};
   o.affine_damping = -0.5;
+  EXPECT_THROW(o.Check(), InvalidInput);
+  o = {};
+  o.sample_step = 5;  // does not divide the radius
   EXPECT_THROW(o.Check(), InvalidInput);
 }
 
