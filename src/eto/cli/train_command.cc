@@ -347,6 +347,15 @@ void AddRenderRoomsCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-overlap", a->room.max_overlap, "largest covisible share of a kept pair")
       ->capture_default_str();
+  cmd->add_option("--defocus-max", a->room.defocus_max,
+                  "camera degradation: each view defocused by a Gaussian of sigma drawn in [0, this] px")
+      ->capture_default_str();
+  cmd->add_option("--motion-blur-max", a->room.motion_blur_max,
+                  "camera degradation: each view blurred along a random direction over [0, this] px")
+      ->capture_default_str();
+  cmd->add_option("--noise-max", a->room.noise_max,
+                  "camera degradation: Gaussian pixel noise of deviation drawn in [0, this] (0-255 scale)")
+      ->capture_default_str();
   cmd->add_option("--seed", a->room.seed, "seed of the rooms")->capture_default_str();
   cmd->callback([a] {
     const ResizeOptions size = ResizeOptions::Parse(a->size);

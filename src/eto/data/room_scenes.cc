@@ -227,7 +227,56 @@ void RoomOptions::Check() const {
   ETO_REQUIRE(plain_share >= 0 && plain_share <= 1, "plain_share must be in [0, 1], got {}",
               plain_share);
   ETO_REQUIRE(supersample >= 1 && supersample <= 4, "supersample must be 1..4, got {}", supersample);
+  ETO_REQUIRE(defocus_max >= 0 && defocus_max <= 20, "defocus_max must be in [0, 20] px, got {}",
+              defocus_max);
+  ETO_REQUIRE(motion_blur_max >= 0 && motion_blur_max <= 60,
+              "motion_blur_max must be in [0, 60] px, got {}", motion_blur_max);
+  ETO_REQUIRE(noise_max >= 0 && noise_max <= 50, "noise_max must be in [0, 50], got {}", noise_max);
 }
+
+namespace {
+
+// A view as a handheld camera records it: defocus, motion blur along one direction, noise
+// (RoomOptions' degradations, drawn from `rng`).
+void DegradeView(cv::Mat& colour, std::mt19937_64& rng, const RoomOptions& o) {
+  const auto uniform = [&](double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(rng);
+  };
+  const double sigma = uniform(0, o.defocus_max), length = uniform(0, o.motion_blur_max);
+  const double angle = uniform(0, M_PI), noise = uniform(0, o.noise_max);
+  cv::Mat f;
+  colour.convertTo(f, CV_32FC3);
+  if (sigma > 0.3) cv::GaussianBlur(f, f, {0, 0}, sigma, sigma, cv::BORDER_REFLECT);
+  if (length > 1.0) {
+    // A line of `length` px through the kernel's centre, drawn with sub-pixel weights.
+    const int half = static_cast<int>(std::ceil(length / 2));
+    cv::Mat kernel = cv::Mat::zeros(2 * half + 1, 2 * half + 1, CV_32F);
+    const int steps = static_cast<int>(std::ceil(length * 4));
+    for (int k = 0; k <= steps; ++k) {
+      const double t = (static_cast<double>(k) / steps - 0.5) * length;
+      const double x = half + t * std::cos(angle), y = half + t * std::sin(angle);
+      const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+      const double ax = x - x0, ay = y - y0;
+      for (int dy = 0; dy <= 1; ++dy)
+        for (int dx = 0; dx <= 1; ++dx) {
+          const int xx = std::min(x0 + dx, 2 * half), yy = std::min(y0 + dy, 2 * half);
+          kernel.at<float>(yy, xx) +=
+              static_cast<float>((dx ? ax : 1 - ax) * (dy ? ay : 1 - ay));
+        }
+    }
+    kernel /= cv::sum(kernel)[0];
+    cv::filter2D(f, f, -1, kernel, {-1, -1}, 0, cv::BORDER_REFLECT);
+  }
+  if (noise > 0) {
+    cv::Mat n(f.size(), f.type());
+    cv::RNG normal(rng());  // a local generator seeded from this view's stream
+    normal.fill(n, cv::RNG::NORMAL, cv::Scalar::all(0), cv::Scalar::all(noise));
+    f += n;
+  }
+  f.convertTo(colour, CV_8UC3);  // saturating
+}
+
+}  // namespace
 
 RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const RoomOptions& o) {
   o.Check();
@@ -293,6 +342,13 @@ RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const Ro
     const cv::Vec3d look = target + cv::Vec3d(jitter(rng), jitter(rng), jitter(rng));
     const double r = std::clamp(roll(rng), -0.25, 0.25);
     out.views.push_back(RenderView(s, LookAt(centre, look, r), out.K, o));
+  }
+  if (o.defocus_max > 0 || o.motion_blur_max > 0 || o.noise_max > 0) {
+    for (size_t v = 0; v < out.views.size(); ++v) {
+      std::mt19937_64 camera(o.seed * 0x2545F4914F6CDD1Dull + static_cast<uint64_t>(index) * 104729 +
+                             v * 31 + 7);
+      DegradeView(out.views[v].colour, camera, o);
+    }
   }
   std::vector<std::pair<int, int>> candidates;
   std::vector<double> overlaps;

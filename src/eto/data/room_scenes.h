@@ -53,6 +53,13 @@ struct RoomOptions {
   // Rays per output pixel along each axis (the view is rendered this much larger and shrunk
   // with area interpolation).
   int supersample = 2;
+  // Camera degradations of each rendered view (ScanNet-like frames; all 0: a sharp, clean
+  // render). Per view, drawn uniformly from [0, max]: a Gaussian defocus of sigma up to
+  // defocus_max px, a linear motion blur up to motion_blur_max px long in a random direction,
+  // and Gaussian pixel noise of standard deviation up to noise_max (on the 0-255 scale).
+  // They come from their own random stream: a room's geometry, textures and poses are the
+  // same with and without them.
+  double defocus_max = 0, motion_blur_max = 0, noise_max = 0;
   uint64_t seed = 0;
 
   // Throws InvalidInput naming the bad field.

@@ -53,6 +53,40 @@ TEST(RoomScenes, RoomsAreDrawnFromSeedAndIndexAlone) {
   }
 }
 
+// Camera degradations change the pixels only: the same room (geometry, depth, poses, pairs)
+// with blurred, noisier views; the same draw every time.
+TEST(RoomScenes, CameraDegradationsBlurTheViewsAndLeaveTheRoomAlone) {
+  const RoomOptions sharp = SmallRooms();
+  RoomOptions o = sharp;
+  o.defocus_max = 3;
+  o.motion_blur_max = 12;
+  o.noise_max = 4;
+  const RoomScene a = RenderRoom(Photos(), 2, sharp), b = RenderRoom(Photos(), 2, o);
+  const RoomScene b2 = RenderRoom(Photos(), 2, o);
+  ASSERT_EQ(a.views.size(), b.views.size());
+  EXPECT_EQ(a.pairs, b.pairs);
+  const auto sharpness = [](const cv::Mat& colour) {  // mean gradient magnitude
+    cv::Mat gray, gx, gy;
+    cv::cvtColor(colour, gray, cv::COLOR_BGR2GRAY);
+    cv::Sobel(gray, gx, CV_32F, 1, 0);
+    cv::Sobel(gray, gy, CV_32F, 0, 1);
+    return cv::mean(cv::abs(gx) + cv::abs(gy))[0];
+  };
+  double sharp_sum = 0, degraded_sum = 0;
+  for (size_t v = 0; v < a.views.size(); ++v) {
+    EXPECT_EQ(cv::norm(a.views[v].depth, b.views[v].depth, cv::NORM_INF), 0.0);
+    EXPECT_EQ(a.views[v].cam_to_world, b.views[v].cam_to_world);
+    EXPECT_EQ(cv::norm(b.views[v].colour, b2.views[v].colour, cv::NORM_INF), 0.0);
+    // Brightness is kept: blur and zero-mean noise move the mean colour little.
+    EXPECT_NEAR(cv::mean(a.views[v].colour)[1], cv::mean(b.views[v].colour)[1], 4.0);
+    sharp_sum += sharpness(a.views[v].colour);
+    degraded_sum += sharpness(b.views[v].colour);
+  }
+  EXPECT_LT(degraded_sum, 0.9 * sharp_sum);
+  o.motion_blur_max = -1;
+  EXPECT_THROW(o.Check(), InvalidInput);
+}
+
 // Written rooms read back with ScanNetPairs and DepthGroundTruth (as `eto train` reads
 // them): the colour of image 0 at a point equals image 1's at its true target, and not at a
 // target moved by a few pixels.
