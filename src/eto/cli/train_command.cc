@@ -76,6 +76,7 @@ void AddTrainCommand(CLI::App& app) {
     int seg_verify = -1;
     int peak_radius = -1;
     int align = 1;
+    uint64_t seed = train::kValidationSeed;
     PatchAlignmentOptions alignment;
   };
   auto v = std::make_shared<ValidateArgs>();
@@ -107,6 +108,10 @@ void AddTrainCommand(CLI::App& app) {
                  "default; 0: the network's own targets (the matcher's --no-align)")
       ->check(CLI::Range(0, 1))
       ->capture_default_str();
+  va->add_option("--seed", v->seed,
+                 "the pairs' draw (default: the one every training run validates on); another "
+                 "seed gives other pairs from the same held-apart photos, e.g. a tuning set")
+      ->capture_default_str();
   AddAlignmentFlags(va, v->alignment);
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
@@ -118,7 +123,7 @@ void AddTrainCommand(CLI::App& app) {
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
-    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1 ? &v->alignment : nullptr)
+    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1 ? &v->alignment : nullptr, v->seed)
                            .dump());
   });
 #endif

@@ -108,9 +108,15 @@ TrainSummary Train(const TrainConfig& config, const std::string& out_dir, bool r
 // `alignment`: patch alignment after the network with these options (as the matcher does by
 // default); null: the network's own targets (the matcher's --no-align), which is what
 // training runs validate, so that their logs stay comparable across sessions.
+// `seed`: the pairs' draw (kValidationSeed, what every training run and `eto validate`
+// use by default: the same photos and homography draws for every recipe, cropped to its
+// size); another seed gives other pairs from the same held-apart photos (tuning sets apart
+// from a decision set drawn with the default).
+inline constexpr uint64_t kValidationSeed = 0x5EED;
 nlohmann::json Validate(model::EtoNetwork& network, const data::PhotoCollection& photos,
                         const TrainConfig& config, double foreground = 0,
-                        const PatchAlignmentOptions* alignment = nullptr);
+                        const PatchAlignmentOptions* alignment = nullptr,
+                        uint64_t seed = kValidationSeed);
 #endif
 
 // Writes the inference weights of a checkpoint (a checkpoint folder, or a training output

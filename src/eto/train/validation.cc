@@ -48,7 +48,7 @@ cv::Mat GrayImage(const torch::Tensor& images, int64_t b) {
 
 nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& photos,
                         const TrainConfig& c, double foreground,
-                        const PatchAlignmentOptions* alignment) {
+                        const PatchAlignmentOptions* alignment, uint64_t seed) {
   const bool was_training = net->is_training();
   net->eval();
   torch::NoGradGuard no_grad;
@@ -56,7 +56,6 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
   const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
   std::vector<double> corner, point;
   double matches = 0;
-  constexpr uint64_t kValidationSeed = 0x5EED;
   // Single-homography pairs whatever the recipe trains on (unless asked otherwise): the
   // figures stay comparable across recipes.
   data::PairOptions pairs = c.pairs;
@@ -66,7 +65,7 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
   for (int first = 0; first < c.validation_pairs; first += 4) {
     std::vector<int64_t> idx;
     for (int i = first; i < std::min(first + 4, c.validation_pairs); ++i) idx.push_back(i);
-    const auto batch = data::MakePairs(photos, true, idx, kValidationSeed, pairs, device);
+    const auto batch = data::MakePairs(photos, true, idx, seed, pairs, device);
     const auto out = net->forward(model::NormaliseImages(batch.image0),
                                   model::NormaliseImages(batch.image1), size, size);
     const std::unique_ptr<data::GroundTruth> gt = data::PairGroundTruth(batch);
