@@ -59,8 +59,9 @@ inline bool Inside(const cv::Mat& m, float x, float y) {
   return x >= 0 && y >= 0 && x <= m.cols - 1 && y <= m.rows - 1;
 }
 
-// Zero-mean, unit-norm copy of v in place; false when v is (nearly) constant.
-bool Normalise(std::vector<float>& v, double min_std) {
+// Zero-mean, unit-norm copy of v in place; returns the norm it divided by (of v minus its
+// mean), 0 when v is (nearly) constant (v then left centred only).
+double Normalise(std::vector<float>& v, double min_std) {
   double mean = 0;
   for (float x : v) mean += x;
   mean /= v.size();
@@ -70,9 +71,9 @@ bool Normalise(std::vector<float>& v, double min_std) {
     norm += static_cast<double>(x) * x;
   }
   norm = std::sqrt(norm);
-  if (norm < min_std * std::sqrt(static_cast<double>(v.size()))) return false;
+  if (norm < min_std * std::sqrt(static_cast<double>(v.size()))) return 0.0;
   for (float& x : v) x = static_cast<float>(x / norm);
-  return true;
+  return norm;
 }
 
 struct Aligner {
@@ -144,13 +145,8 @@ struct Aligner {
       const float ux = offsets[k].x, uy = offsets[k].y;
       sd[k] = cv::Vec6f(tx, ty, tx * ux, tx * uy, ty * ux, ty * uy);
     }
-    double mean_t = 0;
-    for (float v : t) mean_t += v;
-    mean_t /= n;
-    double norm_t = 0;
-    for (float v : t) norm_t += (v - mean_t) * (v - mean_t);
-    norm_t = std::sqrt(norm_t);
-    if (!Normalise(t, o.min_contrast)) return r;
+    const double norm_t = Normalise(t, o.min_contrast);
+    if (norm_t == 0.0) return r;
     cv::Vec6d mean_sd = cv::Vec6d::all(0);
     for (const auto& row : sd) mean_sd += cv::Vec6d(row);
     mean_sd *= 1.0 / n;
