@@ -352,6 +352,16 @@ void AddRenderRoomsCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-overlap", a->room.max_overlap, "largest covisible share of a kept pair")
       ->capture_default_str();
+  cmd->add_option("--boxes-min", a->room.boxes_min, "fewest boxes in a room (clutter)")
+      ->capture_default_str();
+  cmd->add_option("--boxes-max", a->room.boxes_max, "most boxes in a room (at most 50)")
+      ->capture_default_str();
+  cmd->add_option("--box-min", a->room.box_min, "shortest box side, metres (> 0.05)")
+      ->capture_default_str();
+  cmd->add_option("--box-max", a->room.box_max, "longest box side, metres")->capture_default_str();
+  cmd->add_option("--plain-share", a->room.plain_share,
+                  "share of faces textured with a blurred, faded photo (blank walls)")
+      ->capture_default_str();
   cmd->add_option("--defocus-max", a->room.defocus_max,
                   "camera degradation: each view defocused by a Gaussian of sigma drawn in [0, this] px")
       ->capture_default_str();
