@@ -238,6 +238,24 @@ TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
   EXPECT_NE(r.output.find("trained to step 2 of 2"), std::string::npos) << r.output;
 }
 
+// The rooms' clutter and blank walls are options of the command; bad values name the field.
+TEST_F(Cli, RenderRoomsClutterOptions) {
+  const std::string base = fmt::format("render-rooms --photos {0}/photos --validation-every 2 "
+                                       "--cache-side 128 --rooms 1 --size 96x64 --min-overlap 0.1",
+                                       dir_);
+  CliRun r = Eto(base + fmt::format(" --out {}/clutter --boxes-min 10 --boxes-max 12 --box-min 0.1 "
+                                    "--box-max 0.4 --plain-share 1",
+                                    dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("wrote 1 rooms"), std::string::npos) << r.output;
+  r = Eto(base + fmt::format(" --out {}/bad --boxes-min 8 --boxes-max 3", dir_));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("boxes_min <= boxes_max"), std::string::npos) << r.output;
+  r = Eto(base + fmt::format(" --out {}/bad --plain-share 1.5", dir_));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("plain_share"), std::string::npos) << r.output;
+}
+
 // `eto plot-log` draws a run's curves and prints window averages of its training metrics.
 TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
   std::string log;
