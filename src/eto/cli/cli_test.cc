@@ -240,6 +240,7 @@ TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
 
 // The rooms' clutter and blank walls are options of the command; bad values name the field.
 TEST_F(Cli, RenderRoomsClutterOptions) {
+  PhotoRecipe();  // the photos
   const std::string base = fmt::format("render-rooms --photos {0}/photos --validation-every 2 "
                                        "--cache-side 128 --rooms 1 --size 96x64 --min-overlap 0.1",
                                        dir_);
