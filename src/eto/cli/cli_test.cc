@@ -298,6 +298,35 @@ TEST_F(Cli, ModelSetThresholds) {
   EXPECT_EQ(r.status, 2) << r.output;
 }
 
+// `eto model graft` takes the named modules' tensors from the donor and the rest from the base.
+TEST_F(Cli, ModelGraft) {
+  ASSERT_EQ(Eto(fmt::format("model init --preset tiny --seed 1 --out {0}/a.etow", dir_)).status, 0);
+  ASSERT_EQ(Eto(fmt::format("model init --preset tiny --seed 2 --out {0}/b.etow", dir_)).status, 0);
+  CliRun r = Eto(fmt::format("model graft {0}/a.etow --from {0}/b.etow --modules "
+                             "segmentation,decoder -o {0}/g.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  model::EtoNetwork a = model::LoadWeights(dir_ + "/a.etow"), b = model::LoadWeights(dir_ + "/b.etow");
+  nlohmann::json meta;
+  model::EtoNetwork g = model::LoadWeights(dir_ + "/g.etow", &meta);
+  EXPECT_EQ(meta["grafted"]["modules"], nlohmann::json({"segmentation", "decoder"}));
+  const auto pa = a->named_parameters(), pb = b->named_parameters();
+  int from_b = 0, from_a = 0;
+  for (const auto& p : g->named_parameters()) {
+    const bool grafted = p.key().rfind("segmentation.", 0) == 0 || p.key().rfind("decoder.", 0) == 0;
+    EXPECT_TRUE(torch::equal(p.value(), grafted ? pb[p.key()] : pa[p.key()])) << p.key();
+    (grafted ? from_b : from_a)++;
+  }
+  EXPECT_GT(from_b, 0);
+  EXPECT_GT(from_a, 0);
+  r = Eto(fmt::format("model graft {0}/a.etow --from {0}/b.etow --modules segmentatio -o {0}/x.etow",
+                      dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("is not a module"), std::string::npos) << r.output;
+  ASSERT_EQ(Eto(fmt::format("model init --preset small --out {0}/s.etow", dir_)).status, 0);
+  r = Eto(fmt::format("model graft {0}/a.etow --from {0}/s.etow --modules decoder -o {0}/x.etow", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;  // another architecture: shapes differ
+}
+
 TEST_F(Cli, EtoModelInitMatchAndBench) {
   CliRun r = Eto(fmt::format("model init --preset tiny --variant full --seed 1 --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;

@@ -3,8 +3,10 @@
 // eto model set FILE [--coarse X] [--fine Y] [--seg-verify 0|1] [--peak-radius R]
 //   [--out FILE2]
 //   (alias: set-thresholds)
+// eto model graft BASE --from DONOR --modules NAME[,NAME...] --out FILE
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <memory>
 
 #include "eto/cli/commands.h"
@@ -68,6 +70,36 @@ void RunSetThresholds(const ThresholdArgs& a) {
              network->config().seg_verify, network->config().peak_radius);
 }
 
+struct GraftArgs {
+  std::string base, donor, out;
+  std::vector<std::string> modules;
+};
+
+// BASE's network and settings with the named top-level modules' tensors taken from DONOR (a
+// file of the same architecture): to see which trained part makes a difference between two
+// runs of one network (e.g. a fine-stage run's segmentation against its refinements).
+void RunGraft(const GraftArgs& a) {
+  nlohmann::json meta;
+  model::EtoNetwork network = model::LoadWeights(a.base, &meta);
+  std::vector<std::string> names;
+  for (const auto& child : network->named_children()) names.push_back(child.key());
+  for (const auto& m : a.modules)
+    ETO_REQUIRE(std::find(names.begin(), names.end(), m) != names.end(),
+                "'{}' is not a module of {}'s network; its modules are: {}", m, a.base,
+                fmt::join(names, ", "));
+  const auto grafted = [&](const std::string& tensor) {
+    for (const auto& m : a.modules)
+      if (tensor.rfind(m + ".", 0) == 0) return true;
+    return false;
+  };
+  const auto lacking = model::InitFromWeights(a.donor, network, grafted);
+  ETO_REQUIRE(lacking.empty(), "'{}' lacks {} tensor(s) of the grafted modules ({}, ...)", a.donor,
+              lacking.size(), lacking.empty() ? "" : lacking.front());
+  meta["grafted"] = {{"from", a.donor}, {"modules", a.modules}};
+  model::SaveWeights(a.out, network, meta);
+  fmt::print("wrote {}: {} with {} from {}\n", a.out, a.base, fmt::join(a.modules, ", "), a.donor);
+}
+
 }  // namespace
 
 void AddModelCommand(CLI::App& app) {
@@ -105,6 +137,20 @@ void AddModelCommand(CLI::App& app) {
       ->check(CLI::Range(0, 7));
   tc->add_option("--out,-o", th->out, "write here instead of replacing FILE");
   tc->callback([th] { RunSetThresholds(*th); });
+
+  auto gr = std::make_shared<GraftArgs>();
+  CLI::App* gc = cmd->add_subcommand(
+      "graft", "Write BASE with some modules' tensors taken from DONOR (same architecture)");
+  gc->add_option("base", gr->base, "weights file giving the network, settings and other tensors")
+      ->required();
+  gc->add_option("--from", gr->donor, "weights file giving the grafted modules' tensors")
+      ->required();
+  gc->add_option("--modules", gr->modules,
+                 "top-level modules to take from DONOR, e.g. segmentation,refine_mid")
+      ->required()
+      ->delimiter(',');
+  gc->add_option("--out,-o", gr->out, "weights file to write")->required();
+  gc->callback([gr] { RunGraft(*gr); });
 }
 
 }  // namespace eto::cli
