@@ -7,7 +7,9 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <numeric>
 
 #include "eto/model/hypothesis_geometry.h"
 #include "eto/model/image_tensor.h"
@@ -328,6 +330,39 @@ TEST(Trainer, InitCoarseReplacesTheCoarsePartOfInit) {
   }
 }
 
+// `freeze` keeps the named modules exactly as loaded (BatchNorm statistics too) while the
+// others train; a name the network lacks is refused with the modules listed.
+TEST(Trainer, FreezeKeepsModulesAsLoaded) {
+  const std::string dir = testing::ScratchDir();
+  torch::manual_seed(1);
+  model::EtoNetwork src(model::EtoConfig::Preset("tiny"));
+  model::SaveWeights(dir + "/init.etow", src);
+  TrainConfig c = TinyRecipe();
+  c.steps = 2;
+  c.init = dir + "/init.etow";
+  c.freeze = {"segmentation", "decoder"};
+  Train(c, dir + "/run", false, false);
+  model::EtoNetwork out = model::LoadWeights(dir + "/run/checkpoint/model.etow");
+  const auto before = src->named_parameters(), buffers = src->named_buffers();
+  int kept = 0, moved = 0;
+  for (const auto& p : out->named_parameters()) {
+    const bool frozen = p.key().rfind("segmentation.", 0) == 0 || p.key().rfind("decoder.", 0) == 0;
+    if (frozen) EXPECT_TRUE(torch::equal(p.value(), before[p.key()])) << p.key();
+    (frozen ? kept : moved) += frozen || !torch::equal(p.value(), before[p.key()]);
+  }
+  for (const auto& b : out->named_buffers())
+    if (b.key().rfind("decoder.", 0) == 0) EXPECT_TRUE(torch::equal(b.value(), buffers[b.key()])) << b.key();
+  EXPECT_GT(kept, 0);
+  EXPECT_GT(moved, 10);  // end to end: everything else trained
+  c.freeze = {"segmentaton"};
+  try {
+    Train(c, dir + "/run2", false, false);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("modules are: backbone"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
   const std::string dir = testing::ScratchDir();
   TrainConfig c = TinyRecipe();
@@ -402,6 +437,49 @@ TEST(Trainer, DepthShareSpreadsDepthStepsEvenly) {
   c.depth_share = 0.3;
   EXPECT_EQ(count(100), 30);
   c.depth_share = 0;
+  EXPECT_THROW(c.Check(), InvalidInput);
+}
+
+// depth_order "step" keeps the indices runs before the option had; "shuffled" visits every
+// entry once per pass in a seeded order, a new one each pass, ranks taking disjoint entries.
+TEST(TrainConfig, DepthOrder) {
+  TrainConfig c = TinyRecipe();
+  c.batch_size = 4;
+  c.depth_share = 0.5;
+  EXPECT_EQ(DepthBatchIndices(c, 7, 0, 1, 10), (std::vector<int64_t>{28, 29, 30, 31}));
+  EXPECT_EQ(DepthBatchIndices(c, 7, 1, 2, 10), (std::vector<int64_t>{60, 61, 62, 63}));
+  c.depth_order = "shuffled";
+  const size_t n = 10;
+  std::vector<int64_t> seen;
+  for (int step = 1; step < 12; step += 2) {  // depth steps at share 0.5: 1, 3, 5, ...
+    const auto idx = DepthBatchIndices(c, step, 0, 1, n);
+    seen.insert(seen.end(), idx.begin(), idx.end());
+  }
+  ASSERT_EQ(seen.size(), 24u);
+  std::vector<int64_t> pass0, pass1;
+  for (size_t j = 0; j < 20; ++j) {
+    EXPECT_EQ(seen[j] / 10, static_cast<int64_t>(j / 10)) << j;  // the pass, for the noise
+    (j < 10 ? pass0 : pass1).push_back(seen[j] % 10);
+  }
+  EXPECT_NE(pass0, pass1);
+  std::vector<int64_t> sorted0 = pass0, sorted1 = pass1, all(10);
+  std::sort(sorted0.begin(), sorted0.end());
+  std::sort(sorted1.begin(), sorted1.end());
+  std::iota(all.begin(), all.end(), 0);
+  EXPECT_EQ(sorted0, all);  // every entry once per pass
+  EXPECT_EQ(sorted1, all);
+  std::vector<int64_t> in_order = all;
+  EXPECT_NE(pass0, in_order);
+  EXPECT_EQ(DepthBatchIndices(c, 5, 0, 1, n), DepthBatchIndices(c, 5, 0, 1, n));  // resumable
+  c.seed = 1;
+  EXPECT_NE(DepthBatchIndices(c, 5, 0, 1, n), (std::vector<int64_t>{seen.begin() + 8, seen.begin() + 12}));
+  c.seed = 0;
+  // Two ranks together see one process's batches of twice the size.
+  auto r0 = DepthBatchIndices(c, 1, 0, 2, n), r1 = DepthBatchIndices(c, 1, 1, 2, n);
+  r0.insert(r0.end(), r1.begin(), r1.end());
+  std::vector<int64_t> first8(seen.begin(), seen.begin() + 8);
+  EXPECT_EQ(r0, first8);
+  c.depth_order = "random";
   EXPECT_THROW(c.Check(), InvalidInput);
 }
 

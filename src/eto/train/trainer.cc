@@ -9,6 +9,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
+#include <random>
 #include <sstream>
 
 #include "eto/data/ground_truth.h"
@@ -34,12 +36,19 @@ bool IsCoarse(const std::string& name) {
   return false;
 }
 
+// Whether tensor `name` stays as it is: the fine stage's coarse part and the recipe's `freeze`.
+bool IsFrozen(const TrainConfig& c, Stage stage, const std::string& name) {
+  if (stage == Stage::kFine && IsCoarse(name)) return true;
+  for (const auto& m : c.freeze)
+    if (name.rfind(m + ".", 0) == 0) return true;
+  return false;
+}
+
 // Puts the network in training mode, keeping frozen modules (and their BatchNorms) in eval.
-void SetTrainMode(model::EtoNetwork& net, Stage stage) {
+void SetTrainMode(model::EtoNetwork& net, const TrainConfig& c, Stage stage) {
   net->train();
-  if (stage != Stage::kFine) return;
   for (const auto& child : net->named_children())
-    if (IsCoarse(child.key() + ".")) child.value()->eval();
+    if (IsFrozen(c, stage, child.key() + ".")) child.value()->eval();
 }
 
 std::string OptimizerBytes(torch::optim::Optimizer& opt) {
@@ -128,11 +137,43 @@ void TrainConfig::Check() const {
               "depth_layout must be {}, got '{}'", fmt::join(layouts, " or "), depth_layout);
   ETO_REQUIRE(depth_share > 0 && depth_share <= 1, "depth_share must be in (0, 1], got {}",
               depth_share);
+  ETO_REQUIRE(depth_order == "step" || depth_order == "shuffled",
+              "depth_order must be step or shuffled, got '{}'", depth_order);
 }
 
 bool IsDepthStep(const TrainConfig& c, int step) {
   if (c.depth_pairs.empty()) return false;
   return std::floor((step + 1) * c.depth_share) > std::floor(step * c.depth_share);
+}
+
+std::vector<int64_t> DepthBatchIndices(const TrainConfig& c, int step, int rank, int world,
+                                       size_t list_size) {
+  ETO_REQUIRE(list_size > 0, "no depth pairs to load");
+  const auto n = static_cast<int64_t>(list_size);
+  std::vector<int64_t> idx(c.batch_size);
+  if (c.depth_order == "step") {
+    for (int k = 0; k < c.batch_size; ++k)
+      idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
+    return idx;
+  }
+  // The depth batches before this step: floor(step * share) (see IsDepthStep).
+  const auto batch = static_cast<int64_t>(std::floor(step * c.depth_share));
+  std::vector<int64_t> order;
+  int64_t order_pass = -1;
+  for (int k = 0; k < c.batch_size; ++k) {
+    const int64_t j = (batch * world + rank) * c.batch_size + k;
+    if (j / n != order_pass) {
+      // Fisher-Yates with the generator's raw output (the same on every standard library).
+      order_pass = j / n;
+      order.resize(n);
+      std::iota(order.begin(), order.end(), 0);
+      std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + 0xD1B54A32D192ED03ull * (order_pass + 1));
+      for (int64_t i = n - 1; i > 0; --i)
+        std::swap(order[i], order[rng() % static_cast<uint64_t>(i + 1)]);
+    }
+    idx[k] = order_pass * n + order[j % n];
+  }
+  return idx;
 }
 
 }  // namespace eto::train
@@ -166,7 +207,7 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"foreground", c.pairs.foreground},
           {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
           {"depth_pairs", c.depth_pairs}, {"depth_share", c.depth_share},
-          {"stage", c.stage}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
+          {"depth_order", c.depth_order}, {"stage", c.stage}, {"freeze", c.freeze}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
           {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
           {"log_every", c.log_every}, {"validate_every", c.validate_every},
@@ -210,6 +251,8 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("depth_root").get_to(c.depth_root);
     m.at("depth_pairs").get_to(c.depth_pairs);
     m.at("depth_share").get_to(c.depth_share);
+    m.at("depth_order").get_to(c.depth_order);
+    m.at("freeze").get_to(c.freeze);
     m.at("stage").get_to(c.stage);
     m.at("batch_size").get_to(c.batch_size);
     m.at("steps").get_to(c.steps);
@@ -306,12 +349,18 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
                 c.init_coarse, lacking.size(), lacking.front());
   }
+  std::vector<std::string> modules;
+  for (const auto& child : net->named_children()) modules.push_back(child.key());
+  for (const auto& m : c.freeze)
+    ETO_REQUIRE(std::find(modules.begin(), modules.end(), m) != modules.end(),
+                "freeze: '{}' is not a module of the network; its modules are: {}", m,
+                fmt::join(modules, ", "));
   net->to(device);
   WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");
 
   std::vector<torch::Tensor> params;
   for (auto& p : net->named_parameters()) {
-    const bool frozen = stage == Stage::kFine && IsCoarse(p.key());
+    const bool frozen = IsFrozen(c, stage, p.key());
     p.value().set_requires_grad(!frozen);
     if (!frozen) params.push_back(p.value());
   }
@@ -359,7 +408,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   TrainSummary summary;
   ProgressBar bar(show_progress ? end - start : 0, fmt::format("train {}", c.stage));
   const auto t0 = std::chrono::steady_clock::now();
-  SetTrainMode(net, stage);
+  SetTrainMode(net, c, stage);
   net->SetCoarseOnly(stage == Stage::kCoarse);
   for (int step = start; step < end; ++step) {
     const double lr = LearningRate(c, step);
@@ -372,7 +421,8 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     std::unique_ptr<data::GroundTruth> gt;
     if (depth_pairs && IsDepthStep(c, step)) {
 #ifdef ETO_WITH_OPENCV
-      auto b = depth_pairs->Load(idx, c.pairs, c.seed, device);
+      auto b = depth_pairs->Load(DepthBatchIndices(c, step, rank, world, depth_pairs->size()),
+                                 c.pairs, c.seed, device);
       image0 = b.image0;
       image1 = b.image1;
       gt = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
@@ -409,7 +459,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
 #ifdef ETO_WITH_OPENCV
     if (done % c.validate_every == 0 || done == c.steps) {
       summary.last_validation = Validate(net, photos, c);
-      SetTrainMode(net, stage);
+      SetTrainMode(net, c, stage);
       log << nlohmann::json{{"step", done}, {"validation", summary.last_validation}}.dump() << "\n"
           << std::flush;
       const double score = Score(summary.last_validation);

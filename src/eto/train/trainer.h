@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <string>
+#include <vector>
 
 #include "eto/data/homography_pairs.h"
 #include "eto/model/config.h"
@@ -43,8 +44,17 @@ struct TrainConfig {
   // steps train on homography pairs from `photos` (steps are assigned evenly: step s is a
   // depth step when floor((s + 1) * share) > floor(s * share)).
   double depth_share = 1.0;
+  // With depth_pairs: which list entries a depth step loads. "step": entries step * batch + k
+  // (modulo the list's size, in list order: a share below 1 skips the entries of the other
+  // steps, and a list joined from parts is met part after part). "shuffled": the n-th depth
+  // batch takes the next batch_size entries of a seeded permutation of the list, drawn anew
+  // for every pass over it (each entry once per pass, parts interleaved).
+  std::string depth_order = "step";
   // Optimisation.
   std::string stage = "coarse";  // coarse, fine, end2end
+  // Top-level modules (model::EtoNetwork's children, e.g. "segmentation") kept as they are:
+  // no gradient, BatchNorm statistics frozen. Adds to the fine stage's frozen coarse part.
+  std::vector<std::string> freeze;
   int batch_size = 4;
   int steps = 2000;
   double lr = 3e-4;
@@ -74,6 +84,11 @@ TrainConfig LoadTrainConfig(const std::string& path);
 double LearningRate(const TrainConfig& c, int step);
 // Whether `step` trains on the depth pairs (see TrainConfig::depth_share).
 bool IsDepthStep(const TrainConfig& c, int step);
+// The indices depth step `step` passes to DepthPairs::Load on `rank` of `world` processes (see
+// TrainConfig::depth_order): modulo list_size each is the list entry, and the quotient (the
+// pass over the list) varies the entry's photometric draws from one pass to the next.
+std::vector<int64_t> DepthBatchIndices(const TrainConfig& c, int step, int rank, int world,
+                                       size_t list_size);
 
 struct TrainSummary {
   int steps_done = 0;
