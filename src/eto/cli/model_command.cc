@@ -6,7 +6,6 @@
 // eto model graft BASE --from DONOR --modules NAME[,NAME...] --out FILE
 #include <fmt/format.h>
 
-#include <algorithm>
 #include <memory>
 
 #include "eto/cli/commands.h"
@@ -81,17 +80,7 @@ struct GraftArgs {
 void RunGraft(const GraftArgs& a) {
   nlohmann::json meta;
   model::EtoNetwork network = model::LoadWeights(a.base, &meta);
-  std::vector<std::string> names;
-  for (const auto& child : network->named_children()) names.push_back(child.key());
-  for (const auto& m : a.modules)
-    ETO_REQUIRE(std::find(names.begin(), names.end(), m) != names.end(),
-                "'{}' is not a module of {}'s network; its modules are: {}", m, a.base,
-                fmt::join(names, ", "));
-  const auto grafted = [&](const std::string& tensor) {
-    for (const auto& m : a.modules)
-      if (tensor.rfind(m + ".", 0) == 0) return true;
-    return false;
-  };
+  const auto grafted = model::ModuleFilter(network, a.modules, "--modules (" + a.base + ")");
   const auto lacking = model::InitFromWeights(a.donor, network, grafted);
   ETO_REQUIRE(lacking.empty(), "'{}' lacks {} tensor(s) of the grafted modules ({}, ...)", a.donor,
               lacking.size(), lacking.empty() ? "" : lacking.front());

@@ -2,6 +2,7 @@
 
 #include <fmt/ranges.h>
 
+#include <algorithm>
 #include <cstring>
 #include <set>
 
@@ -172,6 +173,21 @@ void LoadWeightsInto(const std::string& path, EtoNetwork& network) {
               "weights file '{}' was made for another network config: {}", path,
               ToJson(file_config).dump());
   Fill(p, path, network);
+}
+
+TensorFilter ModuleFilter(EtoNetwork& network, const std::vector<std::string>& modules,
+                          const std::string& what) {
+  std::vector<std::string> names;
+  for (const auto& child : network->named_children()) names.push_back(child.key());
+  for (const auto& m : modules)
+    ETO_REQUIRE(std::find(names.begin(), names.end(), m) != names.end(),
+                "{}: '{}' is not a module of the network; its modules are: {}", what, m,
+                fmt::join(names, ", "));
+  return [modules](const std::string& tensor) {
+    for (const auto& m : modules)
+      if (tensor.rfind(m + ".", 0) == 0) return true;
+    return false;
+  };
 }
 
 std::vector<std::string> InitFromWeights(const std::string& path, EtoNetwork& network,

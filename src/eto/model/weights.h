@@ -35,6 +35,11 @@ EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta = nullptr);
 void LoadWeightsInto(const std::string& path, EtoNetwork& network);
 // Selects tensors by name (e.g. the coarse part of a network).
 using TensorFilter = std::function<bool(const std::string& name)>;
+// Accepts the tensors of the named top-level modules of `network` (its children: backbone,
+// project, ..., refine_mid). A name the network lacks is InvalidInput, the message starting
+// with `what` (where the names came from) and listing the network's modules.
+TensorFilter ModuleFilter(EtoNetwork& network, const std::vector<std::string>& modules,
+                          const std::string& what);
 
 // Starts training from a file made for a smaller network: every tensor of the file must exist
 // in `network` with the same shape (InvalidInput otherwise); the network's tensors that the

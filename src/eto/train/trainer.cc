@@ -36,19 +36,19 @@ bool IsCoarse(const std::string& name) {
   return false;
 }
 
-// Whether tensor `name` stays as it is: the fine stage's coarse part and the recipe's `freeze`.
-bool IsFrozen(const TrainConfig& c, Stage stage, const std::string& name) {
-  if (stage == Stage::kFine && IsCoarse(name)) return true;
-  for (const auto& m : c.freeze)
-    if (name.rfind(m + ".", 0) == 0) return true;
-  return false;
-}
-
 // Puts the network in training mode, keeping frozen modules (and their BatchNorms) in eval.
-void SetTrainMode(model::EtoNetwork& net, const TrainConfig& c, Stage stage) {
+void SetTrainMode(model::EtoNetwork& net, const model::TensorFilter& frozen) {
   net->train();
   for (const auto& child : net->named_children())
-    if (IsFrozen(c, stage, child.key() + ".")) child.value()->eval();
+    if (frozen(child.key() + ".")) child.value()->eval();
+}
+
+// The batch's indices into the photo pairs' stream (and the depth list's, in "step" order).
+std::vector<int64_t> StepBatchIndices(const TrainConfig& c, int step, int rank, int world) {
+  std::vector<int64_t> idx(c.batch_size);
+  for (int k = 0; k < c.batch_size; ++k)
+    idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
+  return idx;
 }
 
 std::string OptimizerBytes(torch::optim::Optimizer& opt) {
@@ -149,13 +149,9 @@ bool IsDepthStep(const TrainConfig& c, int step) {
 std::vector<int64_t> DepthBatchIndices(const TrainConfig& c, int step, int rank, int world,
                                        size_t list_size) {
   ETO_REQUIRE(list_size > 0, "no depth pairs to load");
+  if (c.depth_order == "step") return StepBatchIndices(c, step, rank, world);
   const auto n = static_cast<int64_t>(list_size);
   std::vector<int64_t> idx(c.batch_size);
-  if (c.depth_order == "step") {
-    for (int k = 0; k < c.batch_size; ++k)
-      idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
-    return idx;
-  }
   // The depth batches before this step: floor(step * share) (see IsDepthStep).
   const auto batch = static_cast<int64_t>(std::floor(step * c.depth_share));
   std::vector<int64_t> order;
@@ -207,7 +203,8 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"foreground", c.pairs.foreground},
           {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
           {"depth_pairs", c.depth_pairs}, {"depth_share", c.depth_share},
-          {"depth_order", c.depth_order}, {"stage", c.stage}, {"freeze", c.freeze}, {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
+          {"depth_order", c.depth_order}, {"stage", c.stage}, {"freeze", c.freeze},
+          {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
           {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
           {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
           {"log_every", c.log_every}, {"validate_every", c.validate_every},
@@ -349,20 +346,19 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
                 c.init_coarse, lacking.size(), lacking.front());
   }
-  std::vector<std::string> modules;
-  for (const auto& child : net->named_children()) modules.push_back(child.key());
-  for (const auto& m : c.freeze)
-    ETO_REQUIRE(std::find(modules.begin(), modules.end(), m) != modules.end(),
-                "freeze: '{}' is not a module of the network; its modules are: {}", m,
-                fmt::join(modules, ", "));
+  // Frozen: the fine stage's coarse part and the recipe's `freeze`.
+  const model::TensorFilter frozen = [stage, recipe = model::ModuleFilter(net, c.freeze, "freeze")](
+                                         const std::string& name) {
+    return (stage == Stage::kFine && IsCoarse(name)) || recipe(name);
+  };
   net->to(device);
   WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");
 
   std::vector<torch::Tensor> params;
   for (auto& p : net->named_parameters()) {
-    const bool frozen = IsFrozen(c, stage, p.key());
-    p.value().set_requires_grad(!frozen);
-    if (!frozen) params.push_back(p.value());
+    const bool keep = frozen(p.key());
+    p.value().set_requires_grad(!keep);
+    if (!keep) params.push_back(p.value());
   }
   std::unique_ptr<DataParallel> dp;
   if (distributed.enabled()) {
@@ -408,15 +404,13 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   TrainSummary summary;
   ProgressBar bar(show_progress ? end - start : 0, fmt::format("train {}", c.stage));
   const auto t0 = std::chrono::steady_clock::now();
-  SetTrainMode(net, c, stage);
+  SetTrainMode(net, frozen);
   net->SetCoarseOnly(stage == Stage::kCoarse);
   for (int step = start; step < end; ++step) {
     const double lr = LearningRate(c, step);
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-    std::vector<int64_t> idx(c.batch_size);
-    for (int k = 0; k < c.batch_size; ++k)
-      idx[k] = (static_cast<int64_t>(step) * world + rank) * c.batch_size + k;
+    const std::vector<int64_t> idx = StepBatchIndices(c, step, rank, world);
     torch::Tensor image0, image1;
     std::unique_ptr<data::GroundTruth> gt;
     if (depth_pairs && IsDepthStep(c, step)) {
@@ -459,7 +453,7 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
 #ifdef ETO_WITH_OPENCV
     if (done % c.validate_every == 0 || done == c.steps) {
       summary.last_validation = Validate(net, photos, c);
-      SetTrainMode(net, c, stage);
+      SetTrainMode(net, frozen);
       log << nlohmann::json{{"step", done}, {"validation", summary.last_validation}}.dump() << "\n"
           << std::flush;
       const double score = Score(summary.last_validation);
