@@ -11,6 +11,8 @@ CumulativeAuc): a pair without a pose counts as an infinite error.
 
   scripts/paired-auc.py [--threshold 20] [--resamples 2000] [--seed 17] \
       NAME=CANDIDATE.json,BASELINE.json [NAME=...]
+
+A report of several methods (`eto eval pose --method eto,sift --json F`) is named as F@METHOD.
 """
 import argparse
 import json
@@ -36,9 +38,19 @@ def cumulative_auc(errors, threshold):
     return area / threshold
 
 
-def pose_errors(path):
+def pose_errors(spec):
+    """FILE.json, or FILE.json@METHOD for a report of several methods (`--method eto,sift`)."""
+    path, _, method = spec.partition("@")
     with open(path) as f:
         report = json.load(f)
+    if isinstance(report, list):
+        named = [r for r in report if r.get("method") == method] if method else report
+        if len(named) != 1:
+            methods = ", ".join(str(r.get("method")) for r in report)
+            sys.exit(f"{spec}: a report of several methods ({methods}): name one as {path}@METHOD")
+        report = named[0]
+    elif method and report.get("method") != method:
+        sys.exit(f"{spec}: the report is of method {report.get('method')}, not {method}")
     rows = report.get("per_pair")
     if rows is None:
         sys.exit(f"{path}: no per_pair rows: write it with `eto eval pose --json FILE`")
