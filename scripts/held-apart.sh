@@ -8,17 +8,8 @@
 # (~8 min). Writes each command's output into OUT and prints one summary line per set.
 #   scripts/held-apart.sh MODEL OUT [THREADS]      (run from the repository root, after scripts/build.sh)
 set -euo pipefail
-if [[ $# -lt 2 ]]; then
-  echo "usage: $0 MODEL.etow OUT_FOLDER [THREADS=2]" >&2
-  exit 2
-fi
-model=$1 out=$2 threads=${3:-2}
-eto=build/eto
-photos=${ETO_PHOTOS:-../shared/data/train}
-sets=${ETO_EVALSETS:-build/evalsets}
-[[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
-[[ -f $model ]] || { echo "model file $model not found" >&2; exit 1; }
-mkdir -p "$out"
+source "$(dirname "$0")/eval-args.sh"
+eval_args "" "$@"
 
 [[ -f $sets/std/pairs.txt ]] || $eto sample-pairs --config recipes/eval-synthetic.json \
   --out "$sets/std" --count 200 --validation --eval-list

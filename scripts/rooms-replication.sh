@@ -15,17 +15,8 @@ if [[ ${1:-} == --compare ]]; then
   for s in "${sets_list[@]}"; do args+=("$s=$2/$s.json,$3/$s.json"); done
   exec python3 "$(dirname "$0")/paired-auc.py" "${args[@]}"
 fi
-if [[ $# -lt 2 ]]; then
-  echo "usage: $0 MODEL.etow OUT_FOLDER [THREADS=2]   or   $0 --compare CANDIDATE_OUT BASELINE_OUT" >&2
-  exit 2
-fi
-model=$1 out=$2 threads=${3:-2}
-eto=build/eto
-photos=${ETO_PHOTOS:-../shared/data/train}
-sets=${ETO_EVALSETS:-build/evalsets}
-[[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
-[[ -f $model ]] || { echo "model file $model not found" >&2; exit 1; }
-mkdir -p "$out"
+source "$(dirname "$0")/eval-args.sh"
+eval_args "   or   $0 --compare CANDIDATE_OUT BASELINE_OUT" "$@"
 
 render() {  # NAME SEED [OPTIONS...]
   local name=$1 seed=$2
