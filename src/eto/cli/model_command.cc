@@ -135,7 +135,8 @@ void AddModelCommand(CLI::App& app) {
   gc->add_option("--from", gr->donor, "weights file giving the grafted modules' tensors")
       ->required();
   gc->add_option("--modules", gr->modules,
-                 "top-level modules to take from DONOR, e.g. segmentation,refine_mid")
+                 "modules to take from DONOR: top-level (segmentation,refine_mid) or dotted paths "
+                 "inside one (decoder.up4)")
       ->required()
       ->delimiter(',');
   gc->add_option("--out,-o", gr->out, "weights file to write")->required();

@@ -177,12 +177,15 @@ void LoadWeightsInto(const std::string& path, EtoNetwork& network) {
 
 TensorFilter ModuleFilter(EtoNetwork& network, const std::vector<std::string>& modules,
                           const std::string& what) {
-  std::vector<std::string> names;
-  for (const auto& child : network->named_children()) names.push_back(child.key());
+  std::vector<std::string> names, children;
+  for (const auto& module : network->named_modules("", /*include_self=*/false))
+    names.push_back(module.key());
+  for (const auto& child : network->named_children()) children.push_back(child.key());
   for (const auto& m : modules)
     ETO_REQUIRE(std::find(names.begin(), names.end(), m) != names.end(),
-                "{}: '{}' is not a module of the network; its modules are: {}", what, m,
-                fmt::join(names, ", "));
+                "{}: '{}' is not a module of the network; its modules are: {} (and the modules "
+                "inside them, as decoder.up4)",
+                what, m, fmt::join(children, ", "));
   return [modules](const std::string& tensor) {
     for (const auto& m : modules)
       if (tensor.rfind(m + ".", 0) == 0) return true;

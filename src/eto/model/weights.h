@@ -35,9 +35,10 @@ EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta = nullptr);
 void LoadWeightsInto(const std::string& path, EtoNetwork& network);
 // Selects tensors by name (e.g. the coarse part of a network).
 using TensorFilter = std::function<bool(const std::string& name)>;
-// Accepts the tensors of the named top-level modules of `network` (its children: backbone,
-// project, ..., refine_mid). A name the network lacks is InvalidInput, the message starting
-// with `what` (where the names came from) and listing the network's modules.
+// Accepts the tensors of the named modules of `network`: its children (backbone, project,
+// ..., refine_mid) or, with a dotted path, a module inside one (decoder.up4). A name the
+// network lacks is InvalidInput, the message starting with `what` (where the names came from)
+// and listing the network's top-level modules.
 TensorFilter ModuleFilter(EtoNetwork& network, const std::vector<std::string>& modules,
                           const std::string& what);
 

@@ -363,6 +363,48 @@ TEST(Trainer, FreezeKeepsModulesAsLoaded) {
   }
 }
 
+TEST(Trainer, FreezeASubmoduleKeepsItAndTrainsItsSiblings) {
+  // A dotted path freezes one module inside another: decoder.up8 (with its BatchNorm's running
+  // statistics) stays as loaded while the rest of the decoder trains.
+  const std::string dir = testing::ScratchDir();
+  torch::manual_seed(1);
+  model::EtoNetwork src(model::EtoConfig::Preset("tiny"));
+  model::SaveWeights(dir + "/init.etow", src);
+  TrainConfig c = TinyRecipe();
+  c.steps = 2;
+  c.init = dir + "/init.etow";
+  c.freeze = {"decoder.up8"};
+  Train(c, dir + "/run", false, false);
+  model::EtoNetwork out = model::LoadWeights(dir + "/run/checkpoint/model.etow");
+  const auto params = src->named_parameters(), buffers = src->named_buffers();
+  int kept = 0, sibling_moved = 0;
+  for (const auto& p : out->named_parameters()) {
+    if (p.key().rfind("decoder.up8.", 0) == 0) {
+      EXPECT_TRUE(torch::equal(p.value(), params[p.key()])) << p.key();
+      ++kept;
+    } else if (p.key().rfind("decoder.up4.", 0) == 0) {
+      sibling_moved += !torch::equal(p.value(), params[p.key()]);
+    }
+  }
+  int kept_buffers = 0;
+  for (const auto& b : out->named_buffers())
+    if (b.key().rfind("decoder.up8.", 0) == 0 && b.value().is_floating_point()) {
+      EXPECT_TRUE(torch::equal(b.value(), buffers[b.key()])) << b.key();
+      ++kept_buffers;
+    }
+  EXPECT_GT(kept, 0);
+  EXPECT_GT(kept_buffers, 0);  // BatchNorm running mean and variance
+  EXPECT_GT(sibling_moved, 0);
+  c.freeze = {"decoder.up9"};
+  try {
+    Train(c, dir + "/run2", false, false);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("'decoder.up9' is not a module"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
   const std::string dir = testing::ScratchDir();
   TrainConfig c = TinyRecipe();

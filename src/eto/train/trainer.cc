@@ -36,11 +36,12 @@ bool IsCoarse(const std::string& name) {
   return false;
 }
 
-// Puts the network in training mode, keeping frozen modules (and their BatchNorms) in eval.
+// Puts the network in training mode, keeping frozen modules (and their BatchNorms) in eval,
+// at any depth (a recipe may freeze decoder.up8 and train the rest of the decoder).
 void SetTrainMode(model::EtoNetwork& net, const model::TensorFilter& frozen) {
   net->train();
-  for (const auto& child : net->named_children())
-    if (frozen(child.key() + ".")) child.value()->eval();
+  for (const auto& module : net->named_modules("", /*include_self=*/false))
+    if (frozen(module.key() + ".")) module.value()->eval();
 }
 
 // The batch's indices into the photo pairs' stream (and the depth list's, in "step" order).
