@@ -330,19 +330,27 @@ TEST(Trainer, InitCoarseReplacesTheCoarsePartOfInit) {
   }
 }
 
+// Trains TinyRecipe() for 2 steps from a saved random tiny network with `freeze`; returns the
+// initial network (src) and the trained one.
+static std::pair<model::EtoNetwork, model::EtoNetwork> TrainTwoStepsFrozen(
+    const std::string& dir, const std::vector<std::string>& freeze, TrainConfig& c) {
+  torch::manual_seed(1);
+  model::EtoNetwork src(model::EtoConfig::Preset("tiny"));
+  model::SaveWeights(dir + "/init.etow", src);
+  c = TinyRecipe();
+  c.steps = 2;
+  c.init = dir + "/init.etow";
+  c.freeze = freeze;
+  Train(c, dir + "/run", false, false);
+  return {src, model::LoadWeights(dir + "/run/checkpoint/model.etow")};
+}
+
 // `freeze` keeps the named modules exactly as loaded (BatchNorm statistics too) while the
 // others train; a name the network lacks is refused with the modules listed.
 TEST(Trainer, FreezeKeepsModulesAsLoaded) {
   const std::string dir = testing::ScratchDir();
-  torch::manual_seed(1);
-  model::EtoNetwork src(model::EtoConfig::Preset("tiny"));
-  model::SaveWeights(dir + "/init.etow", src);
-  TrainConfig c = TinyRecipe();
-  c.steps = 2;
-  c.init = dir + "/init.etow";
-  c.freeze = {"segmentation", "decoder"};
-  Train(c, dir + "/run", false, false);
-  model::EtoNetwork out = model::LoadWeights(dir + "/run/checkpoint/model.etow");
+  TrainConfig c;
+  auto [src, out] = TrainTwoStepsFrozen(dir, {"segmentation", "decoder"}, c);
   const auto before = src->named_parameters(), buffers = src->named_buffers();
   int kept = 0, moved = 0;
   for (const auto& p : out->named_parameters()) {
@@ -367,15 +375,8 @@ TEST(Trainer, FreezeASubmoduleKeepsItAndTrainsItsSiblings) {
   // A dotted path freezes one module inside another: decoder.up8 (with its BatchNorm's running
   // statistics) stays as loaded while the rest of the decoder trains.
   const std::string dir = testing::ScratchDir();
-  torch::manual_seed(1);
-  model::EtoNetwork src(model::EtoConfig::Preset("tiny"));
-  model::SaveWeights(dir + "/init.etow", src);
-  TrainConfig c = TinyRecipe();
-  c.steps = 2;
-  c.init = dir + "/init.etow";
-  c.freeze = {"decoder.up8"};
-  Train(c, dir + "/run", false, false);
-  model::EtoNetwork out = model::LoadWeights(dir + "/run/checkpoint/model.etow");
+  TrainConfig c;
+  auto [src, out] = TrainTwoStepsFrozen(dir, {"decoder.up8"}, c);
   const auto params = src->named_parameters(), buffers = src->named_buffers();
   int kept = 0, sibling_moved = 0;
   for (const auto& p : out->named_parameters()) {
