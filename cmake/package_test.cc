@@ -14,13 +14,12 @@ namespace {
 TEST(Package, ExampleBuildsAgainstTheInstalledPackage) {
   const std::string dir = testing::ScratchDir();
   const std::string prefix = dir + "/prefix";
-  auto r = testing::RunShell(
-      fmt::format("cmake --install {} --prefix {}", ETO_BUILD_DIR, prefix));
+  auto r = testing::RunShell(fmt::format("cmake --install {} --prefix {}", ETO_BUILD_DIR, prefix));
   ASSERT_EQ(r.status, 0) << r.output;
-  r = testing::RunShell(fmt::format(
-      "cmake -S {0}/examples -B {1}/build -G Ninja -DCMAKE_BUILD_TYPE=Release "
-      "-DCMAKE_PREFIX_PATH={2} && cmake --build {1}/build",
-      ETO_SOURCE_DIR, dir, prefix));
+  r = testing::RunShell(
+      fmt::format("cmake -S {0}/examples -B {1}/build -G Ninja -DCMAKE_BUILD_TYPE=Release "
+                  "-DCMAKE_PREFIX_PATH={2} && cmake --build {1}/build",
+                  ETO_SOURCE_DIR, dir, prefix));
   ASSERT_EQ(r.status, 0) << r.output;
   const cv::Mat a = testing::MakeTexturedImage({320, 240}, 21);
   cv::imwrite(dir + "/a.png", a);
@@ -34,6 +33,17 @@ TEST(Package, ExampleBuildsAgainstTheInstalledPackage) {
   EXPECT_EQ(r.status, 0) << r.output;
   r = testing::RunShell(fmt::format("{0}/build/match_two_images {0}/missing.png {0}/b.png", dir));
   EXPECT_EQ(r.status, 2) << r.output;
+#ifdef ETO_WITH_PYTHON
+  // The installed Python package imports from the prefix and uses the installed model.
+  r = testing::RunShell(fmt::format(
+      "cd {0} && PYTHONPATH=$(echo {1}/lib/python3*/site-packages) {2} -c \"import eto; "
+      "print(eto.__file__); print(eto.default_model_path()); "
+      "print(len(eto.Matcher(preset='fast').match('{0}/a.png', '{0}/b.png')))\"",
+      dir, prefix, ETO_PYTHON));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find(prefix + "/lib/python3"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(prefix + "/share/eto/"), std::string::npos) << r.output;
+#endif
 }
 
 }  // namespace

@@ -5,7 +5,7 @@
 
 #include "eto/geometry/homography.h"
 #include "eto/io/image_io.h"
-#include "eto/matchers/factory.h"
+#include "eto/matching/factory.h"
 
 int main(int argc, char** argv) {
   if (argc < 3) {

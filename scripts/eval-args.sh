@@ -10,7 +10,10 @@ eval_args() {
   fi
   model=$1 out=$2 threads=${3:-2}
   eto=build/eto
-  photos=${ETO_PHOTOS:-../shared/data/train}
+  # The data root (train/, eval/, posed/) the recipes name as ${ETO_DATA}.
+  ETO_DATA=$(realpath -m "${ETO_DATA:-../shared/data}")
+  export ETO_DATA
+  photos=${ETO_PHOTOS:-$ETO_DATA/train}
   sets=${ETO_EVALSETS:-build/evalsets}
   [[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
   [[ -f $model ]] || { echo "model file $model not found" >&2; exit 1; }

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The three large held-apart room sets of session 17 (models/README.md), for one model file:
+# The three large held-apart room sets (docs/EXPERIMENTS.md: rep-*), for one model file:
 # rep-rooms, rep-blur (rooms-blur's camera degradations) and rep-clutter (rooms-clutter's
 # boxes), 48 rooms each (~650 pairs in all, 640x480), textured with the photos training holds
 # apart. Missing sets are rendered first (~3 min). Writes one `eto eval pose --json` report per

@@ -13,9 +13,10 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
   libsqlite3-dev libsqlitecpp-dev
+  pybind11-dev python3-dev python3-numpy
 )
 if [ "${1:-}" = "--tests" ]; then
-  PACKAGES+=(colmap)
+  PACKAGES+=(colmap clang-format python3-pytest python3-h5py python3-matplotlib)
 fi
 
 missing=()
@@ -42,7 +43,7 @@ export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 # OpenMP OpenBLAS: the reference BLAS is ~30x slower and pthread OpenBLAS fights torch's
-# OpenMP threads (docs: DESIGN.md section 6).
+# OpenMP threads (docs/ARCHITECTURE.md, threads and memory).
 if command -v update-alternatives >/dev/null 2>&1; then
   lib=$(update-alternatives --list libblas.so.3-x86_64-linux-gnu 2>/dev/null | grep openblas-openmp | head -n1 || true)
   if [ -n "$lib" ]; then $SUDO update-alternatives --set libblas.so.3-x86_64-linux-gnu "$lib" >/dev/null; fi

@@ -28,7 +28,7 @@ echo "built in $(( $(date +%s) - start )) s"
 "$py" scripts/gpu/pack_photos.py .gpu/photos .gpu/photos.etop
 build-gpu/eto bench --device cuda --size 640x480 \
   --variants full,full-m2,uni-noseg,basic,base32-h,base32-noh,base8,base8-basic --json "$OUT/bench_gpu.json"
-build-gpu/eto bench --device cuda --size 640x480 --preset paper --variants full,base8-basic \
+build-gpu/eto bench --device cuda --size 640x480 --network paper --variants full,base8-basic \
   --json "$OUT/bench_gpu_paper.json"
 train() {  # stage seconds out [init]
   local recipe="recipes/gpu-$1.json"

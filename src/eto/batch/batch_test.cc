@@ -4,6 +4,10 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -55,6 +59,9 @@ TEST(PairList, ExhaustiveSequentialAndFile) {
   const auto listed = ReadPairList(dir + "/p.txt", names);
   ASSERT_EQ(listed.size(), 2u);  // the reversed duplicate is dropped
   EXPECT_EQ(listed[1], (ImagePair{"img02.png", "img04.png"}));
+  // A byte-order mark (some editors write one) is not part of the first name.
+  WriteFileAtomic(dir + "/bom.txt", "\xEF\xBB\xBFimg00.png img01.png\n");
+  EXPECT_EQ(ReadPairList(dir + "/bom.txt", names).at(0), (ImagePair{"img00.png", "img01.png"}));
   for (const std::string bad : {"img00.png\n", "img00.png nope.png\n", "img03.png img03.png\n"}) {
     WriteFileAtomic(dir + "/bad.txt", "img00.png img01.png\n" + bad);
     try {
@@ -280,13 +287,64 @@ TEST_F(MatchPairsCli, ResumesAfterKillNineWithoutLosingOrDuplicatingPairs) {
   EXPECT_EQ(PairRows(d + "/killed.db"), want);
   // A different matcher on the same database is refused.
   const auto other = RunEto(fmt::format(
-      "--threads 1 match-pairs --method orb --images {} --exhaustive --out {}/killed.db", Images(), d));
+      "--threads 1 match-pairs --method orb --images {} --exhaustive --out {}/killed.db", Images(),
+      d));
   EXPECT_EQ(other.status, 2);
   EXPECT_NE(other.output.find("use the same options"), std::string::npos) << other.output;
   // The view search redoes per-image work per view: match-pairs says so instead of ignoring it.
-  const auto search = RunEto(fmt::format("{} --view-rotations 0,90 --out {}/search.db", common, d));
+  const auto search = RunEto(fmt::format("{} --set view_search=on --out {}/search.db", common, d));
   EXPECT_EQ(search.status, 2);
   EXPECT_NE(search.output.find("view search"), std::string::npos) << search.output;
+  // A refused run creates nothing, so the corrected run is not refused in turn.
+  EXPECT_FALSE(fs::exists(d + "/search.db"));
+  EXPECT_EQ(RunEto(fmt::format("{} --out {}/search.db", common, d)).status, 0);
+}
+
+// match-pairs and merge never take over a database eto did not make, never share one with a
+// running eto, and a failed merge leaves its output as it was.
+TEST_F(MatchPairsCli, ForeignBusyAndFailedDatabasesAreLeftAlone) {
+  const std::string d = testing::ScratchDir();
+  const std::string common =
+      fmt::format("--threads 1 match-pairs --method sift --images {} --sequential 1", Images());
+  {
+    SQLite::Database foreign(d + "/colmap.db", SQLite::OPEN_READWRITE | SQLite::OPEN_CREATE);
+    foreign.exec("CREATE TABLE cameras (camera_id INTEGER); INSERT INTO cameras VALUES (7);");
+  }
+  auto r = RunEto(fmt::format("{} --out {}/colmap.db", common, d));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("not made by eto"), std::string::npos) << r.output;
+  {
+    SQLite::Database foreign(d + "/colmap.db");
+    EXPECT_EQ(foreign.execAndGet("SELECT camera_id FROM cameras").getInt(), 7);
+    EXPECT_FALSE(foreign.tableExists("eto_meta"));
+  }
+  EXPECT_EQ(RunEto(fmt::format("{} --out {}/colmap.db --force", common, d)).status, 0);
+  // A database another process holds is refused with a message, then usable once released.
+  ASSERT_EQ(RunEto(fmt::format("{} --out {}/a.db", common, d)).status, 0);
+  const int fd = ::open((d + "/a.db").c_str(), O_RDONLY);
+  ASSERT_EQ(::flock(fd, LOCK_EX), 0);
+  r = RunEto(fmt::format("{} --out {}/a.db", common, d));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("in use by another eto process"), std::string::npos) << r.output;
+  ::close(fd);
+  EXPECT_EQ(RunEto(fmt::format("{} --out {}/a.db", common, d)).status, 0);
+  // A merge with a missing or a foreign input: exit 2, the output absent or unchanged.
+  ASSERT_EQ(RunEto(fmt::format("--threads 1 match-pairs --method orb --images {} --sequential 1 "
+                               "--out {}/orb.db",
+                               Images(), d))
+                .status,
+            0);
+  EXPECT_EQ(RunEto(fmt::format("merge --out {0}/m.db {0}/a.db {0}/none.db", d)).status, 2);
+  EXPECT_FALSE(fs::exists(d + "/m.db"));
+  EXPECT_EQ(RunEto(fmt::format("merge --out {0}/m.db {0}/a.db {0}/orb.db", d)).status, 2);
+  EXPECT_FALSE(fs::exists(d + "/m.db"));
+  ASSERT_EQ(RunEto(fmt::format("merge --out {0}/m.db {0}/a.db", d)).status, 0);
+  const auto before = PairRows(d + "/m.db");
+  EXPECT_EQ(before, PairRows(d + "/a.db"));
+  EXPECT_EQ(RunEto(fmt::format("merge --out {0}/m.db {0}/orb.db", d)).status, 2);
+  EXPECT_EQ(PairRows(d + "/m.db"), before);
+  for (const auto& e : fs::directory_iterator(d))
+    EXPECT_EQ(e.path().filename().string().find(".merge"), std::string::npos) << e.path();
 }
 
 TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
@@ -294,7 +352,8 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   const std::string common =
       fmt::format("--threads 1 match-pairs --method sift --images {} --sequential 2", Images());
   ASSERT_EQ(RunEto(fmt::format("{0} --out {1}/all.db --viz {1}/viz", common, d)).status, 0);
-  EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols, 480);  // both images side by side
+  EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols,
+            480);  // both images side by side
   std::string inputs;
   for (int i = 1; i <= 3; ++i) {
     const auto r = RunEto(fmt::format("{} --shard {}/3 --out {}/s{}.db", common, i, d, i));

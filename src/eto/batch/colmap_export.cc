@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
 
@@ -76,28 +77,34 @@ uint32_t KeypointMerger::Add(const cv::Point2f& p) {
   return id;
 }
 
-ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
-  o.Check();
-  auto& sql = db.sql();
-  const auto images = db.Images();
-  std::map<std::string, int64_t> id_of;
-  for (size_t i = 0; i < images.size(); ++i) id_of[images[i].name] = static_cast<int64_t>(i + 1);
-  if (o.single_camera && !images.empty()) {
-    for (const auto& im : images)
-      ETO_REQUIRE(im.width == images[0].width && im.height == images[0].height,
-                  "one camera for all images needs one image size, but '{}' is {}x{} and '{}' "
-                  "is {}x{}",
-                  images[0].name, images[0].width, images[0].height, im.name, im.width, im.height);
+std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
+                                    const std::vector<uint32_t>& ids0,
+                                    const std::vector<uint32_t>& ids1) {
+  ETO_REQUIRE(ids0.size() == confidence.size() && ids1.size() == confidence.size(),
+              "one-to-one: {} confidences for {} and {} keypoint ids", confidence.size(),
+              ids0.size(), ids1.size());
+  std::vector<size_t> order(confidence.size());
+  std::iota(order.begin(), order.end(), size_t{0});
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return confidence[a] > confidence[b]; });
+  std::vector<bool> used0(ids0.empty() ? 0 : *std::max_element(ids0.begin(), ids0.end()) + 1);
+  std::vector<bool> used1(ids1.empty() ? 0 : *std::max_element(ids1.begin(), ids1.end()) + 1);
+  std::vector<size_t> kept;
+  for (size_t i : order) {
+    if (used0[ids0[i]] || used1[ids1[i]]) continue;
+    used0[ids0[i]] = used1[ids1[i]] = true;
+    kept.push_back(i);
   }
+  return kept;
+}
 
-  ColmapSummary summary;
-  SQLite::Transaction t(sql);
-  sql.exec(
-      "DELETE FROM two_view_geometries; DELETE FROM matches; DELETE FROM descriptors; "
-      "DELETE FROM keypoints; DELETE FROM images; DELETE FROM cameras; "
-      "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
+namespace {
 
-  // Cameras and images.
+using ImageIds = std::map<std::string, int64_t>;
+
+// COLMAP's cameras and images tables: one SIMPLE_RADIAL camera per image (or one for all).
+void WriteCamerasAndImages(SQLite::Database& sql, const std::vector<StoredImage>& images,
+                           const ColmapOptions& o) {
   SQLite::Statement camera(sql,
                            "INSERT INTO cameras (camera_id, model, width, height, params, "
                            "prior_focal_length) VALUES (?, ?, ?, ?, ?, 0)");
@@ -124,14 +131,20 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
     image.exec();
     image.reset();
   }
-  summary.images = images.size();
+}
 
-  // Keypoints, one image at a time; each pair side's keypoint ids go to a temporary table.
+// The keypoints table, one image at a time: every pair's keypoints of that image merged
+// within merge_radius_px, so that tracks form across pairs; each pair side's keypoint ids go
+// to the temporary table eto_assign. Returns the number of keypoints written.
+size_t WriteMergedKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
+                            const ImageIds& id_of, const ColmapOptions& o) {
+  auto& sql = db.sql();
   sql.exec(
       "CREATE TEMP TABLE IF NOT EXISTS eto_assign (name0 TEXT, name1 TEXT, side INTEGER, "
       "ids BLOB, PRIMARY KEY (name0, name1, side)); DELETE FROM temp.eto_assign;");
   SQLite::Statement assign(sql, "INSERT INTO temp.eto_assign VALUES (?, ?, ?, ?)");
   SQLite::Statement keypoints(sql, "INSERT INTO keypoints VALUES (?, ?, 2, ?)");
+  size_t total = 0;
   for (const auto& im : images) {
     KeypointMerger merger(o.merge_radius_px);
     db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
@@ -160,8 +173,85 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
     BindVector(keypoints, 3, xy);
     keypoints.exec();
     keypoints.reset();
-    summary.keypoints += merger.keypoints().size();
+    total += merger.keypoints().size();
   }
+  return total;
+}
+
+// A pair's matches as COLMAP keypoint-id rows, one-to-one (the most confident match of a
+// merged keypoint wins), in COLMAP's image order; p0 / p1 the matching points in eto's order.
+struct OneToOne {
+  std::vector<uint32_t> rows;  // id0, id1, id0, id1, ...
+  std::vector<cv::Point2f> p0, p1;
+};
+
+OneToOne OneToOneMatches(const Matches& m, const std::vector<uint32_t> (&ids)[2], bool swap) {
+  OneToOne out;
+  for (size_t i : OneToOneIndices(m.confidence, ids[0], ids[1])) {
+    const uint32_t k0 = ids[0][i], k1 = ids[1][i];
+    out.rows.push_back(swap ? k1 : k0);
+    out.rows.push_back(swap ? k0 : k1);
+    out.p0.push_back(m.keypoints0[i]);
+    out.p1.push_back(m.keypoints1[i]);
+  }
+  return out;
+}
+
+// The two-view geometry COLMAP's mapper starts from: the inlier rows of a RANSAC fundamental
+// matrix and F in COLMAP's pixels, or nothing when the pair does not verify.
+struct Verified {
+  std::vector<uint32_t> inliers;
+  std::vector<double> F_column_major;
+};
+
+std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const ColmapOptions& o) {
+  if (static_cast<int>(pair.p0.size()) < o.min_inliers) return std::nullopt;
+  cv::Mat mask;
+  cv::Mat F = cv::findFundamentalMat(swap ? pair.p1 : pair.p0, swap ? pair.p0 : pair.p1,
+                                     cv::FM_RANSAC, o.ransac_px, o.ransac_confidence, mask);
+  if (F.rows != 3 || F.cols != 3) return std::nullopt;  // degenerate, or several solutions
+  Verified v;
+  for (int i = 0; i < mask.rows; ++i) {
+    if (!mask.at<uchar>(i)) continue;
+    v.inliers.push_back(pair.rows[2 * i]);
+    v.inliers.push_back(pair.rows[2 * i + 1]);
+  }
+  if (static_cast<int>(v.inliers.size() / 2) < o.min_inliers) return std::nullopt;
+  // F in COLMAP's pixels (eto's shifted by +0.5: F_c = T^-T F T^-1, T the shift), stored
+  // column-major like COLMAP's Eigen matrices.
+  const cv::Matx33d T(1, 0, kColmapPixelOffset, 0, 1, kColmapPixelOffset, 0, 0, 1);
+  const cv::Matx33d Fc = T.inv().t() * cv::Matx33d(F) * T.inv();
+  v.F_column_major.resize(9);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) v.F_column_major[c * 3 + r] = Fc(r, c);
+  return v;
+}
+
+}  // namespace
+
+ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
+  o.Check();
+  auto& sql = db.sql();
+  const auto images = db.Images();
+  ImageIds id_of;
+  for (size_t i = 0; i < images.size(); ++i) id_of[images[i].name] = static_cast<int64_t>(i + 1);
+  if (o.single_camera && !images.empty()) {
+    for (const auto& im : images)
+      ETO_REQUIRE(im.width == images[0].width && im.height == images[0].height,
+                  "one camera for all images needs one image size, but '{}' is {}x{} and '{}' "
+                  "is {}x{}",
+                  images[0].name, images[0].width, images[0].height, im.name, im.width, im.height);
+  }
+
+  ColmapSummary summary;
+  SQLite::Transaction t(sql);
+  sql.exec(
+      "DELETE FROM two_view_geometries; DELETE FROM matches; DELETE FROM descriptors; "
+      "DELETE FROM keypoints; DELETE FROM images; DELETE FROM cameras; "
+      "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
+  WriteCamerasAndImages(sql, images, o);
+  summary.images = images.size();
+  summary.keypoints = WriteMergedKeypoints(db, images, id_of, o);
 
   // Matches (one-to-one, the most confident first) and their verification.
   SQLite::Statement ids_of(sql,
@@ -181,58 +271,22 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
               "keypoint ids missing for pair {} {}", pair.name0, pair.name1);
     const int64_t id0 = id_of.at(pair.name0), id1 = id_of.at(pair.name1);
     const bool swap = id0 > id1;
-
-    std::vector<size_t> order(m.size());
-    std::iota(order.begin(), order.end(), size_t{0});
-    std::stable_sort(order.begin(), order.end(),
-                     [&](size_t a, size_t b) { return m.confidence[a] > m.confidence[b]; });
-    std::vector<bool> used0(ids[0].empty() ? 0
-                                           : *std::max_element(ids[0].begin(), ids[0].end()) + 1);
-    std::vector<bool> used1(ids[1].empty() ? 0
-                                           : *std::max_element(ids[1].begin(), ids[1].end()) + 1);
-    std::vector<uint32_t> rows;
-    std::vector<cv::Point2f> p0, p1;
-    for (size_t i : order) {
-      const uint32_t k0 = ids[0][i], k1 = ids[1][i];
-      if (used0[k0] || used1[k1]) continue;
-      used0[k0] = used1[k1] = true;
-      rows.push_back(swap ? k1 : k0);
-      rows.push_back(swap ? k0 : k1);
-      p0.push_back(m.keypoints0[i]);
-      p1.push_back(m.keypoints1[i]);
-    }
+    const OneToOne one = OneToOneMatches(m, ids, swap);
     const int64_t pair_id = ColmapPairId(id0, id1);
     match.bind(1, pair_id);
-    match.bind(2, static_cast<int64_t>(rows.size() / 2));
-    BindVector(match, 3, rows);
+    match.bind(2, static_cast<int64_t>(one.rows.size() / 2));
+    BindVector(match, 3, one.rows);
     match.exec();
     match.reset();
     ++summary.pairs;
 
-    if (static_cast<int>(p0.size()) < o.min_inliers) return;
-    cv::Mat mask;
-    cv::Mat F = cv::findFundamentalMat(swap ? p1 : p0, swap ? p0 : p1, cv::FM_RANSAC, o.ransac_px,
-                                       o.ransac_confidence, mask);
-    if (F.rows != 3 || F.cols != 3) return;  // degenerate, or several solutions
-    std::vector<uint32_t> inliers;
-    for (int i = 0; i < mask.rows; ++i) {
-      if (!mask.at<uchar>(i)) continue;
-      inliers.push_back(rows[2 * i]);
-      inliers.push_back(rows[2 * i + 1]);
-    }
-    if (static_cast<int>(inliers.size() / 2) < o.min_inliers) return;
-    // F in COLMAP's pixels (eto's shifted by +0.5: F_c = T^-T F T^-1, T the shift), stored
-    // column-major like COLMAP's Eigen matrices.
-    const cv::Matx33d T(1, 0, kColmapPixelOffset, 0, 1, kColmapPixelOffset, 0, 0, 1);
-    const cv::Matx33d Fc = T.inv().t() * cv::Matx33d(F) * T.inv();
-    std::vector<double> f_col(9);
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) f_col[c * 3 + r] = Fc(r, c);
+    const auto verified = VerifyPair(one, swap, o);
+    if (!verified) return;
     geometry.bind(1, pair_id);
-    geometry.bind(2, static_cast<int64_t>(inliers.size() / 2));
-    BindVector(geometry, 3, inliers);
+    geometry.bind(2, static_cast<int64_t>(verified->inliers.size() / 2));
+    BindVector(geometry, 3, verified->inliers);
     geometry.bind(4, kColmapUncalibrated);
-    BindVector(geometry, 5, f_col);
+    BindVector(geometry, 5, verified->F_column_major);
     geometry.exec();
     geometry.reset();
     ++summary.verified_pairs;

@@ -41,6 +41,13 @@ class KeypointMerger {
   std::unordered_map<int64_t, std::vector<uint32_t>> grid_;
 };
 
+// The matches of a pair kept one-to-one on merged keypoints (ids0[i], ids1[i]: match i's
+// keypoint ids): the most confident match of a keypoint wins, ties by order. Returns their
+// indices, the most confident first. COLMAP's and hloc's exports keep matches so.
+std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
+                                    const std::vector<uint32_t>& ids0,
+                                    const std::vector<uint32_t>& ids1);
+
 struct ColmapSummary {
   size_t images = 0, keypoints = 0, pairs = 0, verified_pairs = 0;
 };

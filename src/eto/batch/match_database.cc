@@ -3,6 +3,13 @@
 #include <SQLiteCpp/Statement.h>
 #include <SQLiteCpp/Transaction.h>
 
+#include <fcntl.h>
+#include <fmt/ranges.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
 
@@ -60,7 +67,7 @@ Matches DecodeMatches(const void* data, size_t bytes, int64_t rows) {
   return m;
 }
 
-MatchDatabase::MatchDatabase(const std::string& path) : path_(path) {
+MatchDatabase::MatchDatabase(const std::string& path, bool adopt_foreign) : path_(path) {
   const auto parent = std::filesystem::path(path).parent_path();
   std::error_code ec;
   ETO_REQUIRE(parent.empty() || std::filesystem::is_directory(parent, ec),
@@ -68,6 +75,33 @@ MatchDatabase::MatchDatabase(const std::string& path) : path_(path) {
   try {
     db_ = std::make_unique<SQLite::Database>(path, SQLite::OPEN_READWRITE | SQLite::OPEN_CREATE);
     db_->setBusyTimeout(10000);
+    // One writer at a time: an advisory lock on the file itself (independent of SQLite's own
+    // locks), released by the kernel when the process ends, even by kill -9.
+    lock_fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    ETO_REQUIRE(lock_fd_ >= 0, "cannot open database '{}': {}", path, std::strerror(errno));
+    if (::flock(lock_fd_, LOCK_EX | LOCK_NB) != 0) {
+      ::close(lock_fd_);
+      lock_fd_ = -1;
+      throw InvalidInput(fmt::format(
+          "database '{}' is in use by another eto process: wait for it to finish, or give "
+          "another database",
+          path));
+    }
+    std::vector<std::string> tables;
+    SQLite::Statement q(*db_, "SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name");
+    while (q.executeStep()) tables.push_back(q.getColumn(0).getString());
+    const bool ours = std::find(tables.begin(), tables.end(), "eto_meta") != tables.end();
+    ETO_REQUIRE(tables.empty() || ours || adopt_foreign,
+                "database '{}' was not made by eto (it holds the tables {}): eto would rewrite "
+                "them; give a new database file, or --force to add eto's tables to it",
+                path, fmt::join(tables, ", "));
+    // Adopted: COLMAP's tables are made anew (eto rewrites them anyway; another program's
+    // tables of the same names may have other columns).
+    if (!tables.empty() && !ours)
+      db_->exec(
+          "DROP TABLE IF EXISTS cameras; DROP TABLE IF EXISTS images; DROP TABLE IF EXISTS "
+          "keypoints; DROP TABLE IF EXISTS descriptors; DROP TABLE IF EXISTS matches; DROP "
+          "TABLE IF EXISTS two_view_geometries;");
     // WAL: a commit is durable and a killed writer never corrupts the file.
     db_->exec("PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL;");
     SQLite::Transaction t(*db_);
@@ -75,11 +109,23 @@ MatchDatabase::MatchDatabase(const std::string& path) : path_(path) {
     db_->exec(kEtoSchema);
     t.commit();
   } catch (const SQLite::Exception& e) {
+    Release();
     throw InvalidInput(
         fmt::format("cannot use '{}' as a match database: {} (is it an SQLite file, and writable?)",
                     path, e.what()));
+  } catch (...) {
+    Release();
+    throw;
   }
 }
+
+void MatchDatabase::Release() {
+  db_.reset();
+  if (lock_fd_ >= 0) ::close(lock_fd_);
+  lock_fd_ = -1;
+}
+
+MatchDatabase::~MatchDatabase() { Release(); }
 
 std::string MatchDatabase::Matcher() const {
   SQLite::Statement q(*db_, "SELECT value FROM eto_meta WHERE key = 'matcher'");

@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "eto/batch/pair_list.h"
-#include "eto/core/matches.h"
+#include "eto/matching/matches.h"
 
 namespace eto::batch {
 
@@ -34,7 +34,14 @@ class MatchDatabase {
  public:
   // Opens `path`, creating it (and the schema) when missing. Throws InvalidInput when the
   // file is not an SQLite database or cannot be opened for writing.
-  explicit MatchDatabase(const std::string& path);
+  // A file that already holds tables but not eto's (a COLMAP database, another program's
+  // SQLite file) is refused unless `adopt_foreign`, so that eto never rewrites what it did not
+  // make. The database is locked for this object's life (flock): a second process opening it
+  // is refused with a message instead of matching the same pairs twice.
+  explicit MatchDatabase(const std::string& path, bool adopt_foreign = false);
+  ~MatchDatabase();
+  MatchDatabase(const MatchDatabase&) = delete;
+  MatchDatabase& operator=(const MatchDatabase&) = delete;
 
   const std::string& path() const { return path_; }
 
@@ -64,8 +71,12 @@ class MatchDatabase {
   SQLite::Database& sql() { return *db_; }
 
  private:
+  // Closes the database and drops the lock.
+  void Release();
+
   std::string path_;
   std::unique_ptr<SQLite::Database> db_;
+  int lock_fd_ = -1;
 };
 
 // Matches <-> the blob layout of eto_pairs.

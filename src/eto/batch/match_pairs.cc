@@ -6,6 +6,8 @@
 #include <set>
 
 #include "eto/io/image_io.h"
+#include "eto/matching/factory.h"
+#include "eto/model/weights_header.h"
 #include "eto/io/visualize.h"
 #include "eto/util/check.h"
 #include "eto/util/progress.h"
@@ -72,21 +74,28 @@ std::string RewarpSignature(const RewarpOptions& r) {
 std::string MatcherSignature(const MatcherOptions& o) {
   std::string s = fmt::format("method={} resize={}", o.method, o.resize.ToString());
   if (o.method == "eto") {
-    std::error_code ec;
-    const auto size = std::filesystem::file_size(o.model_path, ec);
-    s += fmt::format(" model={} ({} bytes) dtype={} coarse_threshold={} fine_threshold={}",
-                     std::filesystem::path(o.model_path).filename().string(), ec ? 0 : size,
-                     o.dtype, o.coarse_threshold, o.fine_threshold);
-    // Settings added later appear only when set, so that older databases still resume.
-    if (o.peak_radius >= 0) s += fmt::format(" peak_radius={}", o.peak_radius);
+    // The model by its content (the checksum of its tensors, whatever its file is called) and
+    // the settings in effect: the options' where given, else the file's own.
+    const std::string path = o.model_path.empty() ? DefaultModelPath() : o.model_path;
+    const model::WeightsHeader header = model::ReadWeightsHeader(path);
+    const model::InferenceSettings own = header.Settings();
+    const model::InferenceSettings& set = o.inference;
+    s += fmt::format(
+        " model_tensors_fnv1a={} dtype={} coarse_threshold={} fine_threshold={} "
+        "peak_radius={} seg_verify={}",
+        header.checksum.empty() ? "none" : header.checksum, o.dtype,
+        set.coarse_threshold.value_or(*own.coarse_threshold),
+        set.fine_threshold.value_or(*own.fine_threshold),
+        set.peak_radius.value_or(*own.peak_radius), set.seg_verify.value_or(*own.seg_verify));
     if (o.rewarp.use != StageUse::kOff) s += RewarpSignature(o.rewarp);
     if (o.align_patches) {
       const PatchAlignmentOptions& a = o.alignment;
-      s += fmt::format(" align=radius:{},iterations:{},max_shift:{},blur:{},texture:{},contrast:{},"
-                       "affine:{},zncc:{}",
-                       a.radius, a.iterations, a.max_shift_px, a.blur_sigma, a.min_texture,
-                       a.min_contrast, a.affine, a.min_zncc);
-      // Session 14's settings (the 6-parameter fit, sampling step, stopping step).
+      s += fmt::format(
+          " align=radius:{},iterations:{},max_shift:{},blur:{},texture:{},contrast:{},"
+          "affine:{},zncc:{}",
+          a.radius, a.iterations, a.max_shift_px, a.blur_sigma, a.min_texture, a.min_contrast,
+          a.affine, a.min_zncc);
+      // The 6-parameter fit's settings (sampling step, damping, stopping rules).
       s += fmt::format(",step:{},fit_map:{},damping:{},max_map_change:{},converged:{}",
                        a.sample_step, a.estimate_affine, a.affine_damping, a.max_affine_change,
                        a.converged_px);
@@ -99,14 +108,18 @@ std::string MatcherSignature(const MatcherOptions& o) {
   return s;
 }
 
-MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
-                             MatchDatabase& db, const MatchPairsOptions& options) {
-  const ViewSearchOptions& views = matcher.options().view_search;
+void CheckBatchOptions(const MatcherOptions& options) {
+  const ViewSearchOptions& views = options.view_search;
   ETO_REQUIRE(views.use != StageUse::kOn || !views.HasViews(),
               "match-pairs reuses each image's features across its pairs, which the view search "
-              "cannot (it matches new views of image 0): drop --view-search on / --view-scales / "
-              "--view-rotations (the pairs then match in one view, rewarped), or match the hard "
-              "pairs one by one with `eto match`");
+              "cannot (it matches new views of image 0): drop --set view_search=on (the pairs "
+              "then match in one view, rewarped), or match the hard pairs one by one with "
+              "`eto match`");
+}
+
+MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
+                             MatchDatabase& db, const MatchPairsOptions& options) {
+  CheckBatchOptions(matcher.options());
   const auto start = std::chrono::steady_clock::now();
   MatchPairsSummary summary;
   summary.requested = pairs.size();

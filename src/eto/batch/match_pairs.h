@@ -11,7 +11,7 @@
 
 #include "eto/batch/match_database.h"
 #include "eto/batch/pair_list.h"
-#include "eto/core/matcher.h"
+#include "eto/matching/matcher.h"
 
 namespace eto::batch {
 
@@ -53,13 +53,19 @@ struct MatchPairsSummary {
   size_t cache_hits = 0, cache_misses = 0;
 };
 
-// A text that identifies how `options` make matches (method, model file, resize, thresholds,
-// ...); a database keeps one so that a resumed run cannot mix two matchers.
+// A text that identifies how `options` make matches: the method, the resize, for eto the
+// model by the checksum of its tensors (the shipped one when no path is given) and every
+// inference setting in effect (the options' or the file's own), the stages' settings; a
+// database keeps one so that a resumed run cannot mix two matchers or two settings of one.
 std::string MatcherSignature(const MatcherOptions& options);
 
 // Matches every pair of `pairs` not yet in `db`, committing each pair as it finishes.
 // Image names are relative to options.images_dir. Throws InvalidInput naming the image when
 // one cannot be read (pairs finished before stay stored; a rerun resumes).
+// Throws InvalidInput for options batch matching cannot honour (the view search): call it
+// before creating anything.
+void CheckBatchOptions(const MatcherOptions& options);
+
 MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
                              MatchDatabase& db, const MatchPairsOptions& options);
 

@@ -29,7 +29,7 @@ std::vector<ImagePair> SequentialPairs(const std::vector<std::string>& names, in
 
 std::vector<ImagePair> ReadPairList(const std::string& path,
                                     const std::vector<std::string>& known) {
-  const std::string text = ReadFile(path, "pairs file");
+  const std::string text = ReadTextFile(path, "pairs file");
   const std::unordered_set<std::string> names(known.begin(), known.end());
   std::set<std::pair<std::string, std::string>> seen;
   std::vector<ImagePair> pairs;

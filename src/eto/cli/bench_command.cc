@@ -1,4 +1,4 @@
-// eto bench [--size WxH] [--variants full,base8-basic,...] [--preset small] [--model FILE]
+// eto bench [--size WxH] [--variants full,base8-basic,...] [--network small] [--model FILE]
 //           [--dtype f32|bf16] [--device cpu] [--iters N] [--warmup N] [--json OUT]
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -26,12 +26,12 @@ struct BenchArgs {
   std::string size = "640x480", variants = "full,base8-basic", preset = "small", model, json;
   std::string dtype = "f32", device = "cpu";
   int iters = 20, warmup = 10;
-  float coarse_threshold = 0.f, fine_threshold = 0.f;
+  std::vector<std::string> sets;
   bool refine_all = true;
 };
 
-const char* kStages[] = {"backbone", "transformer", "hypotheses", "decoder", "segmentation",
-                         "refinement"};
+const char* kStages[] = {"backbone", "transformer",  "hypotheses",
+                         "decoder",  "segmentation", "refinement"};
 
 // The benchmark pair, made with torch alone (the same in the OpenCV and the torch-only
 // build): a multi-scale random texture and a copy of it seen through a fixed homography,
@@ -46,7 +46,8 @@ std::pair<torch::Tensor, torch::Tensor> MakeBenchPair(int w, int h, int channels
     texture += F::interpolate(coarse, F::InterpolateFuncOptions()
                                           .size(std::vector<int64_t>{h, w})
                                           .mode(torch::kBilinear)
-                                          .align_corners(false)) / 3.0;
+                                          .align_corners(false)) /
+               3.0;
   }
   // x1 = H x0 with H = [0.95 -0.05 0.03w; 0.05 0.95 0.02h; 1e-5 0 1]; sample image 0 at H^-1.
   const auto H = torch::tensor({{0.95, -0.05, 0.03 * w}, {0.05, 0.95, 0.02 * h}, {1e-5, 0.0, 1.0}},
@@ -59,7 +60,8 @@ std::pair<torch::Tensor, torch::Tensor> MakeBenchPair(int w, int h, int channels
   const auto u = (src.select(1, 0) / src.select(1, 2) + 0.5) / w * 2 - 1;
   const auto v = (src.select(1, 1) / src.select(1, 2) + 0.5) / h * 2 - 1;
   const auto grid = torch::stack({u, v}, -1).view({1, h, w, 2});
-  const auto warped = F::grid_sample(texture, grid, F::GridSampleFuncOptions().align_corners(false));
+  const auto warped =
+      F::grid_sample(texture, grid, F::GridSampleFuncOptions().align_corners(false));
   const auto pad = [&](const torch::Tensor& t) {
     const int64_t ph = (h + model::kSizeMultiple - 1) / model::kSizeMultiple * model::kSizeMultiple;
     const int64_t pw = (w + model::kSizeMultiple - 1) / model::kSizeMultiple * model::kSizeMultiple;
@@ -72,7 +74,12 @@ nlohmann::json BenchOne(const std::string& name, model::EtoNetwork network, cons
                         const torch::Tensor& image0, const torch::Tensor& image1,
                         std::array<int64_t, 2> valid) {
   const torch::Device device(a.device);
-  network->SetThresholds(a.coarse_threshold, a.fine_threshold);
+  // Without --set: thresholds 0, every candidate kept (the worst case, the same work for any
+  // weights).
+  model::InferenceSettings settings = InferenceFromAssignments(a.sets);
+  if (!settings.coarse_threshold) settings.coarse_threshold = 0.f;
+  if (!settings.fine_threshold) settings.fine_threshold = 0.f;
+  network->Apply(settings);
   network->SetRefineAll(a.refine_all);
   network->eval();
   model::FuseBatchNorms(*network);
@@ -161,8 +168,7 @@ void RunBench(const BenchArgs& a) {
   for (auto& [name, net] : nets) {
     const auto [image0, image1] =
         MakeBenchPair(size.width, size.height, net->config().in_channels, torch::Device(a.device));
-    const nlohmann::json r =
-        BenchOne(name, net, a, image0, image1, {size.height, size.width});
+    const nlohmann::json r = BenchOne(name, net, a, image0, image1, {size.height, size.width});
     std::string line = fmt::format("{:<12} {:>9.1f}", name, r["median_ms"].get<double>());
     for (const char* s : kStages)
       line += r["stages"].contains(s) ? fmt::format(" {:>9.1f}", r["stages"][s].get<double>())
@@ -184,21 +190,18 @@ void AddBenchCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand(
       "bench", "Time the ETO network variants on a generated pair (median ms, stages, GFLOPs)");
   cmd->add_option("--size", a->size, "image size WxH")->capture_default_str();
-  cmd->add_option("--variants", a->variants,
-                  "comma-separated: full, uni-noseg, basic, base32-h, base32-noh, base8, base8-basic")
+  cmd->add_option(
+         "--variants", a->variants,
+         "comma-separated: full, uni-noseg, basic, base32-h, base32-noh, base8, base8-basic")
       ->capture_default_str();
-  cmd->add_option("--preset", a->preset, "network sizes for the variants: paper, small, tiny")
+  cmd->add_option("--network", a->preset, "network sizes for the variants: paper, small, tiny")
       ->capture_default_str();
   cmd->add_option("--model", a->model, "time this weights file instead of the variants");
   cmd->add_option("--dtype", a->dtype, "f32 or bf16")->capture_default_str();
   cmd->add_option("--device", a->device, "cpu or cuda")->capture_default_str();
   cmd->add_option("--iters", a->iters, "timed runs")->capture_default_str();
   cmd->add_option("--warmup", a->warmup, "untimed runs first")->capture_default_str();
-  cmd->add_option("--coarse-threshold", a->coarse_threshold,
-                  "coarse threshold while timing (0: refine every candidate, the worst case)")
-      ->capture_default_str();
-  cmd->add_option("--fine-threshold", a->fine_threshold, "fine threshold while timing")
-      ->capture_default_str();
+  AddInferenceSetFlag(cmd, a->sets);  // thresholds default to 0 here: every candidate refined
   cmd->add_flag("!--no-refine-all", a->refine_all,
                 "refine only the candidates that pass the coarse checks (default: refine every "
                 "candidate, the same work for every variant)");

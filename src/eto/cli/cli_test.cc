@@ -9,8 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "eto/eval/pairs.h"
+#include "eto/data/pairs.h"
 #include "eto/io/image_io.h"
+#include "eto/matching/factory.h"
 #include "eto/model/weights.h"
 #include "eto/testing/cli_run.h"
 #include "eto/testing/scratch.h"
@@ -34,10 +35,12 @@ class Cli : public ::testing::Test {
   std::string PhotoRecipe(const std::string& extra = "") const {
     std::filesystem::create_directories(dir_ + "/photos");
     for (int i = 0; i < 4; ++i)
-      cv::imwrite(fmt::format("{}/photos/p{}.png", dir_, i), testing::MakeTexturedImage({160, 128}, 70 + i));
+      cv::imwrite(fmt::format("{}/photos/p{}.png", dir_, i),
+                  testing::MakeTexturedImage({160, 128}, 70 + i));
     WriteFileAtomic(dir_ + "/recipe.json",
                     R"({"preset": "tiny", "photos": "photos", "validation_every": 2,
-                        "cache_side": 128, "width": 64, "height": 64)" + extra + "}");
+                        "cache_side": 128, "width": 64, "height": 64)" +
+                        extra + "}");
     return dir_ + "/recipe.json";
   }
   std::string dir_;
@@ -45,8 +48,8 @@ class Cli : public ::testing::Test {
 };
 
 TEST_F(Cli, MatchWritesJsonTextAndPicture) {
-  const CliRun r = Eto(
-      fmt::format("match {0}/a.png {0}/b.png --method sift --out {0}/m.json --viz {0}/v.png", dir_));
+  const CliRun r = Eto(fmt::format(
+      "match {0}/a.png {0}/b.png --method sift --out {0}/m.json --viz {0}/v.png", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/m.json", "json"));
   EXPECT_EQ(j["method"], "sift");
@@ -57,7 +60,8 @@ TEST_F(Cli, MatchWritesJsonTextAndPicture) {
   int good = 0;
   for (const auto& m : j["matches"]) {
     const cv::Vec3d q = H_ * cv::Vec3d(m[0].get<double>(), m[1].get<double>(), 1.0);
-    if (std::hypot(q[0] / q[2] - m[2].get<double>(), q[1] / q[2] - m[3].get<double>()) < 2.0) ++good;
+    if (std::hypot(q[0] / q[2] - m[2].get<double>(), q[1] / q[2] - m[3].get<double>()) < 2.0)
+      ++good;
   }
   EXPECT_GT(good, 0.9 * j["num_matches"].get<int>());
   const cv::Mat viz = LoadImage(dir_ + "/v.png");
@@ -68,10 +72,12 @@ TEST_F(Cli, MatchWritesJsonTextAndPicture) {
   const std::string text = ReadFile(dir_ + "/m.txt", "txt");
   EXPECT_GT(std::count(text.begin(), text.end(), '\n'), 100);
   EXPECT_EQ(t.output.find("matched at"), std::string::npos) << t.output;  // not resized
-  const CliRun small = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --resize 320", dir_));
+  const CliRun small =
+      Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --resize 320", dir_));
   ASSERT_EQ(small.status, 0) << small.output;
   EXPECT_NE(small.output.find("on 640x480 and 640x480, matched at 320x240 and 320x240"),
-            std::string::npos) << small.output;
+            std::string::npos)
+      << small.output;
 }
 
 TEST_F(Cli, BadInputsGiveClearErrorsAndExitCode2) {
@@ -103,9 +109,10 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
   std::string line = "a.png b.png";
   for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
   WriteFileAtomic(dir_ + "/pairs.txt", line + " synth\n");
-  CliRun r = Eto(fmt::format(
-      "eval homography --pairs {0}/pairs.txt --method sift,orb --json {0}/r.json -q --plot {0}/c.png",
-      dir_));
+  CliRun r =
+      Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method sift,orb --json {0}/r.json "
+                      "-q --plot {0}/c.png",
+                      dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(LoadImage(dir_ + "/c.png").cols, 720);  // the error curves of both methods
   EXPECT_EQ(Eto(fmt::format("eval homography --pairs {0}/pairs.txt --plot {0}/c.txt", dir_)).status,
@@ -132,7 +139,7 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
 // error.
 TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   PhotoRecipe();
-  CliRun r = Eto(fmt::format("model init --preset tiny --variant full-m2 --out {0}/m.etow", dir_));
+  CliRun r = Eto(fmt::format("model init --network tiny --variant full-m2 --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
@@ -141,20 +148,27 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
   EXPECT_TRUE(v.contains("corner_acc_3") && v.contains("point_acc_1px")) << r.output;
   EXPECT_TRUE(v["batch_metrics"].contains("unit_err_px")) << r.output;  // the log's batch metrics
   // Two-layer validation pairs: the segmentation's figures are among the batch metrics.
-  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 4 --foreground 1", dir_));
+  r = Eto(fmt::format(
+      "validate --config {0}/recipe.json --model {0}/m.etow --pairs 4 --foreground 1", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json layered = nlohmann::json::parse(r.output.substr(r.output.find('{')));
   EXPECT_EQ(layered["foreground"], 1.0);
   EXPECT_TRUE(layered["batch_metrics"].contains("seg_own_ok")) << r.output;
-  EXPECT_EQ(Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --foreground 2", dir_)).status, 2);
+  EXPECT_EQ(
+      Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --foreground 2", dir_))
+          .status,
+      2);
   // Thresholds of 0 keep every candidate: at least as many matches as the model's own.
-  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5 "
-                      "--coarse-threshold 0 --fine-threshold 0", dir_));
+  r =
+      Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --pairs 5 "
+                      "--set coarse_threshold=0 --set fine_threshold=0",
+                      dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json all = nlohmann::json::parse(r.output.substr(r.output.find('{')));
   EXPECT_GE(all["mean_matches"].get<double>(), v["mean_matches"].get<double>());
   EXPECT_GT(all["mean_matches"].get<double>(), 0);
-  r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/m.etow --coarse-threshold 1", dir_));
+  r = Eto(fmt::format(
+      "validate --config {0}/recipe.json --model {0}/m.etow --set coarse_threshold=1", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("thresholds must lie in [0, 1)"), std::string::npos) << r.output;
   r = Eto(fmt::format("validate --config {0}/recipe.json --model {0}/none.etow", dir_));
@@ -164,8 +178,10 @@ TEST_F(Cli, ValidateReportsTheRecipesValidationMetrics) {
 // `eto sample-pairs` draws a recipe's pairs side by side; a two-layer recipe's foreground
 // correspondences are drawn in magenta.
 TEST_F(Cli, SamplePairsWritesTheRecipesPairs) {
-  const std::string recipe = PhotoRecipe(R"(, "foreground": {"probability": 1.0, "size_min": 0.3})");
-  CliRun r = Eto(fmt::format("sample-pairs --config {} --out {}/s --count 2 --first 3 --grid 8", recipe, dir_));
+  const std::string recipe =
+      PhotoRecipe(R"(, "foreground": {"probability": 1.0, "size_min": 0.3})");
+  CliRun r = Eto(fmt::format("sample-pairs --config {} --out {}/s --count 2 --first 3 --grid 8",
+                             recipe, dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   for (const int i : {3, 4}) {
     const cv::Mat im = cv::imread(fmt::format("{}/s/pair_{:06d}.png", dir_, i));
@@ -185,19 +201,21 @@ TEST_F(Cli, SamplePairsWritesTheRecipesPairs) {
 // onto its image 1 (the foreground layer left out), readable by `eto eval homography`.
 TEST_F(Cli, SamplePairsWritesAnEvaluationSet) {
   const std::string recipe = PhotoRecipe(R"(, "foreground": {"probability": 1.0})");
-  CliRun r = Eto(fmt::format("sample-pairs --config {} --out {}/e --count 3 --validation --eval-list",
-                             recipe, dir_));
+  CliRun r = Eto(fmt::format(
+      "sample-pairs --config {} --out {}/e --count 3 --validation --eval-list", recipe, dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const std::vector<HomographyPair> pairs = ReadHomographyPairs(dir_ + "/e/pairs.txt");
   ASSERT_EQ(pairs.size(), 3u);
   for (const HomographyPair& p : pairs) {
-    const cv::Mat a = cv::imread(p.image0, cv::IMREAD_GRAYSCALE), b = cv::imread(p.image1, cv::IMREAD_GRAYSCALE);
+    const cv::Mat a = cv::imread(p.image0, cv::IMREAD_GRAYSCALE),
+                  b = cv::imread(p.image1, cv::IMREAD_GRAYSCALE);
     ASSERT_EQ(a.size(), cv::Size(64, 64)) << p.image0;
     EXPECT_EQ(p.group, "synthetic");
     // Image 0 warped by H correlates with image 1 where it lands; unwarped it does not.
     const auto correlation = [&](const cv::Matx33d& H) {
       cv::Mat warped, mask;
-      cv::warpPerspective(a, warped, cv::Mat(H), b.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      cv::warpPerspective(a, warped, cv::Mat(H), b.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                          0);
       cv::warpPerspective(cv::Mat(a.size(), CV_8U, cv::Scalar(255)), mask, cv::Mat(H), b.size(),
                           cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
       cv::erode(mask, mask, cv::Mat(), {-1, -1}, 2);
@@ -213,7 +231,8 @@ TEST_F(Cli, SamplePairsWritesAnEvaluationSet) {
     EXPECT_GT(correlation(p.H), 0.7) << p.image0;
     EXPECT_GT(correlation(p.H), correlation(cv::Matx33d::eye()) + 0.2) << p.image0;
   }
-  r = Eto(fmt::format("eval homography --pairs {}/e/pairs.txt --method sift --resize none -q", dir_));
+  r = Eto(
+      fmt::format("eval homography --pairs {}/e/pairs.txt --method sift --resize none -q", dir_));
   EXPECT_EQ(r.status, 0) << r.output;
 }
 
@@ -224,14 +243,16 @@ TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
       R"(, "width": 160, "height": 128, "steps": 2, "depth_layout": "scannet",
          "depth_root": "{0}/rooms", "depth_pairs": "{0}/rooms/pairs.txt", "depth_share": 0.5)",
       dir_));
-  CliRun r = Eto(fmt::format("render-rooms --photos {0}/photos --validation-every 2 --cache-side 128 "
-                             "--out {0}/rooms --rooms 2 --size 160x128 --min-overlap 0.2",
-                             dir_));
+  CliRun r =
+      Eto(fmt::format("render-rooms --photos {0}/photos --validation-every 2 --cache-side 128 "
+                      "--out {0}/rooms --rooms 2 --size 160x128 --min-overlap 0.2",
+                      dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const std::vector<PosePair> pairs = ReadPosePairs(dir_ + "/rooms/pairs_with_gt.txt");
   ASSERT_FALSE(pairs.empty()) << r.output;
   EXPECT_EQ(cv::imread(pairs[0].image0).size(), cv::Size(160, 128));
-  r = Eto(fmt::format("eval pose --pairs {}/rooms/pairs_with_gt.txt --method sift --resize none -q", dir_));
+  r = Eto(fmt::format("eval pose --pairs {}/rooms/pairs_with_gt.txt --method sift --resize none -q",
+                      dir_));
   EXPECT_EQ(r.status, 0) << r.output;
   r = Eto(fmt::format("train --config {0} --out {1}/run --quiet", recipe, dir_));
   EXPECT_EQ(r.status, 0) << r.output;
@@ -239,11 +260,114 @@ TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
 }
 
 // The rooms' clutter and blank walls are options of the command; bad values name the field.
+// scripts/reproduce-model.sh, the chain that made the shipped model, from a data root: its
+// first two steps at 2 training steps each, on generated photos; a second run skips them.
+TEST_F(Cli, ReproduceModelScriptRunsTheChainsFirstSteps) {
+  std::filesystem::create_directories(dir_ + "/data/train");
+  for (int i = 0; i < 40; ++i)
+    cv::imwrite(fmt::format("{}/data/train/p{:02}.png", dir_, i),
+                testing::MakeTexturedImage({480, 400}, 100 + i));
+  const std::string command = fmt::format(
+      "ETO_BUILD_DIR={0} {1}/scripts/reproduce-model.sh {2}/data {2}/runs --steps 2 "
+      "--through 2 --threads 1 2>&1",
+      ETO_BUILD_DIR, ETO_SOURCE_DIR, dir_);
+  CliRun r = testing::RunShell(command);
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* run : {"cpu-coarse", "cpu-coarse-pos"}) {
+    const nlohmann::json state = nlohmann::json::parse(
+        ReadFile(fmt::format("{}/runs/{}/checkpoint/state.json", dir_, run), "state"));
+    EXPECT_EQ(state["step"], 2) << run;
+  }
+  // The second step started from the first one's weights (the recipe's ${ETO_RUNS} init).
+  const nlohmann::json config =
+      nlohmann::json::parse(ReadFile(dir_ + "/runs/cpu-coarse-pos/config.json", "config"));
+  EXPECT_EQ(config["init"], dir_ + "/runs/cpu-coarse/checkpoint/model.etow");
+  r = testing::RunShell(command);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("step 1 (cpu-coarse): done"), std::string::npos) << r.output;
+  // Without the data root's photos: a message, not a half-made run.
+  r = testing::RunShell(
+      fmt::format("{0}/scripts/reproduce-model.sh {1}/none {1}/runs2 2>&1", ETO_SOURCE_DIR, dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/runs2"));
+}
+
+// --threads above the cores is capped (with a notice) instead of oversubscribing them, and
+// may follow the command's name.
+TEST_F(Cli, ThreadsAreCappedAtTheCoresAndMayFollowTheCommand) {
+  CliRun r = Eto(fmt::format("--threads 1000 match {0}/a.png {0}/b.png --method orb", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("cores available"), std::string::npos) << r.output;
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --threads 1", dir_));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(r.output.find("cores available"), std::string::npos) << r.output;
+  // An output format it cannot write is refused before matching, not written as another one.
+  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method orb --out {0}/m.csv", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find(".json"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/m.csv"));
+  // A threshold of 0 says what is wrong in a sentence, not as a 300-digit range.
+  r = Eto(fmt::format("eval homography --pairs {0}/none.txt --ransac-px 0", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_LT(r.output.size(), 400u) << r.output;
+}
+
+// A JPEG cut short is refused (exit 2, its name in the message) by every command that reads
+// images, where it used to be matched with grey rows.
+TEST_F(Cli, TruncatedJpegsAreRefusedByEveryCommand) {
+  std::vector<uchar> jpg;
+  cv::imencode(".jpg", cv::imread(dir_ + "/a.png"), jpg);
+  std::filesystem::create_directories(dir_ + "/cut");
+  WriteFileAtomic(dir_ + "/cut/a.jpg", std::string(jpg.begin(), jpg.begin() + jpg.size() / 2));
+  cv::imwrite(dir_ + "/cut/b.png", cv::imread(dir_ + "/b.png"));
+  CliRun r = Eto(fmt::format("match {0}/cut/a.jpg {0}/b.png --method orb", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("truncated JPEG"), std::string::npos) << r.output;
+  std::string line = "a.jpg b.png";
+  for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
+  WriteFileAtomic(dir_ + "/cut/pairs.txt", line + "\n");
+  r = Eto(fmt::format("eval homography --pairs {0}/cut/pairs.txt --method orb -q", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("truncated JPEG"), std::string::npos) << r.output;
+  r = Eto(
+      fmt::format("match-pairs --images {0}/cut --exhaustive --method orb --out {0}/cut.db", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("truncated JPEG"), std::string::npos) << r.output;
+}
+
+// A match database knows its model by content and its settings in effect: the shipped model
+// named or not is one matcher, a renamed copy too; a file changed in place by `model set` is
+// another, and resuming with it is refused.
+TEST_F(Cli, MatchPairsDatabasesIdentifyTheModelByContent) {
+  std::filesystem::create_directories(dir_ + "/two");
+  std::filesystem::copy_file(dir_ + "/a.png", dir_ + "/two/a.png");
+  std::filesystem::copy_file(dir_ + "/b.png", dir_ + "/two/b.png");
+  ASSERT_EQ(Eto(fmt::format("model init --network tiny --out {0}/m.etow", dir_)).status, 0);
+  const std::string run =
+      fmt::format("match-pairs --images {0}/two --exhaustive --preset fast --out {0}/", dir_);
+  CliRun r = Eto(run + fmt::format("x.db --model {}/m.etow", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  std::filesystem::copy_file(dir_ + "/m.etow", dir_ + "/copy.etow");
+  r = Eto(run + fmt::format("x.db --model {}/copy.etow", dir_));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("1 already stored"), std::string::npos) << r.output;
+  ASSERT_EQ(Eto(fmt::format("model set {0}/m.etow --set fine_threshold=0.05", dir_)).status, 0);
+  r = Eto(run + fmt::format("x.db --model {}/m.etow", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  EXPECT_NE(r.output.find("use the same options"), std::string::npos) << r.output;
+  // The shipped model, by default or by its path.
+  ASSERT_EQ(Eto(run + "s.db").status, 0);
+  r = Eto(run + "s.db --model " + DefaultModelPath());
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("1 already stored"), std::string::npos) << r.output;
+}
+
 TEST_F(Cli, RenderRoomsClutterOptions) {
   PhotoRecipe();  // the photos
-  const std::string base = fmt::format("render-rooms --photos {0}/photos --validation-every 2 "
-                                       "--cache-side 128 --rooms 1 --size 96x64 --min-overlap 0.1",
-                                       dir_);
+  const std::string base = fmt::format(
+      "render-rooms --photos {0}/photos --validation-every 2 "
+      "--cache-side 128 --rooms 1 --size 96x64 --min-overlap 0.1",
+      dir_);
   CliRun r = Eto(base + fmt::format(" --out {}/clutter --boxes-min 10 --boxes-max 12 --box-min 0.1 "
                                     "--box-max 0.4 --plain-share 1",
                                     dir_));
@@ -261,14 +385,18 @@ TEST_F(Cli, RenderRoomsClutterOptions) {
 TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
   std::string log;
   for (int step = 5; step <= 20; step += 5)
-    log += fmt::format(R"({{"step": {}, "loss": {}, "metrics": {{"seg_own_ok": 0.5, "seg_pick_ok": {}}}}})",
-                       step, 100 - step, step <= 10 ? 0.2 : 0.4) + "\n";
-  log += R"({"step": 20, "validation": {"corner_acc_3": 50.0, "corner_acc_5": 60.0, "point_acc_1px": 9.0}})";
+    log += fmt::format(
+               R"({{"step": {}, "loss": {}, "metrics": {{"seg_own_ok": 0.5, "seg_pick_ok": {}}}}})",
+               step, 100 - step, step <= 10 ? 0.2 : 0.4) +
+           "\n";
+  log +=
+      R"({"step": 20, "validation": {"corner_acc_3": 50.0, "corner_acc_5": 60.0, "point_acc_1px": 9.0}})";
   WriteFileAtomic(dir_ + "/log.jsonl", log + "\nnot json\n");
   CliRun r = Eto(fmt::format("plot-log {0}/log.jsonl --out {0}/curve.png --table 10", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_FALSE(cv::imread(dir_ + "/curve.png").empty());
-  EXPECT_NE(r.output.find("| steps | loss | seg_own_ok | seg_pick_ok |"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("| steps | loss | seg_own_ok | seg_pick_ok |"), std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("| 0-10 | 92.5 | 0.5 | 0.2 |"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("| 10-20 | 82.5 | 0.5 | 0.4 |"), std::string::npos) << r.output;
   EXPECT_EQ(Eto(fmt::format("plot-log {0}/log.jsonl", dir_)).status, 2);  // neither output
@@ -276,65 +404,75 @@ TEST_F(Cli, PlotLogDrawsAndTabulatesARun) {
   EXPECT_EQ(Eto(fmt::format("plot-log {0}/empty.jsonl --table 5", dir_)).status, 2);
 }
 
-// `eto model set` (alias set-thresholds) changes a file's inference settings and nothing else.
+// `eto model set` changes a file's inference settings and nothing else.
 TEST_F(Cli, ModelSetThresholds) {
-  CliRun r = Eto(fmt::format("model init --preset tiny --out {0}/m.etow", dir_));
+  CliRun r = Eto(fmt::format("model init --network tiny --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
-  r = Eto(fmt::format("model set-thresholds {0}/m.etow --fine 0.3 --out {0}/t.etow", dir_));
+  r = Eto(fmt::format("model set {0}/m.etow --set fine_threshold=0.3 --out {0}/t.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
-  model::EtoNetwork a = model::LoadWeights(dir_ + "/m.etow"), b = model::LoadWeights(dir_ + "/t.etow");
+  model::EtoNetwork a = model::LoadWeights(dir_ + "/m.etow"),
+                    b = model::LoadWeights(dir_ + "/t.etow");
   EXPECT_FLOAT_EQ(b->config().fine_threshold, 0.3f);
   EXPECT_FLOAT_EQ(b->config().coarse_threshold, a->config().coarse_threshold);
   const auto pb = b->named_parameters();
   for (const auto& p : a->named_parameters()) EXPECT_TRUE(torch::equal(p.value(), pb[p.key()]));
   EXPECT_FALSE(b->config().seg_verify);
-  r = Eto(fmt::format("model set {0}/t.etow --seg-verify 1", dir_));  // the newer name
+  r = Eto(fmt::format("model set {0}/t.etow --set seg_verify=1", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_TRUE(model::LoadWeights(dir_ + "/t.etow")->config().seg_verify);
   EXPECT_FLOAT_EQ(model::LoadWeights(dir_ + "/t.etow")->config().fine_threshold, 0.3f);
-  r = Eto(fmt::format("model set-thresholds {0}/m.etow --coarse 1.5", dir_));
+  r = Eto(fmt::format("model set {0}/m.etow --set coarse_threshold=1.5", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
-  r = Eto(fmt::format("model set-thresholds {0}/m.etow", dir_));
+  r = Eto(fmt::format("model set {0}/m.etow", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
 }
 
 // `eto model graft` takes the named modules' tensors from the donor and the rest from the base.
 TEST_F(Cli, ModelGraft) {
-  ASSERT_EQ(Eto(fmt::format("model init --preset tiny --seed 1 --out {0}/a.etow", dir_)).status, 0);
-  ASSERT_EQ(Eto(fmt::format("model init --preset tiny --seed 2 --out {0}/b.etow", dir_)).status, 0);
-  CliRun r = Eto(fmt::format("model graft {0}/a.etow --from {0}/b.etow --modules "
-                             "segmentation,decoder -o {0}/g.etow", dir_));
+  ASSERT_EQ(Eto(fmt::format("model init --network tiny --seed 1 --out {0}/a.etow", dir_)).status,
+            0);
+  ASSERT_EQ(Eto(fmt::format("model init --network tiny --seed 2 --out {0}/b.etow", dir_)).status,
+            0);
+  CliRun r =
+      Eto(fmt::format("model graft {0}/a.etow --from {0}/b.etow --modules "
+                      "segmentation,decoder -o {0}/g.etow",
+                      dir_));
   ASSERT_EQ(r.status, 0) << r.output;
-  model::EtoNetwork a = model::LoadWeights(dir_ + "/a.etow"), b = model::LoadWeights(dir_ + "/b.etow");
+  model::EtoNetwork a = model::LoadWeights(dir_ + "/a.etow"),
+                    b = model::LoadWeights(dir_ + "/b.etow");
   nlohmann::json meta;
   model::EtoNetwork g = model::LoadWeights(dir_ + "/g.etow", &meta);
   EXPECT_EQ(meta["grafted"]["modules"], nlohmann::json({"segmentation", "decoder"}));
   const auto pa = a->named_parameters(), pb = b->named_parameters();
   int from_b = 0, from_a = 0;
   for (const auto& p : g->named_parameters()) {
-    const bool grafted = p.key().rfind("segmentation.", 0) == 0 || p.key().rfind("decoder.", 0) == 0;
+    const bool grafted =
+        p.key().rfind("segmentation.", 0) == 0 || p.key().rfind("decoder.", 0) == 0;
     EXPECT_TRUE(torch::equal(p.value(), grafted ? pb[p.key()] : pa[p.key()])) << p.key();
     (grafted ? from_b : from_a)++;
   }
   EXPECT_GT(from_b, 0);
   EXPECT_GT(from_a, 0);
-  r = Eto(fmt::format("model graft {0}/a.etow --from {0}/b.etow --modules segmentatio -o {0}/x.etow",
-                      dir_));
+  r = Eto(fmt::format(
+      "model graft {0}/a.etow --from {0}/b.etow --modules segmentatio -o {0}/x.etow", dir_));
   EXPECT_EQ(r.status, 2) << r.output;
   EXPECT_NE(r.output.find("is not a module"), std::string::npos) << r.output;
-  ASSERT_EQ(Eto(fmt::format("model init --preset small --out {0}/s.etow", dir_)).status, 0);
-  r = Eto(fmt::format("model graft {0}/a.etow --from {0}/s.etow --modules decoder -o {0}/x.etow", dir_));
+  ASSERT_EQ(Eto(fmt::format("model init --network small --out {0}/s.etow", dir_)).status, 0);
+  r = Eto(fmt::format("model graft {0}/a.etow --from {0}/s.etow --modules decoder -o {0}/x.etow",
+                      dir_));
   EXPECT_EQ(r.status, 2) << r.output;  // another architecture: shapes differ
 }
 
 TEST_F(Cli, EtoModelInitMatchAndBench) {
-  CliRun r = Eto(fmt::format("model init --preset tiny --variant full --seed 1 --out {0}/m.etow", dir_));
+  CliRun r =
+      Eto(fmt::format("model init --network tiny --variant full --seed 1 --out {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   r = Eto(fmt::format("model info {0}/m.etow", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("variant: full"), std::string::npos) << r.output;
-  r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/m.etow "
-                      "--coarse-threshold 0 --fine-threshold 0 --out {0}/e.json",
+  r =
+      Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/m.etow "
+                      "--set coarse_threshold=0 --set fine_threshold=0 --out {0}/e.json",
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/e.json", "json"));
@@ -344,14 +482,16 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   std::string line = "a.png b.png";
   for (int i = 0; i < 9; ++i) line += fmt::format(" {}", H_.val[i]);
   WriteFileAtomic(dir_ + "/pairs.txt", line + " synth\n");
-  r = Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method eto --model {0}/m.etow "
-                      "--coarse-threshold 0 -q --json {0}/h.json",
+  r =
+      Eto(fmt::format("eval homography --pairs {0}/pairs.txt --method eto --model {0}/m.etow "
+                      "--set coarse_threshold=0 -q --json {0}/h.json",
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/h.json", "json"))["method"], "eto");
   // Batch matching with the network (backbone features cached per image).
-  r = Eto(fmt::format("match-pairs --images {0} --exhaustive --method eto --model {0}/m.etow "
-                      "--coarse-threshold 0 --out {0}/e.db",
+  r =
+      Eto(fmt::format("match-pairs --images {0} --exhaustive --method eto --model {0}/m.etow "
+                      "--set coarse_threshold=0 --out {0}/e.db",
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("1 pairs (2 images): 1 matched now"), std::string::npos) << r.output;
@@ -359,17 +499,17 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --out {0}/shipped.json", dir_));
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(ReadFile(dir_ + "/shipped.json", "json"))["method"], "eto");
-  // An installed eto (bin/eto beside share/eto/model.etow) uses the installed model.
+  // An installed eto (bin/eto beside share/eto/NAME) uses the installed model.
+  const std::string installed_model = dir_ + "/prefix/share/eto/" + ShippedModelName();
   std::filesystem::create_directories(dir_ + "/prefix/bin");
   std::filesystem::create_directories(dir_ + "/prefix/share/eto");
   std::filesystem::copy_file(ETO_CLI_PATH, dir_ + "/prefix/bin/eto");
   std::filesystem::permissions(dir_ + "/prefix/bin/eto", std::filesystem::perms::owner_all);
-  WriteFileAtomic(dir_ + "/prefix/share/eto/model.etow", "not a model");
+  WriteFileAtomic(installed_model, "not a model");
   const CliRun installed = testing::RunShell(
       fmt::format("{0}/prefix/bin/eto match {0}/a.png {0}/b.png --method eto 2>&1", dir_));
   EXPECT_EQ(installed.status, 2) << installed.output;
-  EXPECT_NE(installed.output.find(dir_ + "/prefix/share/eto/model.etow"), std::string::npos)
-      << installed.output;
+  EXPECT_NE(installed.output.find(installed_model), std::string::npos) << installed.output;
   // A missing or broken model file: a clear message.
   r = Eto(fmt::format("match {0}/a.png {0}/b.png --method eto --model {0}/none.etow", dir_));
   EXPECT_EQ(r.status, 2);
@@ -379,7 +519,8 @@ TEST_F(Cli, EtoModelInitMatchAndBench) {
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.output.find("signature ETOWGHT"), std::string::npos) << r.output;
 
-  r = Eto(fmt::format("bench --size 128x96 --preset tiny --variants full,base8-basic --iters 1 "
+  r =
+      Eto(fmt::format("bench --size 128x96 --network tiny --variants full,base8-basic --iters 1 "
                       "--warmup 0 --json {0}/b.json",
                       dir_));
   ASSERT_EQ(r.status, 0) << r.output;
@@ -415,7 +556,6 @@ TEST_F(Cli, HugeImageIsMatchedWithinBoundedMemory) {
   // 12000 x 9000 x 3 bytes = 324 MB decoded; the rest (1600-px working copy, features) is small.
   const double peak_mb = r.peak_rss_kb / 1024.0;
   RecordProperty("peak_rss_mb", static_cast<int>(peak_mb));
-  std::printf("huge image: peak RSS %.0f MB\n", peak_mb);
   EXPECT_LT(peak_mb, 1200.0);
   // Keypoints of the huge image are in its own pixels.
   for (const auto& m : j["matches"]) ASSERT_LE(m[0].get<double>(), 12000 - 0.5);

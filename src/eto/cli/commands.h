@@ -5,9 +5,11 @@
 #include <CLI/CLI.hpp>
 
 #include <string>
+#include <vector>
 
+#include "eto/model/inference_settings.h"
 #ifdef ETO_WITH_OPENCV
-#include "eto/core/matcher.h"
+#include "eto/matching/matcher.h"
 #endif
 
 namespace eto::cli {
@@ -17,16 +19,23 @@ void AddModelCommand(CLI::App& app);
 void AddBenchCommand(CLI::App& app);
 void AddTrainCommand(CLI::App& app);
 
+// `--set KEY=VALUE` (repeatable) for the model's inference settings only
+// (eto/model/inference_settings.h): `eto model set`, `eto bench`.
+void AddInferenceSetFlag(CLI::App* cmd, std::vector<std::string>& assignments);
+model::InferenceSettings InferenceFromAssignments(const std::vector<std::string>& assignments);
+
 #ifdef ETO_WITH_OPENCV
-// Flags shared by every command that creates a matcher (--method, --max-features, ...).
-// `resize` is the text of --resize, parsed by MatcherFromFlags.
+// Flags shared by every command that creates a matcher: --method, --preset, --model,
+// --device, --dtype, --set KEY=VALUE, --config FILE and --help-all (every key). The options
+// are the preset's, then the named flags, then the config file, then each --set in order.
 struct MatcherFlags {
-  MatcherOptions options;
+  std::string method = "eto", preset = "default", model, device = "cpu", dtype = "f32";
+  std::vector<std::string> sets;
+  std::string config;
+  // The text of --resize (AddResizeFlag; empty: the preset's).
   std::string resize;
 };
 
-// Adds the patch alignment's --align-* flags to `cmd`.
-void AddAlignmentFlags(CLI::App* cmd, PatchAlignmentOptions& options);
 // Adds the matcher flags to `cmd`; `methods_help` explains what --method accepts there.
 void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& methods_help);
 // Adds --resize (its text goes to flags.resize; set flags.resize to the default first).

@@ -1,6 +1,7 @@
-// eto eval homography --pairs FILE [--method NAME[,NAME...]] [--resize 640] [--ransac-px T] [--json OUT]
-// eto eval pose       --pairs FILE [--method NAME[,NAME...]] [--resize 640x480] [--ransac-px T] [--json OUT]
-// Both take --plot FILE.png: the cumulative error curves of the methods in one picture.
+// eto eval homography --pairs FILE [--method NAME[,NAME...]] [--resize 640] [--ransac-px T] [--json
+// OUT] eto eval pose       --pairs FILE [--method NAME[,NAME...]] [--resize 640x480] [--ransac-px
+// T] [--json OUT] Both take --plot FILE.png: the cumulative error curves of the methods in one
+// picture.
 #include <fmt/format.h>
 
 #include <cmath>
@@ -15,7 +16,7 @@
 #include "eto/eval/pose_eval.h"
 #include "eto/io/image_io.h"
 #include "eto/io/plot.h"
-#include "eto/matchers/factory.h"
+#include "eto/matching/factory.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 
@@ -98,13 +99,13 @@ void RunForEachMethod(const EvalArgs& args, const PlotOptions& plot, Evaluate ev
 
 void AddCommonFlags(CLI::App* cmd, EvalArgs& args, const std::string& resize_help) {
   cmd->add_option("--pairs", args.pairs, "pairs file")->required();
-  cmd->add_option("--images", args.images, "folder the image paths are relative to (default: the "
-                                           "folder of the pairs file)");
+  cmd->add_option("--images", args.images,
+                  "folder the image paths are relative to (default: the "
+                  "folder of the pairs file)");
   AddMatcherFlags(cmd, args.matcher, "method, or a comma-separated list to compare");
   cmd->add_option("--resize", args.resize, resize_help)->capture_default_str();
-  cmd->add_option("--ransac-px", args.ransac_px, "robust inlier threshold in pixels")
-      ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+  cmd->add_option("--ransac-px", args.ransac_px, "robust inlier threshold in pixels (> 0)")
+      ->capture_default_str();
   cmd->add_option("--estimator", args.estimator, "robust estimator: ransac or magsac")
       ->capture_default_str();
   cmd->add_option("--warmup", args.warmup, "untimed matches of the first pair")

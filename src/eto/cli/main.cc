@@ -12,8 +12,21 @@ int main(int argc, char** argv) {
   CLI::App app{"eto: fast, accurate two-view local feature matching"};
   app.require_subcommand(1);
   int threads = 0;
-  app.add_option("--threads", threads, "CPU threads (0: one per core)")->check(CLI::Range(0, 1024));
-  app.parse_complete_callback([&] { eto::InitRuntime(threads); });
+  app.add_option("--threads", threads,
+                 "CPU threads, at most the cores available (0: one per core); before or after "
+                 "the command")
+      ->check(CLI::Range(0, 1 << 20));
+  // Options of the program (--threads) may also follow the command's name.
+  app.fallthrough();
+  app.parse_complete_callback([&] {
+    const int cores = eto::AvailableCores();
+    if (threads > cores) {
+      std::fprintf(stderr, "eto: --threads %d is more than the %d cores available: using %d\n",
+                   threads, cores, cores);
+      threads = cores;
+    }
+    eto::InitRuntime(threads);
+  });
 #ifdef ETO_WITH_OPENCV
   eto::cli::AddMatchCommand(app);
   eto::cli::AddEvalCommand(app);

@@ -5,6 +5,9 @@
 #include <SQLiteCpp/Exception.h>
 #include <fmt/format.h>
 
+#include <unistd.h>
+
+#include <filesystem>
 #include <map>
 #include <memory>
 
@@ -15,7 +18,7 @@
 #include "eto/cli/commands.h"
 #include "eto/io/image_io.h"
 #include "eto/io/matches_io.h"
-#include "eto/matchers/factory.h"
+#include "eto/matching/factory.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
 
@@ -64,7 +67,7 @@ void WithDatabaseErrors(const std::string& path, F&& run) {
 
 struct MatchPairsArgs {
   std::string images, pairs, out, shard = "1/1", viz;
-  bool exhaustive = false;
+  bool exhaustive = false, force = false;
   int sequential = 0;
   double cache_mb = 1024;
   MatcherFlags matcher;
@@ -75,7 +78,9 @@ void RunMatchPairs(const MatchPairsArgs& a) {
   const int sources = !a.pairs.empty() + a.exhaustive + (a.sequential > 0);
   ETO_REQUIRE(sources == 1, "give exactly one of --pairs FILE, --exhaustive, --sequential K");
   ETO_REQUIRE(a.cache_mb >= 0, "--cache-mb must be >= 0");
+  // Everything is checked before the database is created: a refused run leaves nothing.
   const MatcherOptions options = MatcherFromFlags(a.matcher);
+  CheckBatchOptions(options);
   a.colmap.options.Check();
   const Shard shard = Shard::Parse(a.shard);
   const auto names = ListImages(a.images);
@@ -83,10 +88,11 @@ void RunMatchPairs(const MatchPairsArgs& a) {
                    : a.exhaustive   ? ExhaustivePairs(names)
                                     : SequentialPairs(names, a.sequential);
   const auto pairs = SelectShard(all, shard);
+  auto matcher = CreateMatcher(options);
+  const std::string signature = MatcherSignature(options);
   WithDatabaseErrors(a.out, [&] {
-    MatchDatabase db(a.out);
-    db.CheckMatcher(MatcherSignature(options));
-    auto matcher = CreateMatcher(options);
+    MatchDatabase db(a.out, a.force);
+    db.CheckMatcher(signature);
     MatchPairsOptions run;
     run.images_dir = a.images;
     run.cache_bytes = static_cast<size_t>(a.cache_mb * 1024 * 1024);
@@ -107,19 +113,52 @@ struct MergeArgs {
   std::string out;
   std::vector<std::string> inputs;
   ColmapFlags colmap;
+  bool force = false;
 };
 
+// The database is built in a temporary file beside --out and renamed over it at the end: a
+// refused or failed merge leaves --out as it was (or absent).
 void RunMerge(const MergeArgs& a) {
+  namespace fs = std::filesystem;
   a.colmap.options.Check();
-  WithDatabaseErrors(a.out, [&] {
-    MatchDatabase db(a.out);
-    for (const auto& in : a.inputs) {
-      ETO_REQUIRE(in != a.out, "'{}' is both an input and the output", in);
-      db.MergeFrom(in);
+  std::error_code ec;
+  for (const auto& in : a.inputs) {
+    ETO_REQUIRE(fs::weakly_canonical(in, ec) != fs::weakly_canonical(a.out, ec),
+                "'{}' is both an input and the output", in);
+    ETO_REQUIRE(fs::is_regular_file(in, ec), "database '{}' does not exist", in);
+  }
+  const fs::path out(a.out);
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  ETO_REQUIRE(fs::is_directory(dir, ec), "cannot create database '{}': folder '{}' does not exist",
+              a.out, dir.string());
+  const std::string tmp =
+      (dir / fmt::format(".{}.merge{}", out.filename().string(), ::getpid())).string();
+  const auto remove_tmp = [&] {
+    for (const char* suffix : {"", "-wal", "-shm", "-journal"}) fs::remove(tmp + suffix, ec);
+  };
+  remove_tmp();
+  try {
+    if (fs::exists(out, ec)) {
+      // Merging into an existing database: check it (and lock it) as it is, then work on a copy.
+      MatchDatabase check(a.out, a.force);
+      check.sql().exec("PRAGMA wal_checkpoint(TRUNCATE)");
+      fs::copy_file(out, tmp);
     }
-    fmt::print("{} pairs from {} databases in {}\n", db.PairCount(), a.inputs.size(), a.out);
-    WriteColmap(db, a.colmap);
-  });
+    size_t pairs = 0;
+    WithDatabaseErrors(a.out, [&] {
+      MatchDatabase db(tmp, a.force);
+      for (const auto& in : a.inputs) db.MergeFrom(in);
+      pairs = db.PairCount();
+      WriteColmap(db, a.colmap);
+      db.sql().exec("PRAGMA wal_checkpoint(TRUNCATE)");
+    });
+    fs::rename(tmp, out);
+    remove_tmp();
+    fmt::print("{} pairs from {} databases in {}\n", pairs, a.inputs.size(), a.out);
+  } catch (...) {
+    remove_tmp();
+    throw;
+  }
 }
 
 struct ExportArgs {
@@ -161,6 +200,9 @@ void AddMatchPairsCommand(CLI::App& app) {
   cmd->add_flag("--exhaustive", args->exhaustive, "every pair of images");
   cmd->add_option("--sequential", args->sequential,
                   "each image with the next K in name order (video)");
+  cmd->add_flag("--force", args->force,
+                "write into an existing database that eto did not make (e.g. COLMAP's own): its "
+                "cameras, images, keypoints and matches are replaced");
   cmd->add_option("--out,-o", args->out, "database to create or resume (e.g. database.db)")
       ->required();
   cmd->add_option("--shard", args->shard,
@@ -170,7 +212,7 @@ void AddMatchPairsCommand(CLI::App& app) {
   cmd->add_option("--viz", args->viz, "write a picture of each pair's matches into this folder");
   cmd->add_option("--cache-mb", args->cache_mb, "memory for per-image features kept between pairs")
       ->capture_default_str();
-  args->matcher.resize = args->matcher.options.resize.ToString();
+  args->matcher.resize = MatcherOptions{}.resize.ToString();
   AddMatcherFlags(cmd, args->matcher, "matching method");
   AddResizeFlag(cmd, args->matcher);
   AddColmapFlags(cmd, args->colmap);
@@ -180,6 +222,8 @@ void AddMatchPairsCommand(CLI::App& app) {
   CLI::App* mcmd = app.add_subcommand(
       "merge", "Combine match-pairs databases (e.g. shards) into one and write its COLMAP tables");
   mcmd->add_option("--out,-o", merge->out, "database to write (created if missing)")->required();
+  mcmd->add_flag("--force", merge->force,
+                 "write into an existing database that eto did not make (e.g. COLMAP's own)");
   mcmd->add_option("inputs", merge->inputs, "databases to merge")->required();
   AddColmapFlags(mcmd, merge->colmap);
   mcmd->callback([merge] { RunMerge(*merge); });

@@ -1,8 +1,6 @@
-// eto model init --preset NAME [--variant NAME] [--seed N] --out FILE
+// eto model init --network NAME [--variant NAME] [--seed N] --out FILE
 // eto model info FILE
-// eto model set FILE [--coarse X] [--fine Y] [--seg-verify 0|1] [--peak-radius R]
-//   [--out FILE2]
-//   (alias: set-thresholds)
+// eto model set FILE --set KEY=VALUE... [--out FILE2]
 // eto model graft BASE --from DONOR --modules NAME[,NAME...] --out FILE
 #include <fmt/format.h>
 
@@ -31,8 +29,8 @@ void RunInit(const InitArgs& a) {
                       {"note", "randomly initialised by `eto model init`"},
                       {"preset", a.preset},
                       {"seed", a.seed}});
-  fmt::print("wrote {} ({} variant, {} preset, {} parameters, random weights)\n", a.out,
-             a.variant, a.preset, model::CountParameters(*network));
+  fmt::print("wrote {} ({} variant, {} preset, {} parameters, random weights)\n", a.out, a.variant,
+             a.preset, model::CountParameters(*network));
 }
 
 void RunInfo(const std::string& path) {
@@ -43,28 +41,24 @@ void RunInfo(const std::string& path) {
              ToJson(network->config()).dump(), meta.dump());
 }
 
-struct ThresholdArgs {
+struct SetArgs {
   std::string file, out;
-  float coarse = -1.f, fine = -1.f;
-  int seg_verify = -1;
-  int peak_radius = -1;
+  std::vector<std::string> sets;
 };
 
-// The inference settings a model file's matcher uses by default (chosen on validation pairs
-// with `eto validate --coarse-threshold/--fine-threshold/--seg-verify/--peak-radius`):
-// thresholds, the segmentation's scoring and the refinement's soft-argmax; the tensors are
-// copied unchanged.
-void RunSetThresholds(const ThresholdArgs& a) {
-  ETO_REQUIRE(a.coarse >= 0 || a.fine >= 0 || a.seg_verify >= 0 || a.peak_radius >= 0,
-              "give --coarse, --fine, --seg-verify and/or --peak-radius");
+// The inference settings a model file's matcher uses by default (chosen on held-apart
+// validation pairs with `eto validate --set ...`): thresholds, the segmentation's scoring and
+// the refinement's soft-argmax; the tensors are copied unchanged.
+void RunSet(const SetArgs& a) {
+  const model::InferenceSettings settings = InferenceFromAssignments(a.sets);
+  ETO_REQUIRE(!settings.Empty(), "give at least one --set KEY=VALUE ({})",
+              model::InferenceSettingNames());
   nlohmann::json meta;
   model::EtoNetwork network = model::LoadWeights(a.file, &meta);
-  network->SetThresholds(a.coarse, a.fine);
-  if (a.seg_verify >= 0) network->SetSegVerify(a.seg_verify == 1);
-  if (a.peak_radius >= 0) network->SetPeakRadius(a.peak_radius);
+  network->Apply(settings);
   const std::string out = a.out.empty() ? a.file : a.out;
   model::SaveWeights(out, network, meta);
-  fmt::print("wrote {}: coarse threshold {}, fine threshold {}, seg_verify {}, peak_radius {}\n",
+  fmt::print("wrote {}: coarse_threshold {}, fine_threshold {}, seg_verify {}, peak_radius {}\n",
              out, network->config().coarse_threshold, network->config().fine_threshold,
              network->config().seg_verify, network->config().peak_radius);
 }
@@ -91,12 +85,29 @@ void RunGraft(const GraftArgs& a) {
 
 }  // namespace
 
+void AddInferenceSetFlag(CLI::App* cmd, std::vector<std::string>& assignments) {
+  cmd->add_option("--set", assignments,
+                  "KEY=VALUE, repeatable; keys: " + model::InferenceSettingNames())
+      ->allow_extra_args(false);
+}
+
+model::InferenceSettings InferenceFromAssignments(const std::vector<std::string>& assignments) {
+  model::InferenceSettings settings;
+  for (const auto& assignment : assignments) {
+    const auto [key, value] = model::SplitAssignment(assignment);
+    const bool known = model::SetInferenceSetting(settings, key, value);
+    ETO_REQUIRE(known, "'{}' is not an inference setting of a model file", key);
+  }
+  return settings;
+}
+
 void AddModelCommand(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("model", "Create or inspect weights files");
   cmd->require_subcommand(1);
   auto init = std::make_shared<InitArgs>();
   CLI::App* ic = cmd->add_subcommand("init", "Write a randomly initialised network");
-  ic->add_option("--preset", init->preset, "sizes: paper, small, tiny")->capture_default_str();
+  ic->add_option("--network", init->preset, "network sizes: paper, small, tiny")
+      ->capture_default_str();
   ic->add_option("--variant", init->variant,
                  "full, uni-noseg, basic, base32-h, base32-noh, base8, base8-basic")
       ->capture_default_str();
@@ -109,23 +120,15 @@ void AddModelCommand(CLI::App& app) {
   nc->add_option("file", *path, "weights file")->required();
   nc->callback([path] { RunInfo(*path); });
 
-  auto th = std::make_shared<ThresholdArgs>();
+  auto st = std::make_shared<SetArgs>();
   CLI::App* tc = cmd->add_subcommand(
-      "set", "Set a weights file's inference settings: thresholds, segmentation scoring, "
-             "refinement soft-argmax (tensors unchanged)");
-  tc->alias("set-thresholds");
-  tc->add_option("file", th->file, "weights file")->required();
-  tc->add_option("--coarse", th->coarse, "coarse confidence threshold in [0, 1)");
-  tc->add_option("--fine", th->fine, "fine confidence threshold in [0, 1)");
-  tc->add_option("--seg-verify", th->seg_verify,
-                 "1: score the segmentation's candidates against image 1, 0: the paper's scores")
-      ->check(CLI::Range(0, 1));
-  tc->add_option("--peak-radius", th->peak_radius,
-                 "refined target = soft-argmax over the window cells within this many cells of "
-                 "the peak; 0: the whole window (the paper)")
-      ->check(CLI::Range(0, 7));
-  tc->add_option("--out,-o", th->out, "write here instead of replacing FILE");
-  tc->callback([th] { RunSetThresholds(*th); });
+      "set",
+      "Set a weights file's inference settings: thresholds, segmentation scoring, "
+      "refinement soft-argmax (tensors unchanged)");
+  tc->add_option("file", st->file, "weights file")->required();
+  AddInferenceSetFlag(tc, st->sets);
+  tc->add_option("--out,-o", st->out, "write here instead of replacing FILE");
+  tc->callback([st] { RunSet(*st); });
 
   auto gr = std::make_shared<GraftArgs>();
   CLI::App* gc = cmd->add_subcommand(

@@ -56,7 +56,7 @@ void RunPlotLog(const PlotArgs& args) {
   Series c3{"corner acc <3px", {}, {}}, c5{"corner acc <5px", {}, {}}, pt{"point acc <1px", {}, {}};
   // The fine stage logs its own batch metrics instead of the coarse cell accuracy.
   Series pick{"segmentation pick ok", {}, {}}, window{"truth in refine window", {}, {}};
-  Series own{"own cell ok", {}, {}};  // the bar the segmentation's pick has to clear
+  Series own{"own cell ok", {}, {}};             // the bar the segmentation's pick has to clear
   Series mid{"truth in middle window", {}, {}};  // full-m2: the M2 window (+-24 px)
   std::string line;
   int rows = 0;
@@ -127,7 +127,8 @@ void RunPlotLog(const PlotArgs& args) {
 
 void AddPlotCommand(CLI::App& app) {
   auto args = std::make_shared<PlotArgs>();
-  CLI::App* cmd = app.add_subcommand("plot-log", "Plot a training log (loss, accuracy, validation)");
+  CLI::App* cmd =
+      app.add_subcommand("plot-log", "Plot a training log (loss, accuracy, validation)");
   cmd->add_option("log", args->log, "log.jsonl of a training run")->required();
   cmd->add_option("--out,-o", args->out, "picture to write (.png)");
   cmd->add_option("--table", args->table,

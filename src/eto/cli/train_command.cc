@@ -11,6 +11,9 @@
 #include <memory>
 
 #include "eto/cli/commands.h"
+#ifdef ETO_WITH_OPENCV
+#include "eto/matching/settings.h"
+#endif
 #include "eto/model/weights.h"
 #include "eto/train/trainer.h"
 #include "eto/util/check.h"
@@ -28,9 +31,11 @@ struct TrainArgs {
 
 void RunTrain(const TrainArgs& a) {
   const train::TrainConfig config = train::LoadTrainConfig(a.config);
-  const train::TrainSummary s = train::Train(config, a.out, a.resume, !a.quiet, a.stop_after, a.distributed);
-  fmt::print("trained to step {} of {} in {:.0f} s; last loss {:.4f}; checkpoint in {}/checkpoint\n",
-             s.steps_done, config.steps, s.seconds, s.last_loss, a.out);
+  const train::TrainSummary s =
+      train::Train(config, a.out, a.resume, !a.quiet, a.stop_after, a.distributed);
+  fmt::print(
+      "trained to step {} of {} in {:.0f} s; last loss {:.4f}; checkpoint in {}/checkpoint\n",
+      s.steps_done, config.steps, s.seconds, s.last_loss, a.out);
   if (!s.last_validation.is_null()) fmt::print("validation: {}\n", s.last_validation.dump());
 }
 
@@ -39,7 +44,8 @@ void RunTrain(const TrainArgs& a) {
 void AddTrainCommand(CLI::App& app) {
   auto a = std::make_shared<TrainArgs>();
   CLI::App* cmd = app.add_subcommand("train", "Train the ETO network from a recipe");
-  cmd->add_option("--config,-c", a->config, "recipe (JSON), e.g. recipes/cpu-coarse.json")->required();
+  cmd->add_option("--config,-c", a->config, "recipe (JSON), e.g. recipes/cpu-coarse.json")
+      ->required();
   cmd->add_option("--out,-o", a->out, "output folder: log, checkpoints, best model")->required();
   cmd->add_flag("--resume", a->resume, "continue from OUT/checkpoint exactly where it stopped");
   cmd->add_option("--stop-after", a->stop_after,
@@ -58,7 +64,8 @@ void AddTrainCommand(CLI::App& app) {
 
   auto e = std::make_shared<std::pair<std::string, std::string>>();
   CLI::App* ex = app.add_subcommand("export", "Write a checkpoint's inference weights file");
-  ex->add_option("checkpoint", e->first, "checkpoint folder, or a training output folder")->required();
+  ex->add_option("checkpoint", e->first, "checkpoint folder, or a training output folder")
+      ->required();
   ex->add_option("--out,-o", e->second, "weights file to write")->required();
   ex->callback([e] {
     train::ExportCheckpoint(e->first, e->second);
@@ -71,13 +78,9 @@ void AddTrainCommand(CLI::App& app) {
   struct ValidateArgs {
     std::string config, model;
     int pairs = 0;
-    float coarse_threshold = -1.f, fine_threshold = -1.f;
     double foreground = 0;
-    int seg_verify = -1;
-    int peak_radius = -1;
-    int align = 1;
     uint64_t seed = train::kValidationSeed;
-    PatchAlignmentOptions alignment;
+    std::vector<std::string> sets;
   };
   auto v = std::make_shared<ValidateArgs>();
   CLI::App* va = app.add_subcommand(
@@ -87,43 +90,41 @@ void AddTrainCommand(CLI::App& app) {
   va->add_option("--model,-m", v->model, "weights file to validate")->required();
   va->add_option("--pairs", v->pairs, "validation pairs (default: the recipe's validation_pairs)")
       ->check(CLI::Range(1, 100000));
-  // Thresholds are chosen on validation pairs like these, never on evaluation pairs.
-  va->add_option("--coarse-threshold", v->coarse_threshold,
-                 "coarse confidence threshold (default: the model's)");
-  va->add_option("--fine-threshold", v->fine_threshold,
-                 "fine confidence threshold (default: the model's)");
   va->add_option("--foreground", v->foreground,
                  "share of pairs with a moving foreground layer (the recipe's foreground sizes; "
                  "default 0: the training run's single-homography pairs)")
       ->check(CLI::Range(0.0, 1.0));
-  va->add_option("--seg-verify", v->seg_verify,
-                 "1: score the segmentation's candidates against image 1 (EtoConfig::seg_verify), "
-                 "0: the paper's learned scores (default: the model's)")
-      ->check(CLI::Range(0, 1));
-  va->add_option("--peak-radius", v->peak_radius,
-                 "the refinement's soft-argmax over the cells within this many cells of the "
-                 "peak; 0: the whole window (default: the model's)");
-  va->add_option("--align", v->align,
-                 "1: the matches after patch alignment, as the eto matcher returns them by "
-                 "default; 0: the network's own targets (the matcher's --no-align)")
-      ->check(CLI::Range(0, 1))
-      ->capture_default_str();
   va->add_option("--seed", v->seed,
                  "the pairs' draw (default: the one every training run validates on); another "
                  "seed gives other pairs from the same held-apart photos, e.g. a tuning set")
       ->capture_default_str();
-  AddAlignmentFlags(va, v->alignment);
+  // Thresholds and alignment settings are chosen on validation pairs like these, never on
+  // evaluation pairs.
+  va->add_option("--set", v->sets,
+                 "KEY=VALUE: coarse_threshold, fine_threshold, peak_radius, seg_verify, align "
+                 "(false: the network's own targets) and align.* as in `eto match --help-all`; "
+                 "repeatable")
+      ->allow_extra_args(false);
   va->callback([v] {
     train::TrainConfig c = train::LoadTrainConfig(v->config);
     if (v->pairs > 0) c.validation_pairs = v->pairs;
+    MatcherOptions o;
+    for (const auto& assignment : v->sets) {
+      const std::string key = model::SplitAssignment(assignment).first;
+      const bool used =
+          model::IsInferenceSetting(key) || key == "align" || key.rfind("align.", 0) == 0;
+      ETO_REQUIRE(used, "validate: '{}' is not a setting validation uses: {}, align, align.*", key,
+                  model::InferenceSettingNames());
+      ApplyMatcherSetting(o, assignment);
+    }
+    o.alignment.Check();
     model::EtoNetwork net = model::LoadWeights(v->model);
-    net->SetThresholds(v->coarse_threshold, v->fine_threshold);
-    if (v->seg_verify >= 0) net->SetSegVerify(v->seg_verify == 1);
-    if (v->peak_radius >= 0) net->SetPeakRadius(v->peak_radius);
+    net->Apply(o.inference);
     net->to(torch::Device(c.device));
     const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                        c.validation_every);
-    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground, v->align == 1 ? &v->alignment : nullptr, v->seed)
+    fmt::print("{}\n", train::Validate(net, photos, c, v->foreground,
+                                       o.align_patches ? &o.alignment : nullptr, v->seed)
                            .dump());
   });
 #endif
@@ -151,8 +152,10 @@ cv::Mat ToMat(const torch::Tensor& chw) {
   cv::Mat image(static_cast<int>(t.size(0)), static_cast<int>(t.size(1)),
                 CV_8UC(static_cast<int>(t.size(2))), t.data_ptr());
   cv::Mat out;
-  if (image.channels() == 3) cv::cvtColor(image, out, cv::COLOR_RGB2BGR);
-  else out = image.clone();
+  if (image.channels() == 3)
+    cv::cvtColor(image, out, cv::COLOR_RGB2BGR);
+  else
+    out = image.clone();
   return out;
 }
 
@@ -190,12 +193,12 @@ void AddPackPhotosCommand(CLI::App& app) {
                   "every n-th photo is held apart for validation")
       ->capture_default_str();
   cmd->callback([a] {
-    ETO_REQUIRE(a->out.empty() != a->jpeg_dir.empty(), "give one of --out FILE.etop, --jpeg-dir DIR");
+    ETO_REQUIRE(a->out.empty() != a->jpeg_dir.empty(),
+                "give one of --out FILE.etop, --jpeg-dir DIR");
     ETO_REQUIRE(a->out.empty() || std::filesystem::path(a->out).extension() == ".etop",
                 "--out must end in .etop, got '{}'", a->out);
     ETO_REQUIRE(a->jpeg_quality >= 10 && a->jpeg_quality <= 100, "--jpeg-quality in [10, 100]");
-    const data::PhotoCollection photos(a->photos, a->channels, a->cache_side,
-                                       a->validation_every);
+    const data::PhotoCollection photos(a->photos, a->channels, a->cache_side, a->validation_every);
     if (!a->out.empty()) {
       photos.SavePack(a->out);
       fmt::print("{} training and {} validation photos packed into {}\n", photos.train_size(),
@@ -222,7 +225,7 @@ void AddPackPhotosCommand(CLI::App& app) {
 
 namespace {
 
-// A recipe's pairs as an evaluation set in ReadHomographyPairs' format (eto/eval/pairs.h),
+// A recipe's pairs as an evaluation set in ReadHomographyPairs' format (eto/data/pairs.h),
 // group "synthetic": the images as 8-bit PNGs, x1 ~ H x0 in their pixels.
 void WriteEvalPairs(const train::TrainConfig& c, const data::PhotoCollection& photos,
                     bool validation, int first, int count, const std::string& out) {
@@ -264,12 +267,15 @@ void AddSamplePairsCommand(CLI::App& app) {
       "lines: green background, magenta foreground layer)");
   cmd->add_option("--config,-c", a->config, "the recipe")->required();
   cmd->add_option("--out,-o", a->out, "folder to write pair_NNNNNN.png into")->required();
-  cmd->add_option("--count,-n", a->count, "pairs to write")->capture_default_str()
+  cmd->add_option("--count,-n", a->count, "pairs to write")
+      ->capture_default_str()
       ->check(CLI::Range(1, 10000));
   cmd->add_option("--first", a->first, "index of the first pair in the recipe's stream")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--grid", a->step, "spacing of the drawn ground-truth points (px)")
-      ->capture_default_str()->check(CLI::Range(4, 1000));
+      ->capture_default_str()
+      ->check(CLI::Range(4, 1000));
   cmd->add_flag("--validation", a->validation, "pairs from the held-apart photos instead");
   cmd->add_flag("--eval-list", a->eval_list,
                 "write an evaluation set instead: pair_NNNNNN_0.png / _1.png and pairs.txt "
@@ -301,8 +307,9 @@ void AddSamplePairsCommand(CLI::App& app) {
         if (!valid[0][k].item<bool>()) continue;
         const cv::Point2f p0(pts[2 * k], pts[2 * k + 1]);
         const cv::Point2f p1(q[0][k][0].item<float>() + w, q[0][k][1].item<float>());
-        const bool fg = b.mask0.defined() &&
-                        b.mask0[0][static_cast<int>(p0.y)][static_cast<int>(p0.x)].item<float>() > 0.5f;
+        const bool fg =
+            b.mask0.defined() &&
+            b.mask0[0][static_cast<int>(p0.y)][static_cast<int>(p0.x)].item<float>() > 0.5f;
         const cv::Scalar colour = fg ? cv::Scalar(255, 0, 255) : cv::Scalar(0, 200, 0);
         cv::line(canvas, p0, p1, colour, 1, cv::LINE_AA);
         cv::circle(canvas, p0, 2, colour, -1, cv::LINE_AA);
@@ -333,15 +340,19 @@ void AddRenderRoomsCommand(CLI::App& app) {
       "evaluates (eto eval pose)");
   cmd->add_option("--photos", a->photos, "folder of photos to texture the rooms with")->required();
   cmd->add_option("--out,-o", a->out, "folder to write the rooms and pair lists into")->required();
-  cmd->add_option("--rooms,-n", a->rooms, "rooms to render")->capture_default_str()
+  cmd->add_option("--rooms,-n", a->rooms, "rooms to render")
+      ->capture_default_str()
       ->check(CLI::Range(int64_t{1}, int64_t{1000000}));
-  cmd->add_option("--first", a->first, "index of the first room (rooms are drawn by seed and index)")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  cmd->add_option("--first", a->first,
+                  "index of the first room (rooms are drawn by seed and index)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--validation", a->validation,
                 "texture with the photos training holds apart (every --validation-every-th) "
                 "instead of the training ones: an evaluation set");
   cmd->add_option("--validation-every", a->validation_every,
-                  "every n-th photo is held apart, as in the training recipes")->capture_default_str();
+                  "every n-th photo is held apart, as in the training recipes")
+      ->capture_default_str();
   cmd->add_option("--cache-side", a->cache_side, "shorter side the photos are loaded at (px)")
       ->capture_default_str();
   cmd->add_option("--size", a->size, "view size WxH")->capture_default_str();
@@ -362,14 +373,17 @@ void AddRenderRoomsCommand(CLI::App& app) {
   cmd->add_option("--plain-share", a->room.plain_share,
                   "share of faces textured with a blurred, faded photo (blank walls)")
       ->capture_default_str();
-  cmd->add_option("--defocus-max", a->room.defocus_max,
-                  "camera degradation: each view defocused by a Gaussian of sigma drawn in [0, this] px")
+  cmd->add_option(
+         "--defocus-max", a->room.defocus_max,
+         "camera degradation: each view defocused by a Gaussian of sigma drawn in [0, this] px")
       ->capture_default_str();
-  cmd->add_option("--motion-blur-max", a->room.motion_blur_max,
-                  "camera degradation: each view blurred along a random direction over [0, this] px")
+  cmd->add_option(
+         "--motion-blur-max", a->room.motion_blur_max,
+         "camera degradation: each view blurred along a random direction over [0, this] px")
       ->capture_default_str();
-  cmd->add_option("--noise-max", a->room.noise_max,
-                  "camera degradation: Gaussian pixel noise of deviation drawn in [0, this] (0-255 scale)")
+  cmd->add_option(
+         "--noise-max", a->room.noise_max,
+         "camera degradation: Gaussian pixel noise of deviation drawn in [0, this] (0-255 scale)")
       ->capture_default_str();
   cmd->add_option("--seed", a->room.seed, "seed of the rooms")->capture_default_str();
   cmd->callback([a] {
@@ -380,20 +394,21 @@ void AddRenderRoomsCommand(CLI::App& app) {
     a->room.Check();
     const data::PhotoCollection collection(a->photos, 3, a->cache_side, a->validation_every);
     const size_t n = a->validation ? collection.validation_size() : collection.train_size();
-    ETO_REQUIRE(n > 0, "'{}' has no {} photos", a->photos, a->validation ? "validation" : "training");
+    ETO_REQUIRE(n > 0, "'{}' has no {} photos", a->photos,
+                a->validation ? "validation" : "training");
     std::vector<cv::Mat> photos;
     for (size_t i = 0; i < n; ++i)
       photos.push_back(ToMat(a->validation ? collection.validation(i) : collection.train(i)));
     std::filesystem::create_directories(a->out);
     ProgressBar bar(static_cast<size_t>(a->rooms), "render rooms");
-    const int pairs = data::WriteRooms(photos, a->out, a->first, a->rooms, a->room,
-                                       [&](int64_t done, int so_far) {
-                                         bar.Update(done, fmt::format("{} pairs", so_far));
-                                       });
+    const int pairs = data::WriteRooms(
+        photos, a->out, a->first, a->rooms, a->room,
+        [&](int64_t done, int so_far) { bar.Update(done, fmt::format("{} pairs", so_far)); });
     bar.Finish();
-    fmt::print("wrote {} rooms, {} pairs: {}/pairs.txt (training), {}/pairs_with_gt.txt "
-               "(eto eval pose)\n",
-               a->rooms, pairs, a->out, a->out);
+    fmt::print(
+        "wrote {} rooms, {} pairs: {}/pairs.txt (training), {}/pairs_with_gt.txt "
+        "(eto eval pose)\n",
+        a->rooms, pairs, a->out, a->out);
   });
 }
 

@@ -32,8 +32,8 @@ std::vector<double> ReadMatrixValues(const std::string& path) {
   std::vector<double> v;
   double x;
   while (in >> x) v.push_back(x);
-  ETO_REQUIRE(v.size() == 16 || v.size() == 9, "'{}' must hold a 3x3 or 4x4 matrix, found {} numbers",
-              path, v.size());
+  ETO_REQUIRE(v.size() == 16 || v.size() == 9,
+              "'{}' must hold a 3x3 or 4x4 matrix, found {} numbers", path, v.size());
   return v;
 }
 
@@ -80,9 +80,9 @@ ScanNetPairs::ScanNetPairs(const std::string& root, const std::string& pairs_fil
                 pairs_file, number, tok.size());
     const std::string dir = root + "/" + tok[0];
     for (const std::string& f : {tok[1], tok[2]}) {
-      for (const std::string& p : {ColourPath(dir, f), dir + "/depth/" + f + ".png",
-                                   dir + "/pose/" + f + ".txt",
-                                   dir + "/intrinsic/intrinsic_color.txt"})
+      for (const std::string& p :
+           {ColourPath(dir, f), dir + "/depth/" + f + ".png", dir + "/pose/" + f + ".txt",
+            dir + "/intrinsic/intrinsic_color.txt"})
         ETO_REQUIRE(fs::exists(p), "{}:{}: '{}' does not exist", pairs_file, number, p);
     }
     pairs_.push_back({tok[0], tok[1], tok[2]});
@@ -213,14 +213,14 @@ DepthPairBatch DepthPairs::Load(const std::vector<int64_t>& indices, const PairO
       dp[k].push_back(torch::from_blob(rd.data, {rd.rows, rd.cols}, torch::kFloat)
                           .to(device, torch::kFloat, false, true));
       const cv::Matx33d S = rc.transform.Matrix();
-      K[k].push_back(torch::matmul(as_tensor(S.val, 3), as_tensor(v.K.val, 3))
-                         .to(device, torch::kFloat));
+      K[k].push_back(
+          torch::matmul(as_tensor(S.val, 3), as_tensor(v.K.val, 3)).to(device, torch::kFloat));
     }
     const cv::Matx44d rel = RelativePose(pair);
     T.push_back(as_tensor(rel.val, 4).to(device, torch::kFloat));
   }
   return {torch::stack(im[0]), torch::stack(im[1]), torch::stack(dp[0]), torch::stack(dp[1]),
-          torch::stack(K[0]), torch::stack(K[1]), torch::stack(T)};
+          torch::stack(K[0]),  torch::stack(K[1]),  torch::stack(T)};
 }
 
 }  // namespace eto::data

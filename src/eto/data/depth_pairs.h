@@ -19,7 +19,7 @@
 //                                                 reconstruction's units, <= 0 = unknown,
 //                                                 the image's size
 //
-// and a pair list in SuperGlue's 38-token format (eto/eval/pairs.h: `image0 image1 rot0 rot1
+// and a pair list in SuperGlue's 38-token format (eto/data/pairs.h: `image0 image1 rot0 rot1
 // K0[9] K1[9] T_0to1[16]`, image paths relative to ROOT, rot0 = rot1 = 0): each image's depth
 // is found by replacing its last "/imgs/" with "/depths/" and its extension with ".h5". (LoFTR
 // keeps the same facts in pickled scene-info .npz files; writing one line per pair from them
@@ -38,7 +38,7 @@
 #include <vector>
 
 #include "eto/data/homography_pairs.h"
-#include "eto/eval/pairs.h"
+#include "eto/data/pairs.h"
 
 namespace eto::data {
 
@@ -61,9 +61,9 @@ class DepthPairs {
 
  protected:
   struct View {
-    cv::Mat colour;    // 8-bit, as stored
-    cv::Mat depth;     // CV_32F, same size as colour, <= 0 unknown
-    cv::Matx33d K;     // intrinsics of the colour image as stored
+    cv::Mat colour;  // 8-bit, as stored
+    cv::Mat depth;   // CV_32F, same size as colour, <= 0 unknown
+    cv::Matx33d K;   // intrinsics of the colour image as stored
   };
   virtual View ReadView(size_t pair, int k) const = 0;
   virtual cv::Matx44d RelativePose(size_t pair) const = 0;  // X1 = T X0

@@ -39,7 +39,9 @@ class LayeredGroundTruth final : public GroundTruth {
  public:
   // H, H_fg [B, 3, 3]; mask0, mask1 [B, H, W] coverage in [0, 1] of image 0 / image 1.
   LayeredGroundTruth(torch::Tensor H, torch::Tensor H_fg, torch::Tensor mask0, torch::Tensor mask1)
-      : H_(std::move(H)), H_fg_(std::move(H_fg)), mask0_(std::move(mask0)),
+      : H_(std::move(H)),
+        H_fg_(std::move(H_fg)),
+        mask0_(std::move(mask0)),
         mask1_(std::move(mask1)) {}
   std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
 
@@ -56,8 +58,12 @@ class DepthGroundTruth final : public GroundTruth {
   // depth [B, H, W] (any unit, 0 = unknown), K [B, 3, 3], T_0to1 [B, 4, 4].
   DepthGroundTruth(torch::Tensor depth0, torch::Tensor depth1, torch::Tensor K0, torch::Tensor K1,
                    torch::Tensor T_0to1, double max_relative_error = 0.1)
-      : depth0_(std::move(depth0)), depth1_(std::move(depth1)), K0_(std::move(K0)),
-        K1_(std::move(K1)), T_(std::move(T_0to1)), max_relative_error_(max_relative_error) {}
+      : depth0_(std::move(depth0)),
+        depth1_(std::move(depth1)),
+        K0_(std::move(K0)),
+        K1_(std::move(K1)),
+        T_(std::move(T_0to1)),
+        max_relative_error_(max_relative_error) {}
   std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
 
  private:

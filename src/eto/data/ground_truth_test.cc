@@ -53,7 +53,8 @@ TEST(DepthGroundTruth, ReprojectsAndRejectsOccludedPointsOnAGeneratedScene) {
     const cv::Vec3d x1 = kK * cv::Vec3d(X1[0], X1[1], X1[2]);
     const double u1 = x1[0] / x1[2], v1 = x1[1] / x1[2];
     const bool inside = u1 >= -0.5 && u1 <= kW - 0.5 && v1 >= -0.5 && v1 <= kH - 0.5;
-    const bool visible = inside && std::abs(testing::CastRay(pose1, u1, v1).depth - X1[2]) < 0.05 * X1[2];
+    const bool visible =
+        inside && std::abs(testing::CastRay(pose1, u1, v1).depth - X1[2]) < 0.05 * X1[2];
     if (!valid[0][i].item<bool>()) {
       occluded += inside && !visible;
       wrong += visible;  // a visible point must be valid...
@@ -171,8 +172,8 @@ TEST(LayeredGroundTruth, ForegroundBackgroundEdgeAndOcclusion) {
   mask0.slice(1, 20, 30).select(2, 30).fill_(0.5);  // antialiased right edge
   mask1.slice(1, 20, 30).slice(2, 40, 50).fill_(1.0);
   const LayeredGroundTruth gt(shift(5), shift(20), mask0, mask1);
-  const auto [q, valid] = gt.Map(torch::tensor(
-      {{{25.f, 25.f}, {5.f, 5.f}, {30.f, 25.f}, {38.f, 25.f}, {58.f, 5.f}}}));
+  const auto [q, valid] =
+      gt.Map(torch::tensor({{{25.f, 25.f}, {5.f, 5.f}, {30.f, 25.f}, {38.f, 25.f}, {58.f, 5.f}}}));
   EXPECT_FLOAT_EQ(q[0][0][0].item<float>(), 45.f);  // foreground: +20
   EXPECT_TRUE(valid[0][0].item<bool>());
   EXPECT_FLOAT_EQ(q[0][1][0].item<float>(), 10.f);  // background: +5

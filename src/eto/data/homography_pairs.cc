@@ -90,7 +90,8 @@ Mat3 SampleHomography(int w, int h, const HomographySamplerOptions& o, std::mt19
     double r = Uniform(rng, -o.rotation_deg, o.rotation_deg) * M_PI / 180.0;
     if (o.rotate90) r += M_PI / 2 * std::uniform_int_distribution<int>(0, 3)(rng);
     const Mat3 RS = (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r),
-                     s * std::cos(r), 0, 0, 0, 1).finished();
+                     s * std::cos(r), 0, 0, 0, 1)
+                        .finished();
     const double tx = Uniform(rng, -o.translation, o.translation) * 2.0;
     const double ty = Uniform(rng, -o.translation, o.translation) * 2.0;
     // Tilt: T = R(-phi) diag(f, 1) R(phi), f = 1 / t (image 1 foreshortened) or t.
@@ -104,13 +105,13 @@ Mat3 SampleHomography(int w, int h, const HomographySamplerOptions& o, std::mt19
       T = R.transpose() * (Mat3() << f, 0, 0, 0, 1, 0, 0, 0, 1).finished() * R;
     }
     // In coordinates centred on the image and scaled by half its longer side.
-    const Mat3 N = (Mat3() << 1 / half, 0, 0, 0, 1 / half, 0, 0, 0, 1).finished() *
-                   Translation(-cx, -cy);
+    const Mat3 N =
+        (Mat3() << 1 / half, 0, 0, 0, 1 / half, 0, 0, 0, 1).finished() * Translation(-cx, -cy);
     const Mat3 Hn = Translation(tx, ty) * RS * T * P;
     Mat3 H = N.inverse() * Hn * N;
     H /= H(2, 2);
-    const double overlap =
-        o.overlap_either ? std::max(Overlap(H, w, h), Overlap(H.inverse(), w, h)) : Overlap(H, w, h);
+    const double overlap = o.overlap_either ? std::max(Overlap(H, w, h), Overlap(H.inverse(), w, h))
+                                            : Overlap(H, w, h);
     if (overlap >= o.min_overlap) return H;
   }
   return Mat3::Identity();  // every draw failed the overlap rule: no warp at all
@@ -130,7 +131,9 @@ torch::Tensor Warp(const torch::Tensor& photo, const Mat3& M, int w, int h) {
   const auto g = torch::stack({u, v}, -1).unsqueeze(0);
   namespace F = torch::nn::functional;
   return F::grid_sample(photo, g,
-                        F::GridSampleFuncOptions().mode(torch::kBilinear).padding_mode(torch::kZeros)
+                        F::GridSampleFuncOptions()
+                            .mode(torch::kBilinear)
+                            .padding_mode(torch::kZeros)
                             .align_corners(false))
       .squeeze(0);
 }
@@ -180,15 +183,17 @@ Layer PasteForeground(const torch::Tensor& photo, const torch::Tensor& bg0,
   const double r = Uniform(rng, -o.rotation_deg, o.rotation_deg) * M_PI / 180.0;
   const double tx = Uniform(rng, -o.shift, o.shift) * side;
   const double ty = Uniform(rng, -o.shift, o.shift) * side;
-  const Mat3 SR = (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r),
-                   s * std::cos(r), 0, 0, 0, 1).finished();
+  const Mat3 SR =
+      (Mat3() << s * std::cos(r), -s * std::sin(r), 0, s * std::sin(r), s * std::cos(r), 0, 0, 0, 1)
+          .finished();
   const Mat3 D = Translation(cx + tx, cy + ty) * SR * Translation(-cx, -cy);
   const Mat3 M = RandomCrop(photo, w, h, rng);  // its texture
   // The ellipse's frame: image-0 pixels -> unit disc.
-  const Mat3 E = (Mat3() << 1 / ra, 0, 0, 0, 1 / rb, 0, 0, 0, 1).finished() *
-                 (Mat3() << std::cos(theta), std::sin(theta), 0, -std::sin(theta),
-                  std::cos(theta), 0, 0, 0, 1).finished() *
-                 Translation(-cx, -cy);
+  const Mat3 E =
+      (Mat3() << 1 / ra, 0, 0, 0, 1 / rb, 0, 0, 0, 1).finished() *
+      (Mat3() << std::cos(theta), std::sin(theta), 0, -std::sin(theta), std::cos(theta), 0, 0, 0, 1)
+          .finished() *
+      Translation(-cx, -cy);
   Layer l;
   l.H_fg = H * D;
   const Mat3 back = l.H_fg.inverse();  // image-1 pixels -> image-0 pixels of the foreground
@@ -229,9 +234,9 @@ torch::Tensor ApplyPhotometric(torch::Tensor x, const PhotometricOptions& o, std
   return x.clamp(0, 1);
 }
 
-
 void HomographySamplerOptions::Check() const {
-  ETO_REQUIRE(scale_min > 0 && scale_max >= scale_min, "homography: need 0 < scale_min <= scale_max");
+  ETO_REQUIRE(scale_min > 0 && scale_max >= scale_min,
+              "homography: need 0 < scale_min <= scale_max");
   ETO_REQUIRE(rotation_deg >= 0 && rotation_deg <= 180, "homography: rotation_deg in [0, 180]");
   ETO_REQUIRE(perspective >= 0 && perspective < 1, "homography: perspective in [0, 1)");
   ETO_REQUIRE(translation >= 0 && translation <= 1, "homography: translation in [0, 1]");
@@ -242,7 +247,8 @@ void HomographySamplerOptions::Check() const {
 void PhotometricOptions::Check() const {
   ETO_REQUIRE(brightness >= 0 && contrast >= 0 && contrast < 1 && gamma >= 0 && noise >= 0 &&
                   blur_prob >= 0 && blur_prob <= 1 && blur_sigma >= 0.3,
-              "photometric: values out of range (contrast < 1, blur_sigma >= 0.3, probabilities in [0, 1])");
+              "photometric: values out of range (contrast < 1, blur_sigma >= 0.3, probabilities in "
+              "[0, 1])");
 }
 
 void ForegroundOptions::Check() const {
@@ -272,8 +278,10 @@ Eigen::Matrix3d RandomHomography(int width, int height, const HomographySamplerO
 PhotoCollection::PhotoCollection(const std::string& source, int in_channels, int cache_side,
                                  int validation_every) {
   ETO_REQUIRE(in_channels == 1 || in_channels == 3, "photos: in_channels must be 1 or 3");
-  if (fs::path(source).extension() == ".etop") LoadPack(source, in_channels);
-  else LoadFolder(source, in_channels, cache_side, validation_every);
+  if (fs::path(source).extension() == ".etop")
+    LoadPack(source, in_channels);
+  else
+    LoadFolder(source, in_channels, cache_side, validation_every);
   ETO_REQUIRE(!train_.empty() && !validation_.empty(),
               "photos '{}': too few readable photos for a training / validation split", source);
 }
@@ -281,10 +289,10 @@ PhotoCollection::PhotoCollection(const std::string& source, int in_channels, int
 #ifndef ETO_WITH_OPENCV
 // The torch-only build decodes no image files (photo_folder.cc needs OpenCV).
 void PhotoCollection::LoadFolder(const std::string& folder, int, int, int) {
-  throw InvalidInput(fmt::format(
-      "'{}': this torch-only build reads photo packs (.etop) only; make one with "
-      "`eto pack-photos` (OpenCV build) or scripts/gpu/pack_photos.py",
-      folder));
+  throw InvalidInput(
+      fmt::format("'{}': this torch-only build reads photo packs (.etop) only; make one with "
+                  "`eto pack-photos` (OpenCV build) or scripts/gpu/pack_photos.py",
+                  folder));
 }
 #endif
 
@@ -312,7 +320,8 @@ void PhotoCollection::LoadPack(const std::string& path, int in_channels) {
       if (h < 1 || w < 1 || h > 65536 || w > 65536 || (split != "train" && split != "validation"))
         throw bad("a photo entry has a bad size or split");
       const uint64_t n = static_cast<uint64_t>(c * h * w);
-      if (offset > data || n > data - offset) throw bad("a photo lies outside the file (truncated?)");
+      if (offset > data || n > data - offset)
+        throw bad("a photo lies outside the file (truncated?)");
       auto t = torch::empty({c, h, w}, torch::kUInt8);
       std::memcpy(t.data_ptr(), bytes.data() + start + offset, n);
       (split == "train" ? train_ : validation_).push_back(t);
@@ -370,7 +379,8 @@ PairBatch MakePairs(const PhotoCollection& photos, bool validation,
       Mat3 H_fg = H;
       auto mask0 = torch::zeros({h, w}, image0.options()), mask1 = mask0;
       if (Uniform(rng, 0, 1) < o.foreground.probability) {
-        const torch::Tensor& other = validation ? photos.validation(rng() % n) : photos.train(rng() % n);
+        const torch::Tensor& other =
+            validation ? photos.validation(rng() % n) : photos.train(rng() % n);
         const auto fg = other.to(device, torch::kFloat).div(255.0).unsqueeze(0);
         Layer l = PasteForeground(fg, image0, image1, H, o.foreground, rng);
         image0 = l.image0;

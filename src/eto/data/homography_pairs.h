@@ -81,9 +81,9 @@ struct PairBatch {
   // Defined when foreground.probability > 0 (data::LayeredGroundTruth reads them): the
   // foreground's map x1 ~ H_fg x0 (= H in pairs without a foreground) and how much of each
   // pixel the foreground covers in image 0 / image 1 (0: none, 1: all; antialiased edges).
-  torch::Tensor H_fg;    // [B, 3, 3] float
-  torch::Tensor mask0;   // [B, H, W] float
-  torch::Tensor mask1;   // [B, H, W] float
+  torch::Tensor H_fg;   // [B, 3, 3] float
+  torch::Tensor mask0;  // [B, H, W] float
+  torch::Tensor mask1;  // [B, H, W] float
 };
 
 // A random homography mapping image-0 pixels to image-1 pixels (both width x height),

@@ -10,7 +10,7 @@
 #include <optional>
 
 #include "eto/data/ground_truth.h"
-#include "eto/model/hypothesis_geometry.h"
+#include "eto/geometry/homography_tensor.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -22,7 +22,8 @@ namespace {
 std::string PhotoFolder(int n = 6) {
   const std::string dir = testing::ScratchDir();
   for (int i = 0; i < n; ++i)
-    cv::imwrite(dir + "/p" + std::to_string(i) + ".png", testing::MakeTexturedImage({200, 160}, 40 + i));
+    cv::imwrite(dir + "/p" + std::to_string(i) + ".png",
+                testing::MakeTexturedImage({200, 160}, 40 + i));
   return dir;
 }
 
@@ -47,7 +48,9 @@ std::pair<double, int> LookupDifference(const PairBatch& a, int k, const GroundT
     const int v = static_cast<int>(std::lround(q[k][i][1].item<double>()));
     if (u < 2 || v < 2 || u >= w - 2 || v >= h - 2) continue;
     diff += (a.image1[k].select(1, v).select(1, u) - a.image0[k].select(1, y).select(1, x))
-                .abs().mean().item<double>();
+                .abs()
+                .mean()
+                .item<double>();
     ++n;
   }
   return {n ? diff / n : 0.0, n};
@@ -177,7 +180,8 @@ TEST(MakePairs, ForegroundLayerMovesByItsOwnHomography) {
   // A single-homography map puts the foreground's points in the wrong place.
   const HomographyGroundTruth wrong(a.H, {96, 128});
   double worst = 0;
-  for (int k = 0; k < 3; ++k) worst = std::max(worst, LookupDifference(a, k, wrong, 128, 96, true).first);
+  for (int k = 0; k < 3; ++k)
+    worst = std::max(worst, LookupDifference(a, k, wrong, 128, 96, true).first);
   EXPECT_GT(worst, 0.08);
   o.foreground.scale = 0.5;
   EXPECT_THROW(o.Check(), InvalidInput);

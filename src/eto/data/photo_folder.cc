@@ -17,8 +17,8 @@ void PhotoCollection::LoadFolder(const std::string& folder, int in_channels, int
   ETO_REQUIRE(validation_every >= 2, "validation_every must be >= 2");
   ETO_REQUIRE(cache_side >= 32, "cache_side must be >= 32");
   const std::vector<std::string> files = ListImages(folder, "photo folder");
-  ETO_REQUIRE(files.size() >= 2, "photo folder '{}' holds {} images; at least 2 are needed",
-              folder, files.size());
+  ETO_REQUIRE(files.size() >= 2, "photo folder '{}' holds {} images; at least 2 are needed", folder,
+              files.size());
   for (size_t i = 0; i < files.size(); ++i) {
     cv::Mat image;
     try {

@@ -204,15 +204,15 @@ bool Inside(const Box& box, const cv::Vec3d& p, double margin) {
 void RoomOptions::Check() const {
   ETO_REQUIRE(width >= 32 && height >= 32 && width <= 4096 && height <= 4096,
               "room views must be 32..4096 px a side, got {}x{}", width, height);
-  ETO_REQUIRE(focal_ratio > 0.1 && focal_ratio < 10, "room focal_ratio must be in (0.1, 10), got {}",
-              focal_ratio);
+  ETO_REQUIRE(focal_ratio > 0.1 && focal_ratio < 10,
+              "room focal_ratio must be in (0.1, 10), got {}", focal_ratio);
   ETO_REQUIRE(views >= 2 && views <= 100, "a room needs 2..100 views, got {}", views);
   ETO_REQUIRE(pairs_per_room >= 1, "pairs_per_room must be >= 1, got {}", pairs_per_room);
   ETO_REQUIRE(min_overlap >= 0 && min_overlap < max_overlap && max_overlap <= 1,
               "room overlaps need 0 <= min_overlap < max_overlap <= 1, got {} and {}", min_overlap,
               max_overlap);
-  ETO_REQUIRE(side_min >= 2 && side_min <= side_max, "room sides need 2 <= side_min <= side_max, got {} and {}",
-              side_min, side_max);
+  ETO_REQUIRE(side_min >= 2 && side_min <= side_max,
+              "room sides need 2 <= side_min <= side_max, got {} and {}", side_min, side_max);
   ETO_REQUIRE(height_min >= 2 && height_min <= height_max,
               "room heights need 2 <= height_min <= height_max, got {} and {}", height_min,
               height_max);
@@ -226,7 +226,8 @@ void RoomOptions::Check() const {
               "texels need 1 < texels_min <= texels_max, got {} and {}", texels_min, texels_max);
   ETO_REQUIRE(plain_share >= 0 && plain_share <= 1, "plain_share must be in [0, 1], got {}",
               plain_share);
-  ETO_REQUIRE(supersample >= 1 && supersample <= 4, "supersample must be 1..4, got {}", supersample);
+  ETO_REQUIRE(supersample >= 1 && supersample <= 4, "supersample must be 1..4, got {}",
+              supersample);
   ETO_REQUIRE(defocus_max >= 0 && defocus_max <= 20, "defocus_max must be in [0, 20] px, got {}",
               defocus_max);
   ETO_REQUIRE(motion_blur_max >= 0 && motion_blur_max <= 60,
@@ -260,8 +261,7 @@ void DegradeView(cv::Mat& colour, std::mt19937_64& rng, const RoomOptions& o) {
       for (int dy = 0; dy <= 1; ++dy)
         for (int dx = 0; dx <= 1; ++dx) {
           const int xx = std::min(x0 + dx, 2 * half), yy = std::min(y0 + dy, 2 * half);
-          kernel.at<float>(yy, xx) +=
-              static_cast<float>((dx ? ax : 1 - ax) * (dy ? ay : 1 - ay));
+          kernel.at<float>(yy, xx) += static_cast<float>((dx ? ax : 1 - ax) * (dy ? ay : 1 - ay));
         }
     }
     kernel /= cv::sum(kernel)[0];
@@ -304,8 +304,10 @@ RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const Ro
     ETO_REQUIRE(!photo.empty() && photo.depth() == CV_8U &&
                     (photo.channels() == 1 || photo.channels() == 3),
                 "room photos must be 8-bit with 1 or 3 channels");
-    if (photo.channels() == 1) cv::cvtColor(photo, t.image, cv::COLOR_GRAY2BGR);
-    else t.image = photo;
+    if (photo.channels() == 1)
+      cv::cvtColor(photo, t.image, cv::COLOR_GRAY2BGR);
+    else
+      t.image = photo;
     if (uniform(0, 1) < o.plain_share) {  // a blank wall: blurred and faded
       cv::Mat blurred;
       cv::GaussianBlur(t.image, blurred, {0, 0}, 0.04 * std::min(photo.cols, photo.rows) + 2);
@@ -345,8 +347,8 @@ RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const Ro
   }
   if (o.defocus_max > 0 || o.motion_blur_max > 0 || o.noise_max > 0) {
     for (size_t v = 0; v < out.views.size(); ++v) {
-      std::mt19937_64 camera(o.seed * 0x2545F4914F6CDD1Dull + static_cast<uint64_t>(index) * 104729 +
-                             v * 31 + 7);
+      std::mt19937_64 camera(o.seed * 0x2545F4914F6CDD1Dull +
+                             static_cast<uint64_t>(index) * 104729 + v * 31 + 7);
       DegradeView(out.views[v].colour, camera, o);
     }
   }
@@ -375,11 +377,12 @@ RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const Ro
 }
 
 int WriteRooms(const std::vector<cv::Mat>& photos, const std::string& root, int64_t first,
-               int64_t count, const RoomOptions& o, const std::function<void(int64_t, int)>& progress) {
+               int64_t count, const RoomOptions& o,
+               const std::function<void(int64_t, int)>& progress) {
   o.Check();
   ETO_REQUIRE(first >= 0 && count >= 1, "rooms: need first >= 0 and count >= 1");
-  std::string list, gt_list =
-      "# image0 image1 rot0 rot1 K0[9] K1[9] T_0to1[16] (row-major; X1 = R X0 + t)\n";
+  std::string list,
+      gt_list = "# image0 image1 rot0 rot1 K0[9] K1[9] T_0to1[16] (row-major; X1 = R X0 + t)\n";
   int pairs = 0;
   const auto matrix_text = [](const double* v, int n) {
     std::string s;
@@ -405,11 +408,13 @@ int WriteRooms(const std::vector<cv::Mat>& photos, const std::string& root, int6
       view.depth.convertTo(mm, CV_16U, 1000.0);
       const std::string depth = dir + "/depth/" + frame + ".png";
       ETO_REQUIRE(cv::imwrite(depth, mm), "could not write {}", depth);
-      WriteFileAtomic(dir + "/pose/" + frame + ".txt", matrix_text(view.cam_to_world.val, 16) + "\n");
+      WriteFileAtomic(dir + "/pose/" + frame + ".txt",
+                      matrix_text(view.cam_to_world.val, 16) + "\n");
     }
     for (const auto& [i, j] : scene.pairs) {
       list += fmt::format("{} {:02d} {:02d}\n", name, i, j);
-      const cv::Matx44d T = CameraToCamera(scene.views[i].cam_to_world, scene.views[j].cam_to_world);
+      const cv::Matx44d T =
+          CameraToCamera(scene.views[i].cam_to_world, scene.views[j].cam_to_world);
       gt_list += fmt::format("{0}/color/{1:02d}.jpg {0}/color/{2:02d}.jpg 0 0 {3} {3} {4}\n", name,
                              i, j, matrix_text(scene.K.val, 9), matrix_text(T.val, 16));
       ++pairs;

@@ -10,7 +10,7 @@
 //   ROOT/room_NNNNN/color/VV.jpg, depth/VV.png (16-bit mm), pose/VV.txt (camera-to-world),
 //   ROOT/room_NNNNN/intrinsic/intrinsic_color.txt
 //   ROOT/pairs.txt            `room_NNNNN VV WW` lines (training: ScanNetPairs)
-//   ROOT/pairs_with_gt.txt    the same pairs in the 38-token format of eto/eval/pairs.h
+//   ROOT/pairs_with_gt.txt    the same pairs in the 38-token format of eto/data/pairs.h
 //                             (evaluation: `eto eval pose --pairs ROOT/pairs_with_gt.txt`)
 //
 // Unlike the homography pairs these have parallax, occlusion by nearer boxes, faces seen at
@@ -67,13 +67,13 @@ struct RoomOptions {
 };
 
 struct RoomView {
-  cv::Mat colour;                          // CV_8UC3, width x height
-  cv::Mat depth;                           // CV_32F, camera-frame z in metres (> 0 everywhere)
-  cv::Matx44d cam_to_world;                // x right, y down, z forward
+  cv::Mat colour;            // CV_8UC3, width x height
+  cv::Mat depth;             // CV_32F, camera-frame z in metres (> 0 everywhere)
+  cv::Matx44d cam_to_world;  // x right, y down, z forward
 };
 
 struct RoomScene {
-  cv::Matx33d K;                           // the same for every view (pixel centres at integers)
+  cv::Matx33d K;  // the same for every view (pixel centres at integers)
   std::vector<RoomView> views;
   std::vector<std::pair<int, int>> pairs;  // kept view pairs (i < j)
   std::vector<double> overlaps;            // their covisible share (the smaller direction)
@@ -81,8 +81,7 @@ struct RoomScene {
 
 // Renders room `index` with textures drawn from `photos` (8-bit, 1 or 3 channels, any
 // size; at least one). Deterministic in (options.seed, index).
-RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index,
-                     const RoomOptions& options);
+RoomScene RenderRoom(const std::vector<cv::Mat>& photos, int64_t index, const RoomOptions& options);
 
 // Renders rooms [first, first + count) and writes them under `root` in the layout above
 // (appending to neither list: both are rewritten). Returns the number of pairs written.

@@ -8,7 +8,7 @@
 
 #include "eto/data/depth_pairs.h"
 #include "eto/data/ground_truth.h"
-#include "eto/eval/pairs.h"
+#include "eto/data/pairs.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/error.h"
 
@@ -111,14 +111,16 @@ TEST(RoomScenes, WrittenRoomsAgreeWithTheirDepthAndPoses) {
   for (int i = 0; i < written; ++i)
     for (int r = 0; r < 3; ++r) {
       EXPECT_NEAR(b.T_0to1[i][r][3].item<float>(), eval[i].t[r], 1e-4);
-      for (int c = 0; c < 3; ++c) EXPECT_NEAR(b.T_0to1[i][r][c].item<float>(), eval[i].R(r, c), 1e-4);
+      for (int c = 0; c < 3; ++c)
+        EXPECT_NEAR(b.T_0to1[i][r][c].item<float>(), eval[i].R(r, c), 1e-4);
     }
 
   std::vector<float> grid;
   for (int y = 4; y < o.height; y += 6)
     for (int x = 4; x < o.width; x += 6) grid.insert(grid.end(), {float(x), float(y)});
   const int64_t n = static_cast<int64_t>(grid.size() / 2);
-  const auto points = torch::from_blob(grid.data(), {1, n, 2}, torch::kFloat).repeat({written, 1, 1});
+  const auto points =
+      torch::from_blob(grid.data(), {1, n, 2}, torch::kFloat).repeat({written, 1, 1});
   const DepthGroundTruth gt(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
   const auto [targets, valid] = gt.Map(points);
   const auto gray = [](const torch::Tensor& images) { return images.mean(1); };  // [B, H, W]
@@ -131,7 +133,8 @@ TEST(RoomScenes, WrittenRoomsAgreeWithTheirDepthAndPoses) {
       const int x1 = static_cast<int>(std::lround(targets[i][k][0].item<float>()));
       const int y1 = static_cast<int>(std::lround(targets[i][k][1].item<float>()));
       if (x1 < 0 || y1 < 0 || x1 + 4 >= o.width || y1 >= o.height) continue;
-      const float v0 = g0[i][static_cast<int>(grid[2 * k + 1])][static_cast<int>(grid[2 * k])].item<float>();
+      const float v0 =
+          g0[i][static_cast<int>(grid[2 * k + 1])][static_cast<int>(grid[2 * k])].item<float>();
       right += std::abs(v0 - g1[i][y1][x1].item<float>());
       wrong += std::abs(v0 - g1[i][y1][x1 + 4].item<float>());
       ++count;

@@ -12,7 +12,7 @@
 #include "eto/eval/homography_eval.h"
 #include "eto/eval/pose_eval.h"
 #include "eto/geometry/homography.h"
-#include "eto/matchers/factory.h"
+#include "eto/matching/factory.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/fs.h"
 
@@ -67,7 +67,12 @@ class SceneMatcher : public Matcher {
   // epipolar lines).
   SceneMatcher(cv::Matx33d K, cv::Size full, cv::Matx33d R, cv::Vec3d t, bool fail,
                double wrong_share = 0)
-      : Matcher(MatcherOptions{}), K_(K), full_(full), R_(R), t_(t), fail_(fail),
+      : Matcher(MatcherOptions{}),
+        K_(K),
+        full_(full),
+        R_(R),
+        t_(t),
+        fail_(fail),
         wrong_share_(wrong_share) {
     options_.resize = ResizeOptions{};
   }
@@ -88,8 +93,8 @@ class SceneMatcher : public Matcher {
       const cv::Vec3d X0(u(rng) * 2, u(rng) * 1.5, depth(rng));
       const cv::Vec3d a = K * X0, b = K * (R_ * X0 + t_);
       const float wrong = i < wrong_share_ * 300 ? 40.f : 0.f;
-      m.Add(cv::Point2f(a[0] / a[2], a[1] / a[2]),
-            cv::Point2f(b[0] / b[2], b[1] / b[2] + wrong), 1.f);
+      m.Add(cv::Point2f(a[0] / a[2], a[1] / a[2]), cv::Point2f(b[0] / b[2], b[1] / b[2] + wrong),
+            1.f);
     }
     return m;
   }
@@ -142,6 +147,19 @@ TEST(EvaluatePose, ScalesIntrinsicsWithTheImagesAndScoresAuc) {
   EXPECT_DOUBLE_EQ(j["epipolar_precision"]["1"].get<double>(), 0.0);  // no matches: 0
   EXPECT_DOUBLE_EQ(j["per_pair"][0]["epipolar_precision"]["5"].get<double>(), 0.0);
   EXPECT_EQ(j["pairs"], 2);
+
+  // Pairs without translation (a pure rotation) have no epipolar lines: the precision columns
+  // stay, reading n/a (null in JSON), instead of vanishing from the table.
+  std::string still = "0.png 1.png 0 0";
+  for (int k = 0; k < 2; ++k)
+    for (int i = 0; i < 9; ++i) still += fmt::format(" {}", K.val[i]);
+  for (int r = 0; r < 3; ++r)
+    still += fmt::format(" {:.17g} {:.17g} {:.17g} 0", R(r, 0), R(r, 1), R(r, 2));
+  WriteFileAtomic(dir + "/rotation.txt", still + " 0 0 0 1\n");
+  const PoseEvalReport rot = EvaluatePose(none, ReadPosePairs(dir + "/rotation.txt"), o, false);
+  EXPECT_NE(FormatTable(rot).find("P@5px"), std::string::npos) << FormatTable(rot);
+  EXPECT_NE(FormatTable(rot).find("n/a"), std::string::npos) << FormatTable(rot);
+  EXPECT_TRUE(ToJson(rot)["epipolar_precision"]["1"].is_null());
 }
 
 }  // namespace

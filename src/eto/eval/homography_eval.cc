@@ -25,8 +25,7 @@ void HomographyEvalOptions::Check() const {
 }
 
 HomographyEvalReport EvaluateHomography(Matcher& matcher, const std::vector<HomographyPair>& pairs,
-                                        const HomographyEvalOptions& options,
-                                        bool show_progress) {
+                                        const HomographyEvalOptions& options, bool show_progress) {
   options.Check();
   HomographyEvalReport report;
   report.method = matcher.Name();
@@ -59,8 +58,8 @@ HomographyEvalReport EvaluateHomography(Matcher& matcher, const std::vector<Homo
     }
     report.per_pair.push_back(row);
     if (show_progress)
-      bar.Update(i + 1, fmt::format("{} matches, corner err {:.2f}px", row.num_matches,
-                                    row.corner_error));
+      bar.Update(i + 1,
+                 fmt::format("{} matches, corner err {:.2f}px", row.num_matches, row.corner_error));
   }
   bar.Finish();
   report.overall = SummarizeHomography(report.per_pair, options);
@@ -82,7 +81,8 @@ HomographySummary SummarizeHomography(const std::vector<HomographyPairResult>& r
     ms.push_back(r.match_ms);
     matches += r.num_matches;
   }
-  for (double t : options.corner_thresholds) s.corner_accuracy[t] = 100.0 * FractionBelow(corner, t);
+  for (double t : options.corner_thresholds)
+    s.corner_accuracy[t] = 100.0 * FractionBelow(corner, t);
   double sum = 0;
   for (double p : point) sum += p;
   s.point_accuracy = rows.empty() ? 0.0 : 100.0 * sum / rows.size();
@@ -148,8 +148,8 @@ std::string FormatTable(const HomographyEvalReport& report) {
   std::string out = fmt::format(
       "method {} | resize {} | {} threshold {:g}px | corner accuracy = % pairs with mean "
       "corner error below\n",
-      report.method, report.options.resize.ToString(), ToString(report.options.homography.estimator),
-      report.options.homography.threshold_px);
+      report.method, report.options.resize.ToString(),
+      ToString(report.options.homography.estimator), report.options.homography.threshold_px);
   out += header;
   for (const auto& [g, s] : report.groups) out += row(g, s);
   out += row("ALL", report.overall);

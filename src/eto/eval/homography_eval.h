@@ -1,4 +1,4 @@
-// The homography protocol (HPatches style, DESIGN.md section 4).
+// The homography protocol (HPatches style; docs/EVALUATION.md).
 //
 // For each pair: resize both images (default: longer side to 640), express the ground-truth
 // H in the resized pixels, match, fit H with a robust estimator, and measure
@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "eto/core/matcher.h"
-#include "eto/eval/pairs.h"
+#include "eto/matching/matcher.h"
+#include "eto/data/pairs.h"
 #include "eto/geometry/homography.h"
 #include "eto/image/image.h"
 

@@ -27,8 +27,8 @@ double CumulativeAuc(std::vector<double> errors, double threshold) {
 
 double FractionBelow(const std::vector<double>& values, double threshold) {
   if (values.empty()) return 0.0;
-  const auto n = std::count_if(values.begin(), values.end(),
-                               [&](double v) { return v < threshold; });
+  const auto n =
+      std::count_if(values.begin(), values.end(), [&](double v) { return v < threshold; });
   return static_cast<double>(n) / values.size();
 }
 

@@ -18,7 +18,8 @@ void PoseEvalOptions::Check() const {
   resize.Check();
   pose.Check();
   ETO_REQUIRE(!auc_thresholds.empty(), "at least one AUC threshold is needed");
-  for (double t : auc_thresholds) ETO_REQUIRE(t > 0.0, "AUC thresholds must be positive, got {}", t);
+  for (double t : auc_thresholds)
+    ETO_REQUIRE(t > 0.0, "AUC thresholds must be positive, got {}", t);
   for (double t : precision_px)
     ETO_REQUIRE(t > 0.0, "epipolar precision thresholds must be positive, got {}", t);
   ETO_REQUIRE(warmup >= 0, "warmup must be >= 0");
@@ -34,6 +35,7 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
   std::vector<double> errors, ms;
   double matches = 0;
   int epipolar_pairs = 0;
+  for (double t : options.precision_px) report.precision[t] = 0.0;
   for (size_t i = 0; i < pairs.size(); ++i) {
     const PosePair& pair = pairs[i];
     const ResizedImage im0 = ResizeImage(LoadImage(pair.image0), options.resize);
@@ -72,12 +74,15 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
     matches += row.num_matches;
     report.per_pair.push_back(row);
     if (show_progress)
-      bar.Update(i + 1, fmt::format("{} matches, pose err {:.1f}deg", row.num_matches,
-                                    row.pose_error));
+      bar.Update(i + 1,
+                 fmt::format("{} matches, pose err {:.1f}deg", row.num_matches, row.pose_error));
   }
   bar.Finish();
   for (double t : options.auc_thresholds) report.auc[t] = 100.0 * CumulativeAuc(errors, t);
-  for (auto& [t, sum] : report.precision) sum /= epipolar_pairs;
+  // No pair with a translation: the precision is undefined (NaN: "n/a", null in JSON), not
+  // left out.
+  for (auto& [t, sum] : report.precision)
+    sum = epipolar_pairs > 0 ? sum / epipolar_pairs : std::numeric_limits<double>::quiet_NaN();
   report.median_ms = Median(ms);
   report.mean_matches = pairs.empty() ? 0.0 : matches / pairs.size();
   return report;
@@ -94,7 +99,7 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
   for (const auto& [t, v] : report.auc) auc[fmt::format("{:g}", t)] = v;
   j["auc"] = auc;
   nlohmann::json precision = nlohmann::json::object();
-  for (const auto& [t, v] : report.precision) precision[fmt::format("{:g}", t)] = v;
+  for (const auto& [t, v] : report.precision) precision[fmt::format("{:g}", t)] = FiniteOrNull(v);
   j["epipolar_precision"] = precision;
   j["median_ms"] = report.median_ms;
   j["mean_matches"] = report.mean_matches;
@@ -117,10 +122,10 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
 }
 
 std::string FormatTable(const PoseEvalReport& report) {
-  std::string out = fmt::format("method {} | resize {} | {} threshold {:g}px | {} pairs\n",
-                                report.method, report.options.resize.ToString(),
-                                ToString(report.options.pose.estimator),
-                                report.options.pose.threshold_px, report.per_pair.size());
+  std::string out =
+      fmt::format("method {} | resize {} | {} threshold {:g}px | {} pairs\n", report.method,
+                  report.options.resize.ToString(), ToString(report.options.pose.estimator),
+                  report.options.pose.threshold_px, report.per_pair.size());
   std::string head, vals;
   for (const auto& [t, v] : report.auc) {
     head += fmt::format(" {:>8}", fmt::format("AUC@{:g}", t));
@@ -128,7 +133,7 @@ std::string FormatTable(const PoseEvalReport& report) {
   }
   for (const auto& [t, v] : report.precision) {
     head += fmt::format(" {:>8}", fmt::format("P@{:g}px", t));
-    vals += fmt::format(" {:>7.1f}%", v);
+    vals += std::isfinite(v) ? fmt::format(" {:>7.1f}%", v) : fmt::format(" {:>8}", "n/a");
   }
   out += head + fmt::format(" {:>9} {:>9}\n", "matches", "ms");
   out += vals + fmt::format(" {:>9.0f} {:>9.1f}\n", report.mean_matches, report.median_ms);

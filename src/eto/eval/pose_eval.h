@@ -1,4 +1,4 @@
-// The relative-pose protocol (LoFTR / SuperGlue, DESIGN.md section 4).
+// The relative-pose protocol (LoFTR / SuperGlue; docs/EVALUATION.md).
 //
 // For each pair: resize both images (default: 640x480), scale the intrinsics with the same
 // transform, match, fit the essential matrix (pixel threshold / mean focal) and recover the
@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "eto/core/matcher.h"
-#include "eto/eval/pairs.h"
+#include "eto/matching/matcher.h"
+#include "eto/data/pairs.h"
 #include "eto/geometry/pose.h"
 #include "eto/image/image.h"
 
@@ -39,9 +39,9 @@ struct PosePairResult {
   std::string name0, name1;
   int num_matches = 0;
   int num_inliers = 0;
-  double rotation_error = 0.0;     // degrees; +inf when no pose was found
-  double translation_error = 0.0;  // degrees; +inf when no pose was found
-  double pose_error = 0.0;         // max of the two
+  double rotation_error = 0.0;         // degrees; +inf when no pose was found
+  double translation_error = 0.0;      // degrees; +inf when no pose was found
+  double pose_error = 0.0;             // max of the two
   std::map<double, double> precision;  // threshold (px) -> share of the matches in %
   double match_ms = 0.0;
 };
@@ -50,7 +50,7 @@ struct PoseEvalReport {
   std::string method;
   PoseEvalOptions options;
   std::vector<PosePairResult> per_pair;
-  std::map<double, double> auc;  // threshold (deg) -> AUC in %
+  std::map<double, double> auc;        // threshold (deg) -> AUC in %
   std::map<double, double> precision;  // threshold (px) -> mean over the pairs, in %
   double median_ms = 0.0;
   double mean_matches = 0.0;

@@ -11,8 +11,7 @@ namespace eto {
 RobustEstimator ParseRobustEstimator(const std::string& name) {
   if (name == "ransac") return RobustEstimator::kRansac;
   if (name == "magsac") return RobustEstimator::kMagsac;
-  throw InvalidInput(
-      fmt::format("unknown robust estimator '{}'; use 'ransac' or 'magsac'", name));
+  throw InvalidInput(fmt::format("unknown robust estimator '{}'; use 'ransac' or 'magsac'", name));
 }
 
 std::string ToString(RobustEstimator e) {

@@ -97,9 +97,9 @@ double TranslationErrorDeg(const cv::Vec3d& t_gt, const cv::Vec3d& t_est) {
 }
 
 std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
-                                   const std::vector<cv::Point2f>& points1,
-                                   const cv::Matx33d& K0, const cv::Matx33d& K1,
-                                   const cv::Matx33d& R, const cv::Vec3d& t) {
+                                   const std::vector<cv::Point2f>& points1, const cv::Matx33d& K0,
+                                   const cv::Matx33d& K1, const cv::Matx33d& R,
+                                   const cv::Vec3d& t) {
   ETO_REQUIRE(points0.size() == points1.size(),
               "epipolar errors need as many points in image 0 as in image 1 ({} vs {})",
               points0.size(), points1.size());

@@ -50,9 +50,8 @@ double TranslationErrorDeg(const cv::Vec3d& t_gt, const cv::Vec3d& t_est);
 // A correspondence whose epipolar line is undefined (at an epipole) gets +inf. Throws
 // InvalidInput when the lists differ in length or t is zero (no epipolar geometry).
 std::vector<double> EpipolarErrors(const std::vector<cv::Point2f>& points0,
-                                   const std::vector<cv::Point2f>& points1,
-                                   const cv::Matx33d& K0, const cv::Matx33d& K1,
-                                   const cv::Matx33d& R, const cv::Vec3d& t);
+                                   const std::vector<cv::Point2f>& points1, const cv::Matx33d& K0,
+                                   const cv::Matx33d& K1, const cv::Matx33d& R, const cv::Vec3d& t);
 
 // The relative pose T_0to1 (X1 = T X0) of two cameras given as camera-to-world poses P0, P1
 // (ScanNet's pose files): P1^-1 P0.

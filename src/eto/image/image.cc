@@ -13,7 +13,9 @@ namespace eto {
 namespace {
 
 // Largest side of an image eto accepts at all; beyond it even a single decode risks memory.
-constexpr int kMaxDimension = 1 << 16;
+// The largest side a resize may produce: 16384 px (a 16384 x 12288 RGB image is 600 MB; a
+// larger target is a typo, not a request).
+constexpr int kMaxDimension = 1 << 14;
 
 cv::Mat DropAlpha(const cv::Mat& bgra) {
   // Composite onto black: colour * alpha.
@@ -96,8 +98,8 @@ void ResizeOptions::Check() const {
     case Mode::kLongerSide:
     case Mode::kMaxSide:
       ETO_REQUIRE(longer_side >= 8 && longer_side <= kMaxDimension,
-                  "resize: the longer side must be between 8 and {} pixels, got {}",
-                  kMaxDimension, longer_side);
+                  "resize: the longer side must be between 8 and {} pixels, got {}", kMaxDimension,
+                  longer_side);
       break;
     case Mode::kFixed:
       ETO_REQUIRE(width >= 8 && height >= 8 && width <= kMaxDimension && height <= kMaxDimension,
@@ -112,29 +114,37 @@ void ResizeOptions::Check() const {
 ResizeOptions ResizeOptions::Parse(const std::string& text) {
   ResizeOptions o;
   const auto bad = [&]() {
-    return InvalidInput(fmt::format(
-        "resize: cannot read '{}'; use 'none', a longer side such as '640', "
-        "'max:1600' (only shrink) or a fixed size such as '640x480'",
-        text));
+    return InvalidInput(
+        fmt::format("resize: cannot read '{}'; use 'none', a longer side such as '640', "
+                    "'max:1600' (only shrink) or a fixed size such as '640x480'",
+                    text));
   };
-  if (text == "none" || text == "0") {
+  if (text == "none") {
     o.mode = Mode::kNone;
     return o;
   }
-  int a = 0, b = 0;
-  char tail = 0;
-  if (std::sscanf(text.c_str(), "max:%d%c", &a, &tail) == 1) {
+  // A side: digits only, read without overflow (a huge number is reported as written).
+  const auto side = [&](const std::string& digits) {
+    if (digits.empty() || digits.size() > 9 ||
+        digits.find_first_not_of("0123456789") != std::string::npos) {
+      if (!digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos)
+        throw InvalidInput(
+            fmt::format("resize: '{}' is larger than {} pixels", text, kMaxDimension));
+      throw bad();
+    }
+    return std::stoi(digits);
+  };
+  const size_t x = text.find('x');
+  if (text.rfind("max:", 0) == 0) {
     o.mode = Mode::kMaxSide;
-    o.longer_side = a;
-  } else if (std::sscanf(text.c_str(), "%dx%d%c", &a, &b, &tail) == 2) {
+    o.longer_side = side(text.substr(4));
+  } else if (x != std::string::npos) {
     o.mode = Mode::kFixed;
-    o.width = a;
-    o.height = b;
-  } else if (std::sscanf(text.c_str(), "%d%c", &a, &tail) == 1) {
-    o.mode = Mode::kLongerSide;
-    o.longer_side = a;
+    o.width = side(text.substr(0, x));
+    o.height = side(text.substr(x + 1));
   } else {
-    throw bad();
+    o.mode = Mode::kLongerSide;
+    o.longer_side = side(text);
   }
   o.Check();
   return o;

@@ -61,9 +61,9 @@ struct ResizeOptions {
 };
 
 struct ResizedImage {
-  cv::Mat image;            // resized (and padded) pixels
-  cv::Size valid_size;      // size of the resized content, before padding
-  ImageTransform transform; // original -> resized coordinates
+  cv::Mat image;             // resized (and padded) pixels
+  cv::Size valid_size;       // size of the resized content, before padding
+  ImageTransform transform;  // original -> resized coordinates
 
   // The resized content without the padding (a view of `image`, no copy).
   cv::Mat Valid() const { return image(cv::Rect({0, 0}, valid_size)); }

@@ -65,8 +65,16 @@ TEST(Resize, PoliciesGiveExpectedSizesAndPadding) {
 }
 
 TEST(Resize, RejectsBadSpecifications) {
-  for (const char* bad : {"", "abc", "12x", "640x480x3", "-5", "4", "max:", "640x0", "1e9"}) {
+  for (const char* bad : {"", "abc", "12x", "640x480x3", "-5", "4", "max:", "640x0", "1e9", "0",
+                          "max:0", "65536", "max:20000", "640x99999"}) {
     EXPECT_THROW(ResizeOptions::Parse(bad), InvalidInput) << bad;
+  }
+  // A number too large for an int is reported as written, not as an overflowed value.
+  try {
+    ResizeOptions::Parse("99999999999999999999");
+    ADD_FAILURE() << "a huge side must be refused";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("99999999999999999999"), std::string::npos) << e.what();
   }
   EXPECT_EQ(ResizeOptions::Parse("640x480").ToString(), "640x480");
   EXPECT_EQ(ResizeOptions::Parse("max:1600").ToString(), "max:1600");

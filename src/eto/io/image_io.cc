@@ -23,10 +23,28 @@ bool MayHaveAlpha(const std::string& bytes) {
     const unsigned char colour_type = static_cast<unsigned char>(bytes[25]);
     return colour_type == 4 || colour_type == 6;  // grey+alpha, RGBA
   }
-  const bool tiff = bytes.size() >= 4 && (bytes.compare(0, 4, "II*\0", 4) == 0 ||
-                                          bytes.compare(0, 4, "MM\0*", 4) == 0);
+  const bool tiff = bytes.size() >= 4 &&
+                    (bytes.compare(0, 4, "II*\0", 4) == 0 || bytes.compare(0, 4, "MM\0*", 4) == 0);
   const bool webp = bytes.size() >= 12 && bytes.compare(8, 4, "WEBP") == 0;
   return tiff || webp;
+}
+
+// A JPEG cut short: its last scan (start-of-scan marker FF DA) is not followed by the
+// end-of-image marker FF D9. libjpeg then fills the missing rows with grey and OpenCV returns
+// the image without a word. Inside a scan, 0xFF is followed only by 0x00 (stuffing) or a
+// restart marker, so FF DA and FF D9 there are markers; an EXIF thumbnail's come before the
+// main image's scan.
+bool IsTruncatedJpeg(const std::string& bytes) {
+  const auto byte = [&](size_t i) { return static_cast<unsigned char>(bytes[i]); };
+  if (bytes.size() < 4 || byte(0) != 0xFF || byte(1) != 0xD8) return false;
+  size_t last_scan = std::string::npos, last_end = std::string::npos;
+  for (size_t i = 0; i + 1 < bytes.size(); ++i) {
+    if (byte(i) != 0xFF) continue;
+    if (byte(i + 1) == 0xDA) last_scan = i;
+    if (byte(i + 1) == 0xD9) last_end = i;
+  }
+  if (last_scan == std::string::npos) return false;  // no scan: the decoder refuses it
+  return last_end == std::string::npos || last_end < last_scan;
 }
 
 bool IsImageFile(const std::filesystem::path& p) {
@@ -52,8 +70,9 @@ std::vector<std::string> ListImages(const std::string& dir, const std::string& w
     if (!it->is_regular_file(ec) || !IsImageFile(it->path())) continue;
     names.push_back(fs::relative(it->path(), dir).generic_string());
   }
-  ETO_REQUIRE(!names.empty(), "{} '{}' holds no image (jpg, png, bmp, tif, webp, ppm, pgm)",
-              what, dir);
+  ETO_REQUIRE(!names.empty(),
+              "{} '{}' holds no image (jpg, jpeg, png, bmp, tif, tiff, webp, ppm, pgm, pnm)", what,
+              dir);
   std::sort(names.begin(), names.end());
   return names;
 }
@@ -61,8 +80,11 @@ std::vector<std::string> ListImages(const std::string& dir, const std::string& w
 cv::Mat LoadImage(const std::string& path, int64_t max_pixels) {
   const std::string bytes = ReadFile(path, "image");
   ETO_REQUIRE(!bytes.empty(), "image '{}' is an empty file (0 bytes)", path);
-  const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U,
-                       const_cast<char*>(bytes.data()));
+  ETO_REQUIRE(!IsTruncatedJpeg(bytes),
+              "image '{}' is a truncated JPEG (it ends before its end-of-image marker): the "
+              "file was cut short; copy it again",
+              path);
+  const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8U, const_cast<char*>(bytes.data()));
   cv::Mat image;
   try {
     // Any depth and colour layout, with the EXIF orientation applied.

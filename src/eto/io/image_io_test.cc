@@ -1,5 +1,6 @@
 #include "eto/io/image_io.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
@@ -44,6 +45,24 @@ TEST(LoadImage, MissingEmptyCorruptAndDirectoryGiveClearErrors) {
   ExpectLoadError(dir, "is a directory");
 }
 
+// A JPEG cut short decodes with grey rows in OpenCV: refused, at any cut; a whole one, or one
+// with bytes after its end marker (some cameras append data), loads.
+TEST(LoadImage, RefusesTruncatedJpegs) {
+  const std::string dir = testing::ScratchDir();
+  std::vector<uchar> jpg;
+  cv::imencode(".jpg", testing::MakeTexturedImage({320, 240}, 4), jpg);
+  const std::string whole(jpg.begin(), jpg.end());
+  for (const double cut : {0.1, 0.5, 0.9, 0.999}) {
+    const std::string path = fmt::format("{}/cut{}.jpg", dir, cut);
+    WriteFileAtomic(path, whole.substr(0, static_cast<size_t>(cut * whole.size())));
+    ExpectLoadError(path, "truncated JPEG");
+  }
+  WriteFileAtomic(dir + "/whole.jpg", whole);
+  EXPECT_EQ(LoadImage(dir + "/whole.jpg").size(), cv::Size(320, 240));
+  WriteFileAtomic(dir + "/trailer.jpg", whole + std::string(100, '\x42'));
+  EXPECT_EQ(LoadImage(dir + "/trailer.jpg").size(), cv::Size(320, 240));
+}
+
 TEST(LoadImage, ReadsGray16BitAlphaAndColour) {
   const std::string dir = testing::ScratchDir();
   const cv::Mat colour = testing::MakeTexturedImage({80, 60}, 2);
@@ -65,7 +84,6 @@ TEST(LoadImage, ReadsGray16BitAlphaAndColour) {
   EXPECT_EQ(a.type(), CV_8UC3);
   EXPECT_EQ(a.at<cv::Vec3b>(2, 2), cv::Vec3b(0, 0, 0));
   EXPECT_EQ(a.at<cv::Vec3b>(30, 30), cv::Vec3b(10, 20, 30));
-
 }
 
 TEST(LoadImage, LimitsPixelCount) {
@@ -79,14 +97,37 @@ TEST(LoadImage, LimitsPixelCount) {
 std::string JpegWithOrientation(const cv::Mat& image, uint16_t orientation) {
   std::vector<uchar> jpg;
   cv::imencode(".jpg", image, jpg);
-  const unsigned char tiff[] = {'I', 'I', 42, 0, 8, 0, 0, 0,  // little-endian header, IFD at 8
-                                1, 0,                          // one entry
-                                0x12, 0x01, 3, 0, 1, 0, 0, 0,  // tag 0x0112, SHORT, count 1
-                                static_cast<unsigned char>(orientation), 0, 0, 0,
-                                0, 0, 0, 0};  // no next IFD
-  std::string app1 = std::string("Exif\0\0", 6) + std::string(reinterpret_cast<const char*>(tiff), sizeof(tiff));
+  const unsigned char tiff[] = {'I',
+                                'I',
+                                42,
+                                0,
+                                8,
+                                0,
+                                0,
+                                0,  // little-endian header, IFD at 8
+                                1,
+                                0,  // one entry
+                                0x12,
+                                0x01,
+                                3,
+                                0,
+                                1,
+                                0,
+                                0,
+                                0,  // tag 0x0112, SHORT, count 1
+                                static_cast<unsigned char>(orientation),
+                                0,
+                                0,
+                                0,
+                                0,
+                                0,
+                                0,
+                                0};  // no next IFD
+  std::string app1 =
+      std::string("Exif\0\0", 6) + std::string(reinterpret_cast<const char*>(tiff), sizeof(tiff));
   const size_t len = app1.size() + 2;
-  std::string segment = {'\xff', '\xe1', static_cast<char>(len >> 8), static_cast<char>(len & 0xff)};
+  std::string segment = {'\xff', '\xe1', static_cast<char>(len >> 8),
+                         static_cast<char>(len & 0xff)};
   segment += app1;
   std::string bytes(jpg.begin(), jpg.end());
   bytes.insert(2, segment);  // right after SOI
@@ -137,9 +178,14 @@ TEST(LoadImage, SurvivesThousandsOfMutatedFiles) {
   gray16.convertTo(gray16, CV_16U, 257);
   cv::cvtColor(colour, rgba, cv::COLOR_BGR2BGRA);
   std::vector<std::pair<std::string, std::string>> seeds;  // extension, bytes
-  for (const auto& [ext, image] : std::vector<std::pair<std::string, cv::Mat>>{
-           {".png", colour}, {".jpg", colour}, {".bmp", colour}, {".tif", colour},
-           {".webp", colour}, {".pgm", gray16}, {".png", gray16}, {".png", rgba}}) {
+  for (const auto& [ext, image] : std::vector<std::pair<std::string, cv::Mat>>{{".png", colour},
+                                                                               {".jpg", colour},
+                                                                               {".bmp", colour},
+                                                                               {".tif", colour},
+                                                                               {".webp", colour},
+                                                                               {".pgm", gray16},
+                                                                               {".png", gray16},
+                                                                               {".png", rgba}}) {
     std::vector<uchar> bytes;
     ASSERT_TRUE(cv::imencode(ext, image, bytes)) << ext;
     seeds.emplace_back(ext, std::string(bytes.begin(), bytes.end()));

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "eto/util/check.h"
 #include "eto/util/fs.h"
 
 namespace eto {
@@ -26,7 +27,16 @@ std::string MatchesToJson(const Matches& matches, const MatchInfo& info) {
   return j.dump();
 }
 
+void CheckMatchesPath(const std::string& path) {
+  const std::string ext = std::filesystem::path(path).extension().string();
+  ETO_REQUIRE(ext == ".json" || ext == ".txt",
+              "--out '{}': matches are written as .json (with metadata) or .txt (x0 y0 x1 y1 "
+              "confidence per line), not '{}'",
+              path, ext);
+}
+
 void WriteMatches(const std::string& path, const Matches& matches, const MatchInfo& info) {
+  CheckMatchesPath(path);
   const std::string ext = std::filesystem::path(path).extension().string();
   std::string text;
   if (ext == ".json") {
@@ -35,8 +45,8 @@ void WriteMatches(const std::string& path, const Matches& matches, const MatchIn
     text.reserve(matches.size() * 40);
     for (size_t i = 0; i < matches.size(); ++i) {
       text += fmt::format("{:.3f} {:.3f} {:.3f} {:.3f} {:.4f}\n", matches.keypoints0[i].x,
-                          matches.keypoints0[i].y, matches.keypoints1[i].x,
-                          matches.keypoints1[i].y, matches.confidence[i]);
+                          matches.keypoints0[i].y, matches.keypoints1[i].x, matches.keypoints1[i].y,
+                          matches.confidence[i]);
     }
   }
   WriteFileAtomic(path, text);

@@ -5,7 +5,7 @@
 
 #include <string>
 
-#include "eto/core/matches.h"
+#include "eto/matching/matches.h"
 
 namespace eto {
 
@@ -22,6 +22,8 @@ struct MatchInfo {
 //  .txt (or anything else): one "x0 y0 x1 y1 confidence" line per match.
 // Coordinates are original pixels with pixel centres at integers.
 void WriteMatches(const std::string& path, const Matches& matches, const MatchInfo& info);
+// Throws InvalidInput unless `path` ends in .json or .txt (call it before matching).
+void CheckMatchesPath(const std::string& path);
 
 // The JSON object of a .json matches file, as one line of text (no newline).
 std::string MatchesToJson(const Matches& matches, const MatchInfo& info);

@@ -12,8 +12,8 @@ namespace eto {
 
 namespace {
 
-const cv::Scalar kColours[] = {{180, 119, 31}, {14, 127, 255}, {44, 160, 44}, {40, 39, 214},
-                               {189, 103, 148}, {75, 86, 140}, {194, 119, 227}, {127, 127, 127}};
+const cv::Scalar kColours[] = {{180, 119, 31},  {14, 127, 255}, {44, 160, 44},   {40, 39, 214},
+                               {189, 103, 148}, {75, 86, 140},  {194, 119, 227}, {127, 127, 127}};
 
 // "Nice" tick step for a range.
 double TickStep(double range, int target) {
@@ -41,7 +41,8 @@ cv::Mat LinePlot(const std::vector<Series>& series, const PlotOptions& o) {
       y0 = std::min(y0, ty(y));
       y1 = std::max(y1, ty(y));
     }
-  cv::putText(img, o.title, {left, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar::all(0), 1, cv::LINE_AA);
+  cv::putText(img, o.title, {left, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar::all(0), 1,
+              cv::LINE_AA);
   cv::rectangle(img, area, cv::Scalar::all(0), 1);
   if (!std::isfinite(x0)) return img;  // nothing to draw
   if (x1 == x0) x1 = x0 + 1;
@@ -53,7 +54,9 @@ cv::Mat LinePlot(const std::vector<Series>& series, const PlotOptions& o) {
   y0 -= pad;
   y1 += pad;
   const auto px = [&](double x) { return area.x + (x - x0) / (x1 - x0) * area.width; };
-  const auto py = [&](double y) { return area.y + area.height - (ty(y) - y0) / (y1 - y0) * area.height; };
+  const auto py = [&](double y) {
+    return area.y + area.height - (ty(y) - y0) / (y1 - y0) * area.height;
+  };
   // Ticks and grid.
   const double xs = TickStep(x1 - x0, 6);
   for (double x = std::ceil(x0 / xs) * xs; x <= x1 + 1e-9; x += xs) {
@@ -73,8 +76,8 @@ cv::Mat LinePlot(const std::vector<Series>& series, const PlotOptions& o) {
   cv::rectangle(img, area, cv::Scalar::all(0), 1);
   cv::putText(img, o.x_label, {area.x + area.width / 2 - 20, o.height - 10},
               cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar::all(0), 1, cv::LINE_AA);
-  cv::putText(img, o.y_label + (o.log_y ? " (log)" : ""), {left, top - 4},
-              cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar::all(60), 1, cv::LINE_AA);
+  cv::putText(img, o.y_label + (o.log_y ? " (log)" : ""), {left, top - 4}, cv::FONT_HERSHEY_SIMPLEX,
+              0.4, cv::Scalar::all(60), 1, cv::LINE_AA);
   // Lines and legend.
   for (size_t k = 0; k < series.size(); ++k) {
     const auto& s = series[k];
@@ -87,7 +90,8 @@ cv::Mat LinePlot(const std::vector<Series>& series, const PlotOptions& o) {
     if (pts.size() == 1) cv::circle(img, pts[0], 3, colour, cv::FILLED, cv::LINE_AA);
     if (pts.size() > 1) cv::polylines(img, pts, false, colour, 2, cv::LINE_AA);
     const int ly = area.y + 16 + 18 * static_cast<int>(k);
-    cv::line(img, {area.x + area.width - 170, ly - 4}, {area.x + area.width - 150, ly - 4}, colour, 2);
+    cv::line(img, {area.x + area.width - 170, ly - 4}, {area.x + area.width - 150, ly - 4}, colour,
+             2);
     cv::putText(img, s.name, {area.x + area.width - 145, ly}, cv::FONT_HERSHEY_SIMPLEX, 0.42,
                 cv::Scalar::all(0), 1, cv::LINE_AA);
   }

@@ -24,8 +24,9 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
                     const MatchDrawOptions& options) {
   cv::Mat a = ToBgr(image0), b = ToBgr(image1);
   const int tallest = std::max(a.rows, b.rows);
-  const double scale =
-      options.max_height > 0 ? std::min(1.0, static_cast<double>(options.max_height) / tallest) : 1.0;
+  const double scale = options.max_height > 0
+                           ? std::min(1.0, static_cast<double>(options.max_height) / tallest)
+                           : 1.0;
   // Same scale for both images, so their relative sizes stay visible.
   ResizeOptions shrink;
   shrink.mode = ResizeOptions::Mode::kMaxSide;
@@ -45,8 +46,9 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
   cv::applyColorMap(levels, colours, cv::COLORMAP_TURBO);
 
   const size_t n = matches.size();
-  const size_t step =
-      options.max_lines > 0 && n > static_cast<size_t>(options.max_lines) ? n / options.max_lines : 1;
+  const size_t step = options.max_lines > 0 && n > static_cast<size_t>(options.max_lines)
+                          ? n / options.max_lines
+                          : 1;
   const cv::Point2d offset(a.cols, 0);
   constexpr int kShift = 4;  // sub-pixel line ends
   const auto fixed = [](const cv::Point2d& p) {

@@ -3,7 +3,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "eto/core/matches.h"
+#include "eto/matching/matches.h"
 
 namespace eto {
 

@@ -8,7 +8,8 @@ namespace eto::model {
 BasicBlockImpl::BasicBlockImpl(int in, int out, int stride) {
   conv1_ = register_module("conv1", ConvBn(in, out, 3, stride, true));
   conv2_ = register_module("conv2", ConvBn(out, out, 3, 1, false));
-  if (stride != 1 || in != out) shortcut_ = register_module("shortcut", ConvBn(in, out, 1, stride, false));
+  if (stride != 1 || in != out)
+    shortcut_ = register_module("shortcut", ConvBn(in, out, 1, stride, false));
 }
 
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
@@ -37,9 +38,8 @@ BackboneFeatures BackboneImpl::forward(const torch::Tensor& images) {
                 images.size(3) % kSizeMultiple == 0,
             "backbone input must be [B, C, H, W] with H, W multiples of {}", kSizeMultiple);
   BackboneFeatures f;
-  // The convolutions run channels-last (oneDNN's fast layout on the CPU: the backbone takes
-  // ~25 % less time at 640x480); the taps go back to the standard layout, which the decoder's
-  // upsampling and concatenations are faster on.
+  // The convolutions run channels-last (oneDNN's fast layout on the CPU); the taps go back to
+  // the standard layout, which the decoder's upsampling and concatenations are faster on.
   f.f2 = stem_(images.contiguous(torch::MemoryFormat::ChannelsLast));
   auto x = torch::max_pool2d(torch::relu(f.f2), 3, 2, 1);
   f.f4 = layers_[0]->forward(x);

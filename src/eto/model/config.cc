@@ -54,8 +54,8 @@ void EtoConfig::Check() const {
               "config: d_model ({}) must be in [8, 2048] and divisible by heads ({}, at most 64)",
               d_model, heads);
   ETO_REQUIRE(layers >= 0 && layers <= 32, "config: layers must be in [0, 32], got {}", layers);
-  ETO_REQUIRE(m2_dim >= 4 && m2_dim <= 1024 && m3_dim >= 4 && m3_dim <= 1024 &&
-                  fine_heads >= 1 && m3_dim % fine_heads == 0,
+  ETO_REQUIRE(m2_dim >= 4 && m2_dim <= 1024 && m3_dim >= 4 && m3_dim <= 1024 && fine_heads >= 1 &&
+                  m3_dim % fine_heads == 0,
               "config: m2_dim/m3_dim must be in [4, 1024] and m3_dim divisible by fine_heads");
   ETO_REQUIRE(corr_groups >= 1 && d_model % corr_groups == 0,
               "config: d_model ({}) must be divisible by corr_groups ({})", d_model, corr_groups);
@@ -65,10 +65,12 @@ void EtoConfig::Check() const {
               "config: fine_window must be odd, in [3, 15]");
   ETO_REQUIRE(mid_window == 0 || (mid_window >= 3 && mid_window <= 15 && mid_window % 2 == 1),
               "config: mid_window must be 0 (off) or odd, in [3, 15]");
-  ETO_REQUIRE(mid_window == 0 || refinement == RefinementKind::kUni,
-              "config: the middle refinement (mid_window > 0) needs the uni-directional refinement");
-  const int smallest_window = std::min(refinement == RefinementKind::kBasic ? basic_window : fine_window,
-                                       mid_window > 0 ? mid_window : fine_window);
+  ETO_REQUIRE(
+      mid_window == 0 || refinement == RefinementKind::kUni,
+      "config: the middle refinement (mid_window > 0) needs the uni-directional refinement");
+  const int smallest_window =
+      std::min(refinement == RefinementKind::kBasic ? basic_window : fine_window,
+               mid_window > 0 ? mid_window : fine_window);
   ETO_REQUIRE(peak_radius >= 0 && peak_radius <= smallest_window / 2,
               "config: peak_radius must be 0 (the whole window) or at most half the smallest "
               "refinement window ({} cells), got {}",
@@ -134,8 +136,8 @@ void EtoConfig::ApplyVariant(const std::string& name) {
       return;
     }
   }
-  throw InvalidInput(fmt::format("unknown variant '{}'; available: {}", name,
-                                 fmt::join(VariantNames(), ", ")));
+  throw InvalidInput(
+      fmt::format("unknown variant '{}'; available: {}", name, fmt::join(VariantNames(), ", ")));
 }
 
 std::vector<std::string> EtoConfig::VariantNames() {
@@ -152,8 +154,8 @@ std::string EtoConfig::VariantName() const {
   return "";
 }
 
-NLOHMANN_JSON_SERIALIZE_ENUM(CoarseKind, {{CoarseKind::kBase32, "base32"},
-                                          {CoarseKind::kBase8, "base8"}})
+NLOHMANN_JSON_SERIALIZE_ENUM(CoarseKind,
+                             {{CoarseKind::kBase32, "base32"}, {CoarseKind::kBase8, "base8"}})
 NLOHMANN_JSON_SERIALIZE_ENUM(RefinementKind, {{RefinementKind::kNone, "none"},
                                               {RefinementKind::kBasic, "basic"},
                                               {RefinementKind::kUni, "uni"}})
@@ -161,8 +163,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(EtoConfig, coarse, homography, segmentation, 
                                    in_channels, widths, blocks, d_model, heads, layers,
                                    dual_softmax_temperature, base8_threshold, m2_dim, m3_dim,
                                    corr_groups, corr_window, head_hidden, seg_dim, fine_window,
-                                   basic_window, fine_heads, mid_window, seg_verify,
-                                   peak_radius, coarse_threshold, fine_threshold)
+                                   basic_window, fine_heads, mid_window, seg_verify, peak_radius,
+                                   coarse_threshold, fine_threshold)
 
 nlohmann::json ToJson(const EtoConfig& c) { return c; }
 

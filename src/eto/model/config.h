@@ -52,8 +52,8 @@ struct EtoConfig {
   int m3_dim = 64;   // M3 (1/2)
 
   // --- hypothesis head -------------------------------------------------------------------
-  int corr_groups = 32;      // group-wise correlation groups (of d_model / groups channels)
-  int corr_window = 5;       // target neighbourhood (cells) around the best cell
+  int corr_groups = 32;  // group-wise correlation groups (of d_model / groups channels)
+  int corr_window = 5;   // target neighbourhood (cells) around the best cell
   int head_hidden = 256;
 
   // --- segmentation ----------------------------------------------------------------------
@@ -66,8 +66,8 @@ struct EtoConfig {
   bool seg_verify = false;
 
   // --- refinement ------------------------------------------------------------------------
-  int fine_window = 7;        // uni: target window at 1/2 (cells)
-  int basic_window = 5;       // basic: windows at 1/2 on both images
+  int fine_window = 7;   // uni: target window at 1/2 (cells)
+  int basic_window = 5;  // basic: windows at 1/2 on both images
   int fine_heads = 4;
   // Middle refinement (ours, beyond the paper): before the M3 refinement, the same
   // uni-directional cross-attention on M2 (1/8) in a mid_window x mid_window window of 1/8

@@ -8,11 +8,10 @@ namespace eto::model {
 namespace {
 
 torch::Tensor Up2(const torch::Tensor& x) {
-  return torch::nn::functional::interpolate(
-      x, torch::nn::functional::InterpolateFuncOptions()
-             .scale_factor(std::vector<double>{2.0, 2.0})
-             .mode(torch::kBilinear)
-             .align_corners(false));
+  return torch::nn::functional::interpolate(x, torch::nn::functional::InterpolateFuncOptions()
+                                                   .scale_factor(std::vector<double>{2.0, 2.0})
+                                                   .mode(torch::kBilinear)
+                                                   .align_corners(false));
 }
 
 torch::Tensor Conv1x1(torch::nn::Conv2d& conv, const torch::Tensor& x) {
@@ -31,10 +30,12 @@ DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride) : start_stride_(s
     in = c.d_model;
   }
   up8_ = register_module("up8", ConvBn(in + c.widths[2], c.m2_dim, 3, 1, true));
-  out2_ = register_module("out2", torch::nn::Conv2d(torch::nn::Conv2dOptions(c.m2_dim, c.m2_dim, 1)));
+  out2_ =
+      register_module("out2", torch::nn::Conv2d(torch::nn::Conv2dOptions(c.m2_dim, c.m2_dim, 1)));
   up4_ = register_module("up4", ConvBn(c.m2_dim + c.widths[1], c.m3_dim, 3, 1, true));
   up2_ = register_module("up2", ConvBn(c.m3_dim + c.widths[0], c.m3_dim, 3, 1, true));
-  out3_ = register_module("out3", torch::nn::Conv2d(torch::nn::Conv2dOptions(c.m3_dim, c.m3_dim, 1)));
+  out3_ =
+      register_module("out3", torch::nn::Conv2d(torch::nn::Conv2dOptions(c.m3_dim, c.m3_dim, 1)));
 }
 
 DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const BackboneFeatures& s,

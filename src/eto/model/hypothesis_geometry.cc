@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "eto/geometry/homography_tensor.h"
 #include "eto/util/check.h"
 
 namespace eto::model {
@@ -19,8 +20,7 @@ torch::Tensor LinearPart(const HypothesisShape& shape) {
   const auto R = torch::stack({torch::stack({c, -s}, -1), torch::stack({s, c}, -1)}, -2);
   const auto I = torch::eye(2, shape.q.options());
   const auto Q = shape.q.unflatten(-1, {2, 2});
-  return shape.scale.unsqueeze(-1).unsqueeze(-1) *
-         torch::matmul(R, I + Q / kReferenceHalfSide);
+  return shape.scale.unsqueeze(-1).unsqueeze(-1) * torch::matmul(R, I + Q / kReferenceHalfSide);
 }
 
 }  // namespace
@@ -39,7 +39,7 @@ torch::Tensor ReferenceSources(const torch::Tensor& c_s) {
 }
 
 torch::Tensor ReferenceTargets(const torch::Tensor& p_t, const HypothesisShape& shape) {
-  const auto A = LinearPart(shape);                  // [.., 2, 2]
+  const auto A = LinearPart(shape);                                // [.., 2, 2]
   const auto d = kReferenceHalfSide * CornerSigns(p_t.options());  // [4, 2]
   // B_t[k] = p_t + A d_k  ->  p_t + d A^T
   return p_t.unsqueeze(-2) + torch::matmul(d, A.transpose(-1, -2));
@@ -47,41 +47,12 @@ torch::Tensor ReferenceTargets(const torch::Tensor& p_t, const HypothesisShape& 
 
 torch::Tensor HypothesisHomography(const torch::Tensor& c_s, const torch::Tensor& p_t,
                                    const HypothesisShape& shape) {
-  const auto A = LinearPart(shape);                                             // [.., 2, 2]
-  const auto t = p_t - torch::matmul(A, c_s.unsqueeze(-1)).squeeze(-1);        // [.., 2]
-  const auto top = torch::cat({A, t.unsqueeze(-1)}, -1);                        // [.., 2, 3]
-  auto bottom = torch::zeros_like(top.narrow(-2, 0, 1));                       // [.., 1, 3]
+  const auto A = LinearPart(shape);                                      // [.., 2, 2]
+  const auto t = p_t - torch::matmul(A, c_s.unsqueeze(-1)).squeeze(-1);  // [.., 2]
+  const auto top = torch::cat({A, t.unsqueeze(-1)}, -1);                 // [.., 2, 3]
+  auto bottom = torch::zeros_like(top.narrow(-2, 0, 1));                 // [.., 1, 3]
   bottom.select(-1, 2).fill_(1.0);
   return torch::cat({top, bottom}, -2);
-}
-
-torch::Tensor HomographyFromFourPoints(const torch::Tensor& src, const torch::Tensor& dst) {
-  ETO_CHECK(src.size(-2) == 4 && src.size(-1) == 2 && dst.sizes() == src.sizes(),
-            "expected [.., 4, 2] point sets");
-  const auto s = src.to(torch::kDouble), d = dst.to(torch::kDouble);
-  const auto x = s.select(-1, 0), y = s.select(-1, 1);  // [.., 4]
-  const auto u = d.select(-1, 0), v = d.select(-1, 1);
-  const auto one = torch::ones_like(x), zero = torch::zeros_like(x);
-  // Rows for u: [x y 1 0 0 0 -ux -uy], for v: [0 0 0 x y 1 -vx -vy].
-  const auto ru = torch::stack({x, y, one, zero, zero, zero, -u * x, -u * y}, -1);
-  const auto rv = torch::stack({zero, zero, zero, x, y, one, -v * x, -v * y}, -1);
-  const auto M = torch::cat({ru, rv}, -2);                        // [.., 8, 8]
-  const auto b = torch::cat({u, v}, -1).unsqueeze(-1);            // [.., 8, 1]
-  const auto h = torch::linalg::solve(M, b, /*left=*/true).squeeze(-1);  // [.., 8]
-  return torch::cat({h, torch::ones_like(h.narrow(-1, 0, 1))}, -1)
-      .unflatten(-1, {3, 3})
-      .to(src.scalar_type());
-}
-
-torch::Tensor InsideImage(const torch::Tensor& p, std::array<int64_t, 2> size) {
-  const auto x = p.select(-1, 0), y = p.select(-1, 1);
-  return (x >= -0.5) & (x <= size[1] - 0.5) & (y >= -0.5) & (y <= size[0] - 0.5);
-}
-
-torch::Tensor ApplyHomographies(const torch::Tensor& H, const torch::Tensor& x) {
-  const auto xh = torch::cat({x, torch::ones_like(x.narrow(-1, 0, 1))}, -1);  // [.., N, 3]
-  const auto y = torch::matmul(xh, H.transpose(-1, -2));                      // [.., N, 3]
-  return y.narrow(-1, 0, 2) / y.narrow(-1, 2, 1);
 }
 
 torch::Tensor GroupwiseCorrelation(const torch::Tensor& f, const torch::Tensor& t, int groups) {

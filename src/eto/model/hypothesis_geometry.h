@@ -13,6 +13,8 @@
 
 #include <array>
 
+#include "eto/geometry/homography_tensor.h"
+
 namespace eto::model {
 
 // Decoded hypothesis shape parameters from the shape head's sigmoid outputs b [.., 6]:
@@ -35,17 +37,6 @@ torch::Tensor ReferenceSources(const torch::Tensor& c_s);
 // Closed-form H [.., 3, 3] from source centres c_s [.., 2], targets p_t [.., 2] and shape.
 torch::Tensor HypothesisHomography(const torch::Tensor& c_s, const torch::Tensor& p_t,
                                    const HypothesisShape& shape);
-
-// The homography [.., 3, 3] (H33 = 1) mapping 4 points src [.., 4, 2] to dst [.., 4, 2]:
-// the 8x8 direct linear transform, solved in double precision.
-torch::Tensor HomographyFromFourPoints(const torch::Tensor& src, const torch::Tensor& dst);
-
-// Points [.., 2] inside an image of size (h, w), pixel centres at integers: x in
-// [-0.5, w - 0.5], y in [-0.5, h - 0.5].
-torch::Tensor InsideImage(const torch::Tensor& points, std::array<int64_t, 2> size);
-
-// Applies homographies H [.., 3, 3] to points x [.., N, 2] -> [.., N, 2].
-torch::Tensor ApplyHomographies(const torch::Tensor& H, const torch::Tensor& x);
 
 // Group-wise correlation (paper Eq. for c_i): source features f [B, N, C] against K
 // candidate target features t [B, N, K, C], channels split into `groups` groups of C/groups:

@@ -34,9 +34,9 @@ TEST(HypothesisGeometry, KnownParametersMapCornersAsSpecified) {
   EXPECT_TRUE(torch::allclose(B_t[0], Pt(232, 68)));
   EXPECT_TRUE(torch::allclose(B_t[2], Pt(168, 132)));
   const auto H = HypothesisHomography(c_s, p_t, shape);
-  const auto mapped = ApplyHomographies(H, ReferenceSources(c_s));
+  const auto mapped = geometry::ApplyHomographies(H, ReferenceSources(c_s));
   EXPECT_TRUE(torch::allclose(mapped, B_t, 1e-9, 1e-9));
-  EXPECT_TRUE(torch::allclose(ApplyHomographies(H, c_s.unsqueeze(0)), p_t.unsqueeze(0)));
+  EXPECT_TRUE(torch::allclose(geometry::ApplyHomographies(H, c_s.unsqueeze(0)), p_t.unsqueeze(0)));
 
   // A non-zero Q: (16 I + Q) applied to the corner signs before s R.
   shape = {torch::tensor(1.0, torch::kDouble), torch::tensor(0.0, torch::kDouble),
@@ -53,15 +53,16 @@ TEST(HypothesisGeometry, ClosedFormEqualsDlt) {
   const auto p_t = torch::rand({n, 2}, torch::kDouble) * 600;
   const auto shape = DecodeShape(torch::rand({n, 6}, torch::kDouble));
   const auto H_closed = HypothesisHomography(c_s, p_t, shape);
-  const auto H_dlt = HomographyFromFourPoints(ReferenceSources(c_s), ReferenceTargets(p_t, shape));
+  const auto H_dlt =
+      geometry::HomographyFromFourPoints(ReferenceSources(c_s), ReferenceTargets(p_t, shape));
   EXPECT_TRUE(torch::allclose(H_closed, H_dlt, 1e-6, 1e-6))
       << (H_closed - H_dlt).abs().max().item<double>();
   // And the DLT recovers a genuinely projective homography too.
-  const auto H_true = torch::tensor({{1.1, 0.2, 5.0}, {-0.1, 0.9, 3.0}, {1e-3, -2e-3, 1.0}},
-                                    torch::kDouble);
-  const auto src = torch::tensor({{0.0, 0.0}, {100.0, 0.0}, {100.0, 80.0}, {0.0, 80.0}},
-                                 torch::kDouble);
-  const auto H = HomographyFromFourPoints(src, ApplyHomographies(H_true, src));
+  const auto H_true =
+      torch::tensor({{1.1, 0.2, 5.0}, {-0.1, 0.9, 3.0}, {1e-3, -2e-3, 1.0}}, torch::kDouble);
+  const auto src =
+      torch::tensor({{0.0, 0.0}, {100.0, 0.0}, {100.0, 80.0}, {0.0, 80.0}}, torch::kDouble);
+  const auto H = geometry::HomographyFromFourPoints(src, geometry::ApplyHomographies(H_true, src));
   EXPECT_TRUE(torch::allclose(H, H_true, 1e-9, 1e-9));
 }
 

@@ -22,8 +22,7 @@ HypothesisHeadImpl::HypothesisHeadImpl(const EtoConfig& c)
 }
 
 Hypotheses HypothesisHeadImpl::forward(const torch::Tensor& m1_0, const torch::Tensor& m1_1,
-                                       std::array<int64_t, 2> grid0,
-                                       std::array<int64_t, 2> grid1,
+                                       std::array<int64_t, 2> grid0, std::array<int64_t, 2> grid1,
                                        const torch::Tensor& valid1) {
   const int64_t B = m1_0.size(0), N0 = m1_0.size(1), N1 = m1_1.size(1), d = m1_0.size(2);
   Hypotheses h;
@@ -39,11 +38,12 @@ Hypotheses HypothesisHeadImpl::forward(const torch::Tensor& m1_0, const torch::T
   const auto opts_long = h.best.options();
   const auto d_range = torch::arange(-r, r + 1, opts_long);
   const auto dy = d_range.repeat_interleave(window_), dx = d_range.repeat(window_);  // [K]
-  const auto rows = torch::div(h.best, w1, "floor").unsqueeze(-1) + dy, cols = (h.best % w1).unsqueeze(-1) + dx;
+  const auto rows = torch::div(h.best, w1, "floor").unsqueeze(-1) + dy,
+             cols = (h.best % w1).unsqueeze(-1) + dx;
   const auto inside = (rows >= 0) & (rows < h1) & (cols >= 0) & (cols < w1);  // [B, N0, K]
   const auto index = (rows.clamp(0, h1 - 1) * w1 + cols.clamp(0, w1 - 1)).view({B, N0 * K});
-  auto window = torch::gather(m1_1, 1, index.unsqueeze(-1).expand({B, N0 * K, d}))
-                    .view({B, N0, K, d});
+  auto window =
+      torch::gather(m1_1, 1, index.unsqueeze(-1).expand({B, N0 * K, d})).view({B, N0, K, d});
   window = window * inside.unsqueeze(-1).to(window.scalar_type()) + offset_embed_;
 
   // Group-wise correlation -> target position (within +-2 cells of a_i*) and confidence.

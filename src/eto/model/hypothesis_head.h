@@ -13,13 +13,13 @@
 namespace eto::model {
 
 struct Hypotheses {
-  torch::Tensor logits;  // [B, N0, N1] similarity / sqrt(d), invalid targets at -inf
-  torch::Tensor best;    // [B, N0] index of the most similar target cell (long)
-  torch::Tensor c_s;     // [B, N0, 2] source cell centres (pixels)
-  torch::Tensor p_t;     // [B, N0, 2] predicted target positions (pixels)
-  torch::Tensor conf;    // [B, N0] confidence c_i in (0, 1)
-  HypothesisShape shape; // [B, N0] scale, rotation; [B, N0, 4] q
-  torch::Tensor H;       // [B, N0, 3, 3] local homographies (translations without homography)
+  torch::Tensor logits;   // [B, N0, N1] similarity / sqrt(d), invalid targets at -inf
+  torch::Tensor best;     // [B, N0] index of the most similar target cell (long)
+  torch::Tensor c_s;      // [B, N0, 2] source cell centres (pixels)
+  torch::Tensor p_t;      // [B, N0, 2] predicted target positions (pixels)
+  torch::Tensor conf;     // [B, N0] confidence c_i in (0, 1)
+  HypothesisShape shape;  // [B, N0] scale, rotation; [B, N0, 4] q
+  torch::Tensor H;        // [B, N0, 3, 3] local homographies (translations without homography)
 };
 
 class HypothesisHeadImpl : public torch::nn::Module {

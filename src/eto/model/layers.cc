@@ -16,11 +16,10 @@ void FlopCount::Add(double flops) {
 
 ConvBnImpl::ConvBnImpl(int in, int out, int kernel, int stride, bool relu)
     : relu_(relu), stride_(stride), padding_(kernel / 2) {
-  conv_ = register_module(
-      "conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, kernel)
-                                    .stride(stride)
-                                    .padding(kernel / 2)
-                                    .bias(false)));
+  conv_ = register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, kernel)
+                                                        .stride(stride)
+                                                        .padding(kernel / 2)
+                                                        .bias(false)));
   bn_ = register_module("bn", torch::nn::BatchNorm2d(out));
 }
 
@@ -66,8 +65,8 @@ torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
 MlpImpl::MlpImpl(const std::vector<int>& sizes) {
   ETO_CHECK(sizes.size() >= 2, "an MLP needs at least an input and an output size");
   for (size_t i = 0; i + 1 < sizes.size(); ++i)
-    layers_.push_back(register_module("fc" + std::to_string(i),
-                                      torch::nn::Linear(sizes[i], sizes[i + 1])));
+    layers_.push_back(
+        register_module("fc" + std::to_string(i), torch::nn::Linear(sizes[i], sizes[i + 1])));
 }
 
 torch::Tensor MlpImpl::forward(torch::Tensor x) {
@@ -116,8 +115,8 @@ torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
     K = K * m;
     V = V * m;
   }
-  const auto KV = torch::matmul(K.transpose(-1, -2), V);                        // [B,H,D,D]
-  const auto Z = 1.0 / (torch::matmul(Q, K.sum(-2).unsqueeze(-1)) + 1e-6);      // [B,H,Nq,1]
+  const auto KV = torch::matmul(K.transpose(-1, -2), V);                    // [B,H,D,D]
+  const auto Z = 1.0 / (torch::matmul(Q, K.sum(-2).unsqueeze(-1)) + 1e-6);  // [B,H,Nq,1]
   FlopCount::Add(2.0 * k.numel() * v.size(-1) + 2.0 * q.numel() * v.size(-1));
   return torch::matmul(Q, KV) * Z;
 }
@@ -130,10 +129,11 @@ torch::Tensor SampleAtPixels(const torch::Tensor& f, const torch::Tensor& xy, in
   const auto sx = (xy.select(-1, 0) + 0.5) / (stride * w) * 2.0 - 1.0;
   const auto sy = (xy.select(-1, 1) + 0.5) / (stride * h) * 2.0 - 1.0;
   const auto grid = torch::stack({sx, sy}, -1).unsqueeze(1).to(f.scalar_type());  // [B,1,N,2]
-  const auto out = torch::nn::functional::grid_sample(
-      f, grid,
-      torch::nn::functional::GridSampleFuncOptions().mode(torch::kBilinear).padding_mode(
-          torch::kZeros).align_corners(false));                                  // [B,C,1,N]
+  const auto out = torch::nn::functional::grid_sample(f, grid,
+                                                      torch::nn::functional::GridSampleFuncOptions()
+                                                          .mode(torch::kBilinear)
+                                                          .padding_mode(torch::kZeros)
+                                                          .align_corners(false));  // [B,C,1,N]
   return out.squeeze(2).transpose(1, 2);
 }
 

@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "eto/model/grid.h"
+#include "eto/model/loftr_coarse.h"
 #include "eto/util/check.h"
 
 namespace eto::model {
@@ -78,8 +79,8 @@ EtoNetworkImpl::EtoNetworkImpl(const EtoConfig& c) : config_(c) {
   const int coarse_in = base32 ? c.widths[4] : c.widths[2];
   project_ = register_module("project",
                              torch::nn::Conv2d(torch::nn::Conv2dOptions(coarse_in, c.d_model, 1)));
-  transformer_ = register_module("transformer",
-                                 CoarseTransformer(c.d_model, c.heads, c.layers, !base32));
+  transformer_ =
+      register_module("transformer", CoarseTransformer(c.d_model, c.heads, c.layers, !base32));
   if (base32) {
     head_ = register_module("hypothesis", HypothesisHead(c));
     segmentation_ = register_module("segmentation", Segmentation(c));
@@ -106,8 +107,8 @@ BackboneFeatures EtoNetworkImpl::features(const torch::Tensor& images) {
 }
 
 NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::Tensor& image1,
-                                      std::array<int64_t, 2> valid0,
-                                      std::array<int64_t, 2> valid1, StageTimes* times) {
+                                      std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
+                                      StageTimes* times) {
   StageClock clock(times, image0.device());
   // Backbone: one batch when both images have the same size.
   BackboneFeatures f0, f1;
@@ -128,15 +129,14 @@ NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::
 NetworkOutput EtoNetworkImpl::forward_features(const BackboneFeatures& f0,
                                                const BackboneFeatures& f1,
                                                std::array<int64_t, 2> valid0,
-                                               std::array<int64_t, 2> valid1,
-                                               StageTimes* times) {
+                                               std::array<int64_t, 2> valid1, StageTimes* times) {
   StageClock clock(times, f0.f2.device());
   return Match(f0, f1, valid0, valid1, clock);
 }
 
 NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFeatures& f1,
-                                    std::array<int64_t, 2> valid0,
-                                    std::array<int64_t, 2> valid1, StageClock& clock) {
+                                    std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
+                                    StageClock& clock) {
   const auto& c = config_;
   const bool base32 = c.coarse == CoarseKind::kBase32;
   const int stride = base32 ? kCoarseStride : kMiddleStride;
@@ -164,7 +164,7 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     out.hypotheses = head_(m1_0, m1_1, grid0, grid1, tv1);
     clock.Mark("hypotheses");
     // Source M3 only at the anchors for the uni-directional refinement (its only use).
-    const M3Mode source_m3 = !refine ? M3Mode::kNone
+    const M3Mode source_m3 = !refine                                ? M3Mode::kNone
                              : c.refinement == RefinementKind::kUni ? M3Mode::kAnchors
                                                                     : M3Mode::kFull;
     DecodedFeatures d0;
@@ -185,23 +185,13 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     out.coarse_conf = out.segmented.conf;
     clock.Mark("segmentation");
   } else {
-    // LoFTR coarse matching: dual softmax, mutual nearest neighbours above a threshold.
-    const double scale = 1.0 / (c.d_model * c.dual_softmax_temperature);
-    auto sim = torch::matmul(m1_0, m1_1.transpose(1, 2)) * scale;   // [B, N0, N1]
-    FlopCount::Add(2.0 * sim.numel() * c.d_model);
-    const auto pair_valid = tv0.unsqueeze(2) & tv1.unsqueeze(1);
-    sim = sim.masked_fill(~pair_valid, -1e9);
-    out.base8_conf = torch::softmax(sim, 1) * torch::softmax(sim, 2);
-    const auto [best, j] = out.base8_conf.max(2);                   // [B, N0]
-    const auto col_best = std::get<0>(out.base8_conf.max(1));       // [B, N1]
-    const auto mutual = best == torch::gather(col_best, 1, j);
-    const auto centres0 =
-        GridCentres(grid0[0], grid0[1], kMiddleStride, m1_0.options()) + kAnchorOffset;
-    const auto centres1 =
-        GridCentres(grid1[0], grid1[1], kMiddleStride, m1_0.options()) + kAnchorOffset;
-    out.P_s = centres0.expand({B, -1, 2});
-    out.P_t_coarse = centres1.index_select(0, j.flatten()).view({B, -1, 2});
-    out.coarse_conf = best * (mutual & pair_valid.any(2)).to(best.scalar_type());
+    // The LoFTR baseline: dual softmax, mutual nearest neighbours above a threshold.
+    LoftrCoarseMatches coarse =
+        LoftrCoarseMatching(m1_0, m1_1, grid0, grid1, tv0, tv1, c.dual_softmax_temperature);
+    out.base8_conf = coarse.confidence;
+    out.P_s = coarse.P_s;
+    out.P_t_coarse = coarse.P_t;
+    out.coarse_conf = coarse.conf;
     clock.Mark("hypotheses");
     if (refine) {
       m3_0 = decoder_(Map(m1_0, grid0), f0, M3Mode::kFull).m3;
@@ -211,7 +201,7 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
   }
 
   const float coarse_thr = base32 ? c.coarse_threshold : c.base8_threshold;
-  const auto coarse_keep = InsideImage(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
+  const auto coarse_keep = geometry::InsideImage(out.P_s, valid0) & (out.coarse_conf > coarse_thr);
   if (refine) {
     // Uni: the query of unit n is cell n of the anchor-only source M3 (and of M2 for the
     // middle refinement).
@@ -237,7 +227,8 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     } else {
       // Inference on one pair: refine only the coarse matches that can be kept.
       const auto idx =
-          (refine_all_ ? InsideImage(out.P_s, valid0) : coarse_keep)[0].nonzero().squeeze(1);
+          (refine_all_ ? geometry::InsideImage(out.P_s, valid0) : coarse_keep)[0].nonzero().squeeze(
+              1);
       out.refined = run(idx);
       out.P_t = out.P_t_coarse.clone();
       out.P_t.index_copy_(1, idx, out.refined.P_t.to(out.P_t.scalar_type()));
@@ -249,15 +240,25 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     out.P_t = out.P_t_coarse;
     out.fine_conf = torch::ones_like(out.coarse_conf);
   }
-  out.keep = coarse_keep & InsideImage(out.P_t, valid1) & (out.fine_conf > c.fine_threshold);
+  out.keep =
+      coarse_keep & geometry::InsideImage(out.P_t, valid1) & (out.fine_conf > c.fine_threshold);
   return out;
 }
 
-void EtoNetworkImpl::SetThresholds(float coarse, float fine) {
-  if (coarse >= 0) (config_.coarse == CoarseKind::kBase32 ? config_.coarse_threshold
-                                                           : config_.base8_threshold) = coarse;
-  if (fine >= 0) config_.fine_threshold = fine;
-  config_.Check();
+void EtoNetworkImpl::Apply(const InferenceSettings& settings) {
+  settings.Check();
+  EtoConfig changed = config_;
+  if (settings.coarse_threshold)
+    (changed.coarse == CoarseKind::kBase32 ? changed.coarse_threshold : changed.base8_threshold) =
+        *settings.coarse_threshold;
+  if (settings.fine_threshold) changed.fine_threshold = *settings.fine_threshold;
+  if (settings.peak_radius) changed.peak_radius = *settings.peak_radius;
+  changed.Check();
+  config_.coarse_threshold = changed.coarse_threshold;
+  config_.base8_threshold = changed.base8_threshold;
+  config_.fine_threshold = changed.fine_threshold;
+  if (settings.peak_radius) SetPeakRadius(*settings.peak_radius);
+  if (settings.seg_verify) SetSegVerify(*settings.seg_verify);
 }
 
 void EtoNetworkImpl::SetSegVerify(bool verify) {

@@ -11,6 +11,7 @@
 #include "eto/model/config.h"
 #include "eto/model/decoder.h"
 #include "eto/model/hypothesis_head.h"
+#include "eto/model/inference_settings.h"
 #include "eto/model/refinement.h"
 #include "eto/model/segmentation.h"
 #include "eto/model/transformer.h"
@@ -73,8 +74,9 @@ class EtoNetworkImpl : public torch::nn::Module {
   // (their outputs would receive no gradient). base32 only.
   void SetCoarseOnly(bool on) { coarse_only_ = on; }
   bool is_coarse_only() const { return coarse_only_; }
-  // Overrides the inference thresholds (a negative value keeps the current one).
-  void SetThresholds(float coarse, float fine);
+  // Overrides the inference settings that are set (the others keep the file's); throws
+  // InvalidInput (and changes nothing) for a value the network cannot use.
+  void Apply(const InferenceSettings& settings);
   // Switches the segmentation's scoring (EtoConfig::seg_verify); the weights are the same.
   void SetSegVerify(bool verify);
   // Switches the refinements' soft-argmax (EtoConfig::peak_radius); same weights. Throws

@@ -8,7 +8,7 @@
 #include <cstring>
 #include <random>
 
-#include "eto/model/eto_matcher.h"
+#include "eto/matching/eto_matcher.h"
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
 #include "eto/model/weights.h"
@@ -118,8 +118,8 @@ TEST(Segmentation, VerifiedScoresPickTheHypothesisThatLandsOnALookAlike) {
   Hypotheses hyp;
   hyp.conf = torch::full({1, 9}, 0.5);
   hyp.H = torch::eye(3).repeat({1, 9, 1, 1});  // every cell: "no motion" (wrong)...
-  hyp.H[0][2][0][2] = 16.0;                     // ...but cell (0, 2): the true motion
-  const int64_t unit = 5 * 12 + 6;              // in cell (1, 1); cell (0, 2) is its candidate 2
+  hyp.H[0][2][0][2] = 16.0;                    // ...but cell (0, 2): the true motion
+  const int64_t unit = 5 * 12 + 6;             // in cell (1, 1); cell (0, 2) is its candidate 2
   const Segmented s = seg(m2_0, m1, grid, hyp, m2_1);
   EXPECT_EQ(s.pick[0][unit].item<int64_t>(), 2);
   EXPECT_NEAR(s.P_t[0][unit][0].item<float>(), UnitAnchor(6) + 16.0, 1e-4);
@@ -138,15 +138,22 @@ TEST(Segmentation, VerifiedScoresPickTheHypothesisThatLandsOnALookAlike) {
   any.H.select(-2, 2).narrow(-1, 0, 2).copy_(torch::randn({2, 9, 2}) * 1e-3);
   const auto f0 = torch::randn({2, 16, 12, 12}), f1 = torch::randn({2, 16, 12, 12});
   const Segmented v = seg(f0, m1.expand({2, 9, 32}), grid, any, f1);
-  const auto H = torch::gather(any.H, 1, v.cand_cell.reshape({1, -1, 1, 1}).expand({2, 144 * 9, 3, 3}))
-                     .view({2, 144, 9, 3, 3});
-  const auto t = ApplyHomographies(H, v.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
-  const auto g = torch::stack({(t.select(-1, 0) + 0.5) / 96 * 2 - 1, (t.select(-1, 1) + 0.5) / 96 * 2 - 1}, -1);
+  const auto H =
+      torch::gather(any.H, 1, v.cand_cell.reshape({1, -1, 1, 1}).expand({2, 144 * 9, 3, 3}))
+          .view({2, 144, 9, 3, 3});
+  const auto t = geometry::ApplyHomographies(H, v.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
+  const auto g = torch::stack(
+      {(t.select(-1, 0) + 0.5) / 96 * 2 - 1, (t.select(-1, 1) + 0.5) / 96 * 2 - 1}, -1);
   namespace F = torch::nn::functional;
-  const auto ref_b = F::grid_sample(f1, g, F::GridSampleFuncOptions().mode(torch::kBilinear)
-                                                .padding_mode(torch::kZeros).align_corners(false));
+  const auto ref_b = F::grid_sample(f1, g,
+                                    F::GridSampleFuncOptions()
+                                        .mode(torch::kBilinear)
+                                        .padding_mode(torch::kZeros)
+                                        .align_corners(false));
   const auto ref = (F::normalize(f0.flatten(2), F::NormalizeFuncOptions().dim(1)).unsqueeze(-1) *
-                    F::normalize(ref_b, F::NormalizeFuncOptions().dim(1))).sum(1) * 10.0;
+                    F::normalize(ref_b, F::NormalizeFuncOptions().dim(1)))
+                       .sum(1) *
+                   10.0;
   EXPECT_TRUE(torch::allclose(v.scores.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
                               ref.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
                               1e-4, 1e-4));
@@ -185,7 +192,7 @@ Refined RefineWithHandSetAttention(UniRefinement& refine, const Lattice& lattice
   for (auto& p : refine->named_parameters())
     if (p.key() == "q.weight" || p.key() == "kv.weight") p.value().copy_(torch::eye(8));
   const auto centres = GridCentres(h, w, lattice.stride, torch::TensorOptions()) +
-                       (lattice.origin - CellCentre(0, lattice.stride));   // [h*w, 2]
+                       (lattice.origin - CellCentre(0, lattice.stride));  // [h*w, 2]
   const auto x = centres.select(1, 0), y = centres.select(1, 1);
   const auto k4 = torch::stack({x, y, x * x + y * y, torch::ones_like(x)}, 0);  // [4, h*w]
   const auto target = torch::cat({k4, k4}, 0).view({1, 8, h, w});
@@ -199,8 +206,8 @@ TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
   UniRefinement refine(c);
   // M3 of a 48 x 48 image; the coarse estimate is ~1 px off.
   const double a = 23.3, b = 20.8;
-  const Refined r = RefineWithHandSetAttention(refine, Lattice::Fine(), 24, 24, a, b, 2.0,
-                                               {24.4f, 19.6f});
+  const Refined r =
+      RefineWithHandSetAttention(refine, Lattice::Fine(), 24, 24, a, b, 2.0, {24.4f, 19.6f});
   EXPECT_NEAR(r.centre[0][0][0].item<float>(), 24.5f, 1e-5);  // snapped to a 1/2 cell centre
   EXPECT_NEAR(r.P_t[0][0][0].item<float>(), a, 0.02);
   EXPECT_NEAR(r.P_t[0][0][1].item<float>(), b, 0.02);
@@ -223,7 +230,8 @@ TEST(UniRefinement, EqualsANaivePerMatchComputation) {
     const int64_t h = 6, w = 7, N = 9;
     const auto target = torch::randn({1, C, h, w});
     const auto query = torch::randn({1, N, C});
-    const auto P_t = torch::rand({1, N, 2}) * torch::tensor({w * lattice.stride, h * lattice.stride}) - 2.0;
+    const auto P_t =
+        torch::rand({1, N, 2}) * torch::tensor({w * lattice.stride, h * lattice.stride}) - 2.0;
     // With autograd (training): the batched products over gathered windows; without
     // (inference): the fused products read from the table rows. Both equal the naive loop.
     const Refined batched = refine(query, target, P_t);
@@ -250,18 +258,20 @@ TEST(UniRefinement, EqualsANaivePerMatchComputation) {
           const auto f = inside ? target[0].select(1, cy).select(1, cx) : torch::zeros({C});
           keys.push_back(torch::matmul(W, f) + torch::matmul(W, E[k]) + b);
         }
-        const auto K = torch::stack(keys);                                            // [K, C]
+        const auto K = torch::stack(keys);  // [K, C]
         torch::Tensor mean_weights = torch::zeros({offsets.size(0)}), message = torch::zeros({C});
         for (int head = 0; head < H; ++head) {
           const auto Kh = K.narrow(1, head * D, D);
-          const auto a = torch::softmax(torch::matmul(Kh, q.narrow(0, head * D, D)) / std::sqrt(D), 0);
+          const auto a =
+              torch::softmax(torch::matmul(Kh, q.narrow(0, head * D, D)) / std::sqrt(D), 0);
           mean_weights += a / H;
           message.narrow(0, head * D, D).copy_(torch::matmul(a, Kh));
         }
         const auto P = centre + torch::matmul(mean_weights, offsets);
         const auto merged = torch::matmul(params["merge.weight"], message) + params["merge.bias"];
-        const auto conf = torch::sigmoid(
-            torch::matmul(params["conf.weight"], torch::cat({query[0][n], merged})) + params["conf.bias"]);
+        const auto conf =
+            torch::sigmoid(torch::matmul(params["conf.weight"], torch::cat({query[0][n], merged})) +
+                           params["conf.bias"]);
         EXPECT_TRUE(torch::allclose(r.P_t[0][n], P, 1e-4, 1e-4)) << n;
         EXPECT_TRUE(torch::allclose(r.weights[0][n], mean_weights, 1e-5, 1e-5)) << n;
         EXPECT_NEAR(r.conf[0][n].item<float>(), conf.item<float>(), 1e-5) << n;
@@ -288,8 +298,8 @@ TEST(UniRefinement, EqualsANaivePerMatchComputation) {
 TEST(UniRefinement, MiddleRefinementRecoversLargeShiftOnTheUnitLattice) {
   UniRefinement refine(8, 7, 2, Lattice::Middle(), false);
   const double a = 61.3, b = 50.6;
-  const Refined r = RefineWithHandSetAttention(refine, Lattice::Middle(), 16, 16, a, b, 4.0,
-                                               {75.0f, 41.0f});
+  const Refined r =
+      RefineWithHandSetAttention(refine, Lattice::Middle(), 16, 16, a, b, 4.0, {75.0f, 41.0f});
   // Snapped to the nearest unit anchor 8 i + 4.5.
   EXPECT_NEAR(r.centre[0][0][0].item<float>(), 76.5f, 1e-5);
   EXPECT_NEAR(r.centre[0][0][1].item<float>(), 44.5f, 1e-5);
@@ -310,7 +320,7 @@ TEST(WindowSoftArgmax, FollowsThePeakNotTheSecondMode) {
   w[0][0][cell(-2, 0)] = 0.45f;  // second mode at (-4 px, 0)
   w[0][1][cell(0, 1)] = 0.6f;    // peak at (0, +2 px) with a neighbour at (0, 0)
   w[0][1][cell(0, 0)] = 0.2f;
-  w[0][1][cell(3, -3)] = 0.2f;   // and a far corner
+  w[0][1][cell(3, -3)] = 0.2f;  // and a far corner
   const auto whole = WindowSoftArgmax(w, offsets, fine.stride, 0);
   EXPECT_TRUE(torch::allclose(whole, torch::matmul(w, offsets)));
   EXPECT_NEAR(whole[0][0][0].item<float>(), 0.55f * 2 - 0.45f * 4, 1e-5);  // -0.7: between
@@ -588,13 +598,13 @@ TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
   EtoNetwork net = KeepAllNetwork(9);
   const EtoConfig& c = net->config();
   torch::InferenceMode guard;
-  const auto a = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 3), c.in_channels,
-                               torch::kCPU);
-  const auto b = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 4), c.in_channels,
-                               torch::kCPU);
+  const auto a =
+      ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 3), c.in_channels, torch::kCPU);
+  const auto b =
+      ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 4), c.in_channels, torch::kCPU);
   const NetworkOutput one = net->forward(a, b, {64, 90}, {60, 96});
-  const NetworkOutput two = net->forward_features(net->features(a), net->features(b), {64, 90},
-                                                  {60, 96});
+  const NetworkOutput two =
+      net->forward_features(net->features(a), net->features(b), {64, 90}, {60, 96});
   EXPECT_TRUE(torch::equal(one.keep, two.keep));
   EXPECT_TRUE(torch::allclose(one.P_t, two.P_t, 1e-4, 1e-4));
   EXPECT_TRUE(torch::allclose(one.coarse_conf, two.coarse_conf, 1e-5, 1e-5));

@@ -28,13 +28,13 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
   const int64_t B = f.size(0), C = f.size(1), h = f.size(2), w = f.size(3);
   const int64_t N = centres.size(1), K = offsets.size(0);
   const auto cells = lattice.Cells(centres).unsqueeze(2) + lattice.Cells(offsets + lattice.origin);
-  const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);             // [B, N, K]
+  const auto cx = cells.select(-1, 0), cy = cells.select(-1, 1);  // [B, N, K]
   const auto inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h);
   const auto batch = torch::arange(B, cells.options()).view({B, 1, 1}) * (h * w);
-  const auto index = (batch + cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1))
-                         .masked_fill(~inside, B * h * w);
-  const auto table =
-      torch::cat({f.permute({0, 2, 3, 1}).reshape({B * h * w, C}), torch::zeros({1, C}, f.options())});
+  const auto index =
+      (batch + cy.clamp(0, h - 1) * w + cx.clamp(0, w - 1)).masked_fill(~inside, B * h * w);
+  const auto table = torch::cat(
+      {f.permute({0, 2, 3, 1}).reshape({B * h * w, C}), torch::zeros({1, C}, f.options())});
   return table.index_select(0, index.flatten()).view({B, N, K, C});
 }
 
@@ -59,9 +59,15 @@ bool FusedAttentionApplies(const torch::Tensor& target, const torch::Tensor& que
 class WindowRowReader {
  public:
   WindowRowReader(const torch::Tensor& map, const torch::Tensor& cells, int window, int64_t N)
-      : cells_(cells.contiguous()), zeros_(map.size(3), 0.0f), data_(map.data_ptr<float>()),
-        cell_xy_(cells_.data_ptr<int64_t>()), h_(map.size(1)), w_(map.size(2)), C_(map.size(3)),
-        window_(window), N_(N) {}
+      : cells_(cells.contiguous()),
+        zeros_(map.size(3), 0.0f),
+        data_(map.data_ptr<float>()),
+        cell_xy_(cells_.data_ptr<int64_t>()),
+        h_(map.size(1)),
+        w_(map.size(2)),
+        C_(map.size(3)),
+        window_(window),
+        N_(N) {}
   // Row of window cell k of match m (zeros outside the map).
   const float* Row(int64_t m, int64_t k) const {
     const int64_t* c = cell_xy_ + 2 * m;
@@ -148,8 +154,8 @@ torch::Tensor WindowSoftArgmax(const torch::Tensor& weights, const torch::Tensor
   const auto peak = offsets.index_select(0, weights.argmax(-1).flatten())
                         .view({weights.size(0), weights.size(1), 1, 2});
   // Offsets are exact multiples of the stride: half a stride of slack is exact.
-  const auto near = (offsets.view({1, 1, K, 2}) - peak).abs().amax(-1) <
-                    (peak_radius + 0.5) * stride;
+  const auto near =
+      (offsets.view({1, 1, K, 2}) - peak).abs().amax(-1) < (peak_radius + 0.5) * stride;
   const auto w = weights * near.to(weights.scalar_type());
   return torch::matmul(w, offsets) / w.sum(-1, true);  // the peak's own weight is > 0
 }
@@ -165,8 +171,8 @@ UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
     : UniRefinementImpl(c.m3_dim, c.fine_window, c.fine_heads, Lattice::Fine(), true,
                         c.peak_radius) {}
 
-UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice,
-                                     bool confidence, int peak_radius)
+UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice, bool confidence,
+                                     int peak_radius)
     : window_(window), heads_(heads), peak_radius_(peak_radius), lattice_(lattice) {
   q_ = register_module("q", torch::nn::Linear(C, C));
   kv_ = register_module("kv", torch::nn::Linear(C, C));
@@ -188,7 +194,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   // kv(f + e_k) = W f + (W e_k + b) = g + e: project the target map once (every window cell
   // is a map cell, since the window is centred on a lattice point) and keep the window
   // embedding's part e [K, C] apart (it is the same for every match).
-  const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;   // [K, C]
+  const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;  // [K, C]
   const auto q = CountedLinear(q_, query).view({B * N, H, D});
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
   if (FusedAttentionApplies(target, q)) {
@@ -211,22 +217,24 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   const auto g = GatherWindows(projected, lattice_, r.centre, r.offsets).view({B * N, K, C});
   const auto eye = torch::eye(H, q.options());
   const auto q_blocks = (q.unsqueeze(-1) * eye.view({1, H, 1, H})).view({B * N, C, H});
-  const auto e_heads = e.view({K, H, D}).permute({1, 2, 0});                     // [H, D, K]
+  const auto e_heads = e.view({K, H, D}).permute({1, 2, 0});  // [H, D, K]
   const auto logits =
       (torch::bmm(g, q_blocks) + torch::matmul(q.transpose(0, 1), e_heads).permute({1, 2, 0})) /
-      std::sqrt(double(D));                                                       // [BN, K, H]
-  const auto attn = torch::softmax(logits, 1);                                  // over K
+      std::sqrt(double(D));                     // [BN, K, H]
+  const auto attn = torch::softmax(logits, 1);  // over K
   r.weights = attn.mean(-1).view({B, N, K});
   r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride,
                                       SoftArgmaxRadius(*this, peak_radius_));
   if (conf_) {
     // The attended message sum_k attn_kh (g + e)_kh: the diagonal head blocks of attn^T g,
     // plus attn_h^T e_h.
-    const auto attn_t = attn.transpose(1, 2);                                    // [BN, H, K]
-    const auto from_g = torch::bmm(attn_t, g).view({B * N, H, H, D}).diagonal(0, 1, 2)
-                            .permute({0, 2, 1});                                 // [BN, H, D]
+    const auto attn_t = attn.transpose(1, 2);  // [BN, H, K]
+    const auto from_g = torch::bmm(attn_t, g)
+                            .view({B * N, H, H, D})
+                            .diagonal(0, 1, 2)
+                            .permute({0, 2, 1});  // [BN, H, D]
     const auto from_e = torch::matmul(attn_t.transpose(0, 1), e.view({K, H, D}).transpose(0, 1))
-                            .transpose(0, 1);                                    // [BN, H, D]
+                            .transpose(0, 1);  // [BN, H, D]
     const auto message = CountedLinear(merge_, (from_g + from_e).reshape({B, N, C}));
     r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
   }
@@ -249,23 +257,22 @@ Refined BasicRefinementImpl::forward(const torch::Tensor& m3_0, const torch::Ten
   r.centre = SnapToFineCell(P_t);
   const int64_t K = r.offsets.size(0);
   // Source window centred exactly on P_s (bilinear), target window on the snapped P_t.
-  auto w0 = SampleWindows(m3_0, P_s, r.offsets).flatten(0, 1);      // [B*N, K, C]
+  auto w0 = SampleWindows(m3_0, P_s, r.offsets).flatten(0, 1);  // [B*N, K, C]
   auto w1 = SampleWindows(m3_1, r.centre, r.offsets).flatten(0, 1);
   const torch::Tensor none;
   const auto y0 = self_(w0, w0, none, none, none), y1 = self_(w1, w1, none, none, none);
   w0 = cross_(y0, y1, none, none, none);
   w1 = cross_(y1, y0, none, none, none);
-  const auto centre = w0.select(1, K / 2);                          // [B*N, C]
+  const auto centre = w0.select(1, K / 2);  // [B*N, C]
   const int64_t C = centre.size(-1);
   const auto logits = torch::matmul(w1, centre.unsqueeze(-1)).squeeze(-1) / std::sqrt(double(C));
   FlopCount::Add(2.0 * B * N * K * C);
-  const auto heat = torch::softmax(logits, -1);                     // [B*N, K]
+  const auto heat = torch::softmax(logits, -1);  // [B*N, K]
   const auto expected = torch::matmul(heat.unsqueeze(1), w1).squeeze(1);
   r.weights = heat.view({B, N, K});
-  r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, r.stride,
-                                      SoftArgmaxRadius(*this, peak_radius_));
-  r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1)))
-               .view({B, N});
+  r.P_t = r.centre +
+          WindowSoftArgmax(r.weights, r.offsets, r.stride, SoftArgmaxRadius(*this, peak_radius_));
+  r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({centre, expected}, -1))).view({B, N});
   return r;
 }
 

@@ -76,7 +76,8 @@ class UniRefinementImpl : public torch::nn::Module {
                     int peak_radius = 0);
   // query [B, N, dim]: source features at the matches' anchors; target [B, dim, h, w]: the
   // full target map of the lattice's level.
-  Refined forward(const torch::Tensor& query, const torch::Tensor& target, const torch::Tensor& P_t);
+  Refined forward(const torch::Tensor& query, const torch::Tensor& target,
+                  const torch::Tensor& P_t);
   // WindowSoftArgmax's peak radius at inference (EtoConfig::peak_radius; checked by the
   // config; SoftArgmaxRadius).
   void SetPeakRadius(int radius) { peak_radius_ = radius; }

@@ -21,27 +21,29 @@ SegmentationImpl::SegmentationImpl(const EtoConfig& c)
 
 torch::Tensor CandidateTargets(const Hypotheses& hyp, const Segmented& s) {
   const int64_t B = hyp.H.size(0), N2 = s.P_s.size(1);
-  const auto H = torch::gather(hyp.H, 1, s.cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
-                     .view({B, N2, kCandidates, 3, 3});
-  return ApplyHomographies(H, s.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
+  const auto H =
+      torch::gather(hyp.H, 1,
+                    s.cand_cell.reshape({1, -1, 1, 1}).expand({B, N2 * kCandidates, 3, 3}))
+          .view({B, N2, kCandidates, 3, 3});
+  return geometry::ApplyHomographies(H, s.P_s.unsqueeze(2).unsqueeze(3)).squeeze(3);
 }
 
-torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
-                                              const torch::Tensor& m2_1,
-                                              const torch::Tensor& targets) const {
+torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0, const torch::Tensor& m2_1,
+                                               const torch::Tensor& targets) const {
   namespace F = torch::nn::functional;
   const int64_t B = targets.size(0), N2 = targets.size(1);
   // Bilinear read of image 1's M2 at the targets, zero outside (grid_sample's zeros padding,
   // align_corners false: cell i's centre is pixel 8i + 3.5), as four row gathers from a
   // [B * h * w, C] map, each reading C contiguous channels (grid_sample on the [B, C, h, w]
-  // map strides through them: the segmentation stage took 19-24 ms with it at 640x480 on 2
-  // CPU threads, 14 ms so; the network test pins the two to each other).
+  // map strides through them, several times slower on the CPU; the network test pins the two
+  // to each other).
   const int64_t C = m2_1.size(1), h = m2_1.size(2), w = m2_1.size(3);
   const auto rows = m2_1.permute({0, 2, 3, 1}).reshape({B * h * w, C});
   // Non-finite targets (a degenerate hypothesis) and far-away ones read zeros.
-  const auto f = ((targets.nan_to_num(-1e6, -1e6, -1e6) - (kMiddleStride / 2.0 - 0.5)) / kMiddleStride)
-                     .clamp(-2, std::max(h, w) + 1);
-  const auto fx = f.select(-1, 0), fy = f.select(-1, 1);                 // [B, N2, 9]
+  const auto f =
+      ((targets.nan_to_num(-1e6, -1e6, -1e6) - (kMiddleStride / 2.0 - 0.5)) / kMiddleStride)
+          .clamp(-2, std::max(h, w) + 1);
+  const auto fx = f.select(-1, 0), fy = f.select(-1, 1);  // [B, N2, 9]
   const auto x0 = fx.floor(), y0 = fy.floor();
   const auto wx = fx - x0, wy = fy - y0;
   const auto base = (torch::arange(B, fx.options().dtype(torch::kLong)) * (h * w)).view({B, 1, 1});
@@ -59,8 +61,8 @@ torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0,
   }
   const auto norm = F::NormalizeFuncOptions().dim(-1);
   const auto a = F::normalize(m2_0.flatten(2).transpose(1, 2), norm).unsqueeze(2);  // [B,N2,1,C]
-  const auto b = F::normalize(sampled, norm);                                        // [B,N2,9,C]
-  return (a * b).sum(-1) * log_scale_.exp();                                         // [B,N2,9]
+  const auto b = F::normalize(sampled, norm);                                       // [B,N2,9,C]
+  return (a * b).sum(-1) * log_scale_.exp();                                        // [B,N2,9]
 }
 
 Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
@@ -76,41 +78,42 @@ Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tens
   const auto r8 = torch::arange(h2, lopt).repeat_interleave(w2);
   const auto c8 = torch::arange(w2, lopt).repeat(h2);
   const auto d = torch::arange(-1, 2, lopt);
-  const auto dy = d.repeat_interleave(3), dx = d.repeat(3);                  // [9]
-  const auto cr = torch::div(r8, kUnitsPerCell, "floor").unsqueeze(-1) + dy;                   // [N2, 9]
+  const auto dy = d.repeat_interleave(3), dx = d.repeat(3);                   // [9]
+  const auto cr = torch::div(r8, kUnitsPerCell, "floor").unsqueeze(-1) + dy;  // [N2, 9]
   const auto cc = torch::div(c8, kUnitsPerCell, "floor").unsqueeze(-1) + dx;
   s.cand_valid = (cr >= 0) & (cr < h0) & (cc >= 0) & (cc < w0);
   s.cand_cell = cr.clamp(0, h0 - 1) * w0 + cc.clamp(0, w0 - 1);
 
   if (enabled_ && m2_0.defined() && verify_ && m2_1.defined()) {
     s.scores = VerifiedScores(m2_0, m2_1, CandidateTargets(hyp, s));
-    s.scores = s.scores.masked_fill(~s.cand_valid.unsqueeze(0),
-                                    -std::numeric_limits<float>::infinity());
+    s.scores =
+        s.scores.masked_fill(~s.cand_valid.unsqueeze(0), -std::numeric_limits<float>::infinity());
     s.pick = s.scores.argmax(-1);
   } else if (enabled_ && m2_0.defined()) {
     // Score = cosine(proj(f2_j + pos(sub-position)), proj(f1_n + pos(n))) * learned scale.
-    const auto sub = (r8 % kUnitsPerCell) * kUnitsPerCell + (c8 % kUnitsPerCell);  // [N2]
+    const auto sub = (r8 % kUnitsPerCell) * kUnitsPerCell + (c8 % kUnitsPerCell);       // [N2]
     const auto f2 = m2_0.flatten(2).transpose(1, 2) + sub_embed_.index_select(0, sub);  // [B,N2,C2]
     const auto a = torch::nn::functional::normalize(
         CountedLinear(unit_proj_, f2), torch::nn::functional::NormalizeFuncOptions().dim(-1));
-    const auto cells = CountedLinear(cell_proj_, m1_0);                             // [B,N0,S]
+    const auto cells = CountedLinear(cell_proj_, m1_0);  // [B,N0,S]
     // proj(f1_n + pos(n)) = proj(f1_n) + W pos(n): project the embedding without the bias.
     const auto cand = cells.index_select(1, s.cand_cell.flatten()).view({B, N2, kCandidates, -1}) +
                       torch::matmul(cand_embed_, cell_proj_->weight.t());
     const auto b = torch::nn::functional::normalize(
         cand, torch::nn::functional::NormalizeFuncOptions().dim(-1));
-    s.scores = (a.unsqueeze(2) * b).sum(-1) * log_scale_.exp();                   // [B,N2,9]
-    s.scores = s.scores.masked_fill(~s.cand_valid.unsqueeze(0),
-                                    -std::numeric_limits<float>::infinity());
+    s.scores = (a.unsqueeze(2) * b).sum(-1) * log_scale_.exp();  // [B,N2,9]
+    s.scores =
+        s.scores.masked_fill(~s.cand_valid.unsqueeze(0), -std::numeric_limits<float>::infinity());
     s.pick = s.scores.argmax(-1);
   } else {
     s.pick = torch::full({B, N2}, kOwnCandidate, lopt);
   }
 
   const auto picked_cell = torch::gather(s.cand_cell.unsqueeze(0).expand({B, N2, kCandidates}), 2,
-                                         s.pick.unsqueeze(-1)).squeeze(-1);         // [B, N2]
+                                         s.pick.unsqueeze(-1))
+                               .squeeze(-1);  // [B, N2]
   s.H = torch::gather(hyp.H, 1, picked_cell.view({B, N2, 1, 1}).expand({B, N2, 3, 3}));
-  s.P_t = ApplyHomographies(s.H, s.P_s.unsqueeze(-2)).squeeze(-2);
+  s.P_t = geometry::ApplyHomographies(s.H, s.P_s.unsqueeze(-2)).squeeze(-2);
   s.conf = torch::gather(hyp.conf, 1, picked_cell);
   return s;
 }

@@ -18,14 +18,14 @@ constexpr int kCandidates = 9;
 constexpr int kOwnCandidate = 4;
 
 struct Segmented {
-  torch::Tensor P_s;        // [B, N2, 2] unit anchors in image 0 (pixels, UnitAnchor)
-  torch::Tensor P_t;        // [B, N2, 2] their targets under the picked hypotheses
-  torch::Tensor conf;       // [B, N2] confidence of the picked hypothesis
-  torch::Tensor pick;       // [B, N2] picked candidate in [0, 9) (long)
-  torch::Tensor H;          // [B, N2, 3, 3] the picked hypotheses (image-0 -> image-1 pixels)
-  torch::Tensor scores;     // [B, N2, 9] candidate scores (undefined without segmentation)
-  torch::Tensor cand_cell;  // [N2, 9] coarse cell index of each candidate (clamped)
-  torch::Tensor cand_valid; // [N2, 9] candidate lies inside the coarse grid
+  torch::Tensor P_s;         // [B, N2, 2] unit anchors in image 0 (pixels, UnitAnchor)
+  torch::Tensor P_t;         // [B, N2, 2] their targets under the picked hypotheses
+  torch::Tensor conf;        // [B, N2] confidence of the picked hypothesis
+  torch::Tensor pick;        // [B, N2] picked candidate in [0, 9) (long)
+  torch::Tensor H;           // [B, N2, 3, 3] the picked hypotheses (image-0 -> image-1 pixels)
+  torch::Tensor scores;      // [B, N2, 9] candidate scores (undefined without segmentation)
+  torch::Tensor cand_cell;   // [N2, 9] coarse cell index of each candidate (clamped)
+  torch::Tensor cand_valid;  // [N2, 9] candidate lies inside the coarse grid
 };
 
 // Where each unit's 9 candidate hypotheses map it: [B, N2, 9, 2] pixels of image 1, from a

@@ -7,36 +7,38 @@ AttentionLayerImpl::AttentionLayerImpl(int dim, int heads, bool linear)
   q_ = register_module("q", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
   k_ = register_module("k", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
   v_ = register_module("v", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
-  merge_ = register_module("merge", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
+  merge_ =
+      register_module("merge", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
   mlp_ = register_module("mlp", Mlp(std::vector<int>{2 * dim, 2 * dim, dim}));
 }
 
 torch::Tensor AttentionLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& source,
-                                          const torch::Tensor& x_pe,
-                                          const torch::Tensor& source_pe,
+                                          const torch::Tensor& x_pe, const torch::Tensor& source_pe,
                                           const torch::Tensor& source_valid) {
   const auto xq = x_pe.defined() ? x + x_pe : x;
   const auto sk = source_pe.defined() ? source + source_pe : source;
   const auto q = SplitHeads(CountedLinear(q_, xq), heads_);      // [B, H, N, D]
   const auto k = SplitHeads(CountedLinear(k_, sk), heads_);      // [B, H, M, D]
   const auto v = SplitHeads(CountedLinear(v_, source), heads_);  // [B, H, M, D]
-  const auto a = linear_ ? LinearAttention(q, k, v, source_valid)
-                         : SoftmaxAttention(q, k, v, source_valid);
-  const auto message = CountedLinear(merge_, MergeHeads(a));   // [B, N, d]
+  const auto a =
+      linear_ ? LinearAttention(q, k, v, source_valid) : SoftmaxAttention(q, k, v, source_valid);
+  const auto message = CountedLinear(merge_, MergeHeads(a));  // [B, N, d]
   return x + mlp_(torch::cat({x, message}, -1));
 }
 
 CoarseTransformerImpl::CoarseTransformerImpl(int dim, int heads, int pairs, bool linear) {
   pe_ = register_module("pos", PositionEncoding(dim));
   for (int i = 0; i < pairs; ++i) {
-    self_.push_back(register_module("self" + std::to_string(i), AttentionLayer(dim, heads, linear)));
-    cross_.push_back(register_module("cross" + std::to_string(i), AttentionLayer(dim, heads, linear)));
+    self_.push_back(
+        register_module("self" + std::to_string(i), AttentionLayer(dim, heads, linear)));
+    cross_.push_back(
+        register_module("cross" + std::to_string(i), AttentionLayer(dim, heads, linear)));
   }
 }
 
 std::pair<torch::Tensor, torch::Tensor> CoarseTransformerImpl::forward(
-    torch::Tensor x0, torch::Tensor x1, std::array<int64_t, 2> grid0,
-    std::array<int64_t, 2> grid1, const torch::Tensor& valid0, const torch::Tensor& valid1) {
+    torch::Tensor x0, torch::Tensor x1, std::array<int64_t, 2> grid0, std::array<int64_t, 2> grid1,
+    const torch::Tensor& valid0, const torch::Tensor& valid1) {
   const auto pe0 = pe_(grid0[0], grid0[1], x0.options());
   if (grid0 == grid1) {
     // Same token grid: run both images as one batch; cross layers see the halves swapped.

@@ -15,8 +15,6 @@ namespace eto::model {
 
 namespace {
 
-constexpr char kMagic[8] = {'E', 'T', 'O', 'W', 'G', 'H', 'T', '\0'};
-
 // All parameters and buffers by name.
 std::vector<std::pair<std::string, torch::Tensor>> NamedTensors(torch::nn::Module& m) {
   std::vector<std::pair<std::string, torch::Tensor>> out;
@@ -37,7 +35,8 @@ Parsed Parse(const std::string& path, bool header_only) {
   const auto bad = [&](const std::string& why) {
     return InvalidInput(fmt::format("weights file '{}' is not usable: {}", path, why));
   };
-  const Frame frame = ParseFrame(p.bytes, kMagic, kWeightsFormatVersion, "weights file", path);
+  const Frame frame =
+      ParseFrame(p.bytes, kWeightsMagic, kWeightsFormatVersion, "weights file", path);
   try {
     p.header = nlohmann::json::parse(frame.header);
   } catch (const nlohmann::json::exception& e) {
@@ -50,9 +49,10 @@ Parsed Parse(const std::string& path, bool header_only) {
   // Files written since the checksum was added carry one over the tensor data: a flipped
   // bit anywhere in the weights is reported instead of silently giving a different model.
   if (!header_only && p.header.contains("data_fnv1a")) {
-    const std::string want = p.header["data_fnv1a"].is_string() ? p.header["data_fnv1a"].get<std::string>() : "";
-    const std::string got = fmt::format(
-        "{:016x}", Fnv1a(p.bytes.data() + p.data_start, p.bytes.size() - p.data_start));
+    const std::string want =
+        p.header["data_fnv1a"].is_string() ? p.header["data_fnv1a"].get<std::string>() : "";
+    const std::string got =
+        fmt::format("{:016x}", Fnv1a(p.bytes.data() + p.data_start, p.bytes.size() - p.data_start));
     if (want != got)
       throw bad("the tensor data does not match its checksum (the file is corrupt or truncated)");
   }
@@ -96,14 +96,18 @@ std::vector<std::string> Fill(const Parsed& p, const std::string& path, EtoNetwo
       torch::Tensor& target = it->second;
       if (target.sizes() != torch::IntArrayRef(shape)) {
         problems.push_back(fmt::format("'{}' has shape [{}] in the file, the network expects [{}]",
-                                       name, fmt::join(shape, ", "), fmt::join(target.sizes(), ", ")));
+                                       name, fmt::join(shape, ", "),
+                                       fmt::join(target.sizes(), ", ")));
         continue;
       }
-      const auto type = dtype == "f32" ? torch::kFloat : dtype == "i64" ? torch::kLong : torch::kByte;
+      const auto type = dtype == "f32"   ? torch::kFloat
+                        : dtype == "i64" ? torch::kLong
+                                         : torch::kByte;
       const size_t elem = dtype == "f32" ? 4 : dtype == "i64" ? 8 : 0;
       if (elem == 0 || nbytes != elem * static_cast<uint64_t>(target.numel()) ||
           offset > data_size || nbytes > data_size - offset) {
-        problems.push_back(fmt::format("'{}' has a bad dtype, size or offset (file truncated?)", name));
+        problems.push_back(
+            fmt::format("'{}' has a bad dtype, size or offset (file truncated?)", name));
         continue;
       }
       auto src = torch::from_blob(const_cast<char*>(p.bytes.data() + p.data_start + offset), shape,
@@ -124,11 +128,11 @@ std::vector<std::string> Fill(const Parsed& p, const std::string& path, EtoNetwo
     for (const auto& name : missing) problems.push_back(fmt::format("missing tensor '{}'", name));
   if (!problems.empty()) {
     const size_t shown = std::min<size_t>(problems.size(), 12);
-    throw InvalidInput(fmt::format(
-        "weights file '{}' does not match its network config ({} problem{}): {}{}", path,
-        problems.size(), problems.size() == 1 ? "" : "s",
-        fmt::join(problems.begin(), problems.begin() + shown, "; "),
-        shown < problems.size() ? "; ..." : ""));
+    throw InvalidInput(
+        fmt::format("weights file '{}' does not match its network config ({} problem{}): {}{}",
+                    path, problems.size(), problems.size() == 1 ? "" : "s",
+                    fmt::join(problems.begin(), problems.begin() + shown, "; "),
+                    shown < problems.size() ? "; ..." : ""));
   }
   return missing;
 }
@@ -140,7 +144,8 @@ void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::j
   std::string data;
   for (auto& [name, t] : NamedTensors(*network)) {
     const bool is_long = t.scalar_type() == torch::kLong;
-    const auto c = (is_long ? t.to(torch::kLong) : t.to(torch::kFloat)).to(torch::kCPU).contiguous();
+    const auto c =
+        (is_long ? t.to(torch::kLong) : t.to(torch::kFloat)).to(torch::kCPU).contiguous();
     const size_t nbytes = c.numel() * c.element_size();
     tensors.push_back({{"name", name},
                        {"dtype", is_long ? "i64" : "f32"},
@@ -155,7 +160,7 @@ void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::j
                      {"tensors", tensors},
                      {"data_fnv1a", fmt::format("{:016x}", Fnv1a(data.data(), data.size()))}}
           .dump();
-  WriteFileAtomic(path, FrameFile(kMagic, kWeightsFormatVersion, header, data));
+  WriteFileAtomic(path, FrameFile(kWeightsMagic, kWeightsFormatVersion, header, data));
 }
 
 EtoNetwork LoadWeights(const std::string& path, nlohmann::json* meta) {

@@ -18,10 +18,9 @@
 #include <vector>
 
 #include "eto/model/network.h"
+#include "eto/model/weights_header.h"
 
 namespace eto::model {
-
-constexpr uint32_t kWeightsFormatVersion = 1;
 
 // Writes every parameter and buffer of `network` with its config (atomically).
 void SaveWeights(const std::string& path, EtoNetwork& network, const nlohmann::json& meta = {});

@@ -6,8 +6,8 @@
 namespace eto::testing {
 
 struct CliRun {
-  int status = -1;     // exit status (128 + signal when killed)
-  std::string output;  // stdout and stderr together
+  int status = -1;       // exit status (128 + signal when killed)
+  std::string output;    // stdout and stderr together
   long peak_rss_kb = 0;  // the process's peak resident memory (RunEtoMeasured only)
 };
 

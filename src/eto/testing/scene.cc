@@ -67,7 +67,8 @@ void Render(const std::string& dir, const std::string& frame, const cv::Matx44d&
 cv::Matx33d SceneIntrinsics() { return kK; }
 
 SceneHit CastRay(const cv::Matx44d& P, double u, double v, const cv::Matx33d& K) {
-  const cv::Matx33d R(P(0, 0), P(0, 1), P(0, 2), P(1, 0), P(1, 1), P(1, 2), P(2, 0), P(2, 1), P(2, 2));
+  const cv::Matx33d R(P(0, 0), P(0, 1), P(0, 2), P(1, 0), P(1, 1), P(1, 2), P(2, 0), P(2, 1),
+                      P(2, 2));
   const cv::Vec3d c(P(0, 3), P(1, 3), P(2, 3));
   const cv::Vec3d d = R * (K.inv() * cv::Vec3d(u, v, 1));  // camera ray with z = 1
   SceneHit best{1e9, {}};
@@ -103,11 +104,11 @@ cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
   }
   // Camera 0 is the world frame: T_0to1 = pose1^-1.
   const cv::Matx44d T = pose1.inv();
-  WriteFileAtomic(root + "/pairs.txt",
-                  fmt::format("{0}/dense0/imgs/0.png {0}/dense0/imgs/10.png 0 0 {1:.17g} {1:.17g} "
-                              "{2:.17g}\n",
-                              scene, fmt::join(kK.val, kK.val + 9, " "),
-                              fmt::join(T.val, T.val + 16, " ")));
+  WriteFileAtomic(
+      root + "/pairs.txt",
+      fmt::format("{0}/dense0/imgs/0.png {0}/dense0/imgs/10.png 0 0 {1:.17g} {1:.17g} "
+                  "{2:.17g}\n",
+                  scene, fmt::join(kK.val, kK.val + 9, " "), fmt::join(T.val, T.val + 16, " ")));
   return pose1;
 }
 

@@ -36,12 +36,12 @@ DataParallel::DataParallel(const DistributedOptions& o) : impl_(std::make_unique
     impl_->store = c10::make_intrusive<c10d::TCPStore>(o.master_addr, so);
     auto go = c10d::ProcessGroupGloo::Options::create(std::chrono::seconds(o.timeout_s));
     go->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname(o.master_addr));
-    impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, o.rank,
-                                                               o.world_size, go);
+    impl_->group =
+        c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, o.rank, o.world_size, go);
   } catch (const std::exception& e) {
-    throw InvalidInput(fmt::format(
-        "distributed: rank {} of {} could not join {}:{}: {}", o.rank, o.world_size,
-        o.master_addr, o.master_port, std::string(e.what()).substr(0, 300)));
+    throw InvalidInput(fmt::format("distributed: rank {} of {} could not join {}:{}: {}", o.rank,
+                                   o.world_size, o.master_addr, o.master_port,
+                                   std::string(e.what()).substr(0, 300)));
   }
 }
 

@@ -1,4 +1,4 @@
-// The training losses of the paper (Sec. 3.6; DESIGN.md section 3), from a known homography.
+// The training losses of the paper (Sec. 3.6; docs/ARCHITECTURE.md), from a known homography.
 //
 //   L_H  coarse: per source cell, a classification loss on the target-cell distribution when
 //        the predicted cell is more than theta_1 cells from the true one, otherwise a
@@ -54,9 +54,9 @@ struct LossOptions {
 };
 
 struct LossTerms {
-  torch::Tensor total;                          // scalar to minimise
-  std::map<std::string, double> parts;          // each weighted term, for logs
-  std::map<std::string, double> metrics;        // accuracies and errors, for logs
+  torch::Tensor total;                    // scalar to minimise
+  std::map<std::string, double> parts;    // each weighted term, for logs
+  std::map<std::string, double> metrics;  // accuracies and errors, for logs
 };
 
 // `split` [B, N, K]: the bilinear split of the true targets over a refinement's window cells,

@@ -2,12 +2,15 @@
 // exactly; recipes are checked; checkpoints export to weights files.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include <fmt/format.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <sstream>
 #include <filesystem>
 #include <numeric>
 
@@ -28,7 +31,8 @@ std::string PhotoFolder() {
   static const std::string dir = [] {
     const std::string d = testing::ScratchDir();
     for (int i = 0; i < 8; ++i)
-      cv::imwrite(d + "/p" + std::to_string(i) + ".png", testing::MakeTexturedImage({160, 128}, 60 + i));
+      cv::imwrite(d + "/p" + std::to_string(i) + ".png",
+                  testing::MakeTexturedImage({160, 128}, 60 + i));
     return d;
   }();
   return dir;
@@ -88,17 +92,17 @@ TEST(Losses, MinimalAtGroundTruth) {
   // the true cell, the confidences are certain, the refinement lands on the truth.
   const int64_t B = 2, N0 = out.hypotheses.c_s.size(1);
   out.hypotheses.H = f.batch.H.unsqueeze(1).expand({B, N0, 3, 3});
-  const auto gt = model::ApplyHomographies(f.batch.H, out.hypotheses.c_s);
+  const auto gt = geometry::ApplyHomographies(f.batch.H, out.hypotheses.c_s);
   const auto col = torch::floor((gt.select(-1, 0) + 0.5) / 32).clamp(0, 1);
   const auto row = torch::floor((gt.select(-1, 1) + 0.5) / 32).clamp(0, 1);
   const auto index = (row * 2 + col).to(torch::kLong);
-  out.hypotheses.logits = torch::full_like(out.hypotheses.logits, -50.0)
-                              .scatter(2, index.unsqueeze(-1), 50.0);
+  out.hypotheses.logits =
+      torch::full_like(out.hypotheses.logits, -50.0).scatter(2, index.unsqueeze(-1), 50.0);
   out.hypotheses.best = index;
   const auto inside = (gt.select(-1, 0) >= -0.5) & (gt.select(-1, 0) <= 63.5) &
                       (gt.select(-1, 1) >= -0.5) & (gt.select(-1, 1) <= 63.5);
   out.hypotheses.conf = inside.to(torch::kFloat);
-  const auto gt_units = model::ApplyHomographies(f.batch.H, out.segmented.P_s);
+  const auto gt_units = geometry::ApplyHomographies(f.batch.H, out.segmented.P_s);
   out.refined.P_t = gt_units;
   out.refined.centre = model::SnapToFineCell(gt_units);
   out.refined.conf = torch::ones_like(out.refined.conf);
@@ -205,7 +209,7 @@ TEST(Losses, HeatmapTermIsTheCrossEntropyToTheTargetSplit) {
   LossOptions o;
   o.w_refine_heatmap = o.w_mid_heatmap = 10.0;
   // Plant the fine windows on the truth and the heat maps at its split.
-  const auto gt = model::ApplyHomographies(f.batch.H, out.segmented.P_s);
+  const auto gt = geometry::ApplyHomographies(f.batch.H, out.segmented.P_s);
   auto& r = out.refined;
   r.centre = model::SnapToFineCell(gt);
   const auto q = model::WindowTargetDistribution(gt - r.centre, r.offsets, r.stride);
@@ -231,7 +235,7 @@ TEST(Losses, HeatmapTermGathersTheMassAtTheTruth) {
   torch::manual_seed(7);
   const model::Lattice fine = model::Lattice::Fine();
   model::UniRefinement refine(16, 7, 2, fine, false);
-  const int64_t n = 64, side = 16;                               // a 32 x 32 px image
+  const int64_t n = 64, side = 16;  // a 32 x 32 px image
   const auto target = torch::randn({1, 16, side, side});
   const auto cells = torch::randint(3, side - 3, {1, n, 2}, torch::kLong);
   const auto truth = cells.to(torch::kFloat) * fine.stride + fine.origin;
@@ -271,8 +275,13 @@ TEST(Trainer, ResumedRunEqualsUninterruptedRun) {
     EXPECT_TRUE(torch::allclose(p.value(), pb[p.key()], 1e-5, 1e-6)) << p.key();
   // The log of the split run has every step once.
   const std::string log = ReadFile(split + "/log.jsonl", "log");
-  for (int s = 1; s <= 6; ++s)
-    EXPECT_NE(log.find("{\"grad_norm\""), std::string::npos);
+  std::vector<int> logged;
+  std::istringstream rows(log);
+  for (std::string row; std::getline(rows, row);) {
+    const nlohmann::json j = nlohmann::json::parse(row);
+    if (j.contains("grad_norm")) logged.push_back(j["step"].get<int>());
+  }
+  EXPECT_EQ(logged, (std::vector<int>{1, 2, 3, 4, 5, 6}));
   EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 7);  // 6 steps + 1 validation
   EXPECT_TRUE(std::filesystem::exists(straight + "/best.etow"));
   EXPECT_TRUE(a->config().seg_verify);  // the recipe's scoring reached the network
@@ -359,7 +368,8 @@ TEST(Trainer, FreezeKeepsModulesAsLoaded) {
     (frozen ? kept : moved) += frozen || !torch::equal(p.value(), before[p.key()]);
   }
   for (const auto& b : out->named_buffers())
-    if (b.key().rfind("decoder.", 0) == 0) EXPECT_TRUE(torch::equal(b.value(), buffers[b.key()])) << b.key();
+    if (b.key().rfind("decoder.", 0) == 0)
+      EXPECT_TRUE(torch::equal(b.value(), buffers[b.key()])) << b.key();
   EXPECT_GT(kept, 0);
   EXPECT_GT(moved, 10);  // end to end: everything else trained
   c.freeze = {"segmentaton"};
@@ -515,7 +525,8 @@ TEST(TrainConfig, DepthOrder) {
   EXPECT_NE(pass0, in_order);
   EXPECT_EQ(DepthBatchIndices(c, 5, 0, 1, n), DepthBatchIndices(c, 5, 0, 1, n));  // resumable
   c.seed = 1;
-  EXPECT_NE(DepthBatchIndices(c, 5, 0, 1, n), (std::vector<int64_t>{seen.begin() + 8, seen.begin() + 12}));
+  EXPECT_NE(DepthBatchIndices(c, 5, 0, 1, n),
+            (std::vector<int64_t>{seen.begin() + 8, seen.begin() + 12}));
   c.seed = 0;
   // Two ranks together see one process's batches of twice the size.
   auto r0 = DepthBatchIndices(c, 1, 0, 2, n), r1 = DepthBatchIndices(c, 1, 1, 2, n);
@@ -532,11 +543,29 @@ TEST(TrainConfig, RecipesAreCheckedAndRoundTrip) {
   EXPECT_THROW(TrainConfigFromJson({{"learning_rate", 1}}), InvalidInput);
   EXPECT_THROW(TrainConfigFromJson({{"homography", {{"scale", 2}}}}), InvalidInput);
   EXPECT_THROW(TrainConfigFromJson({{"stage", "warm"}}), InvalidInput);
-  EXPECT_EQ(TrainConfigFromJson({{"foreground", {{"probability", 0.5}}}}).pairs.foreground.probability, 0.5);
+  EXPECT_EQ(
+      TrainConfigFromJson({{"foreground", {{"probability", 0.5}}}}).pairs.foreground.probability,
+      0.5);
   EXPECT_THROW(TrainConfigFromJson({{"foreground", {{"probability", 2}}}}), InvalidInput);
   const TrainConfig rel = TrainConfigFromJson({{"photos", "photos"}}, "/data/recipes");
   EXPECT_EQ(rel.photos, "/data/recipes/photos");
   TrainConfig s = c;
+  // Data roots come from the environment, never from paths fixed in the recipe.
+  unsetenv("ETO_TEST_ROOT");
+  try {
+    TrainConfigFromJson({{"photos", "${ETO_TEST_ROOT}/train"}}, "/data/recipes");
+    ADD_FAILURE() << "an unset variable must be refused";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("ETO_TEST_ROOT"), std::string::npos) << e.what();
+  }
+  setenv("ETO_TEST_ROOT", "/mnt/data", 1);
+  EXPECT_EQ(TrainConfigFromJson({{"photos", "${ETO_TEST_ROOT}/train"}}, "/data/recipes").photos,
+            "/mnt/data/train");
+  setenv("ETO_TEST_ROOT", "rel", 1);  // relative to the working folder, as in the shell
+  EXPECT_EQ(TrainConfigFromJson({{"photos", "${ETO_TEST_ROOT}/train"}}, "/data/recipes").photos,
+            (std::filesystem::current_path() / "rel/train").string());
+  unsetenv("ETO_TEST_ROOT");
+  EXPECT_THROW(ExpandRecipeVariables("${ETO_TEST_ROOT"), InvalidInput);
   s.steps = 100;
   s.warmup_steps = 10;
   EXPECT_LT(LearningRate(s, 0), LearningRate(s, 9));

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <numeric>
@@ -79,7 +80,8 @@ void SaveCheckpoint(const std::string& dir, model::EtoNetwork& net, torch::optim
   std::error_code ec;
   fs::remove_all(tmp, ec);
   fs::create_directories(tmp);
-  model::SaveWeights((tmp / "model.etow").string(), net, {{"trained", true}, {"step", state["step"]}});
+  model::SaveWeights((tmp / "model.etow").string(), net,
+                     {{"trained", true}, {"step", state["step"]}});
   WriteFileAtomic((tmp / "optimizer.pt").string(), OptimizerBytes(opt));
   WriteFileAtomic((tmp / "state.json").string(), state.dump(2) + "\n");
   fs::remove_all(old, ec);
@@ -130,8 +132,9 @@ void TrainConfig::Check() const {
   ETO_REQUIRE(lr > 0 && weight_decay >= 0 && warmup_steps >= 0 && min_lr_ratio >= 0 &&
                   min_lr_ratio <= 1 && clip_grad >= 0,
               "learning-rate settings out of range");
-  ETO_REQUIRE(log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
-              "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
+  ETO_REQUIRE(
+      log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
+      "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
   const std::vector<std::string> layouts = data::DepthLayoutNames();
   ETO_REQUIRE(std::find(layouts.begin(), layouts.end(), depth_layout) != layouts.end(),
@@ -164,7 +167,8 @@ std::vector<int64_t> DepthBatchIndices(const TrainConfig& c, int step, int rank,
       order_pass = j / n;
       order.resize(n);
       std::iota(order.begin(), order.end(), 0);
-      std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull + 0xD1B54A32D192ED03ull * (order_pass + 1));
+      std::mt19937_64 rng(c.seed * 0x9E3779B97F4A7C15ull +
+                          0xD1B54A32D192ED03ull * (order_pass + 1));
       for (int64_t i = n - 1; i > 0; --i)
         std::swap(order[i], order[rng() % static_cast<uint64_t>(i + 1)]);
     }
@@ -177,8 +181,8 @@ std::vector<int64_t> DepthBatchIndices(const TrainConfig& c, int step, int rank,
 
 namespace eto::data {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(HomographySamplerOptions, scale_min, scale_max, rotation_deg,
-                                   perspective, translation, rotate90, min_overlap,
-                                   overlap_either, tilt_max)
+                                   perspective, translation, rotate90, min_overlap, overlap_either,
+                                   tilt_max)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PhotometricOptions, brightness, contrast, gamma, noise,
                                    blur_prob, blur_sigma)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ForegroundOptions, probability, size_min, size_max, shift,
@@ -189,28 +193,45 @@ namespace eto::train {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confidence,
                                    w_segmentation, w_refine_position, w_refine_confidence,
-                                   w_mid_position, w_refine_heatmap, w_mid_heatmap,
-                                   theta1_cells, position_scale_px,
-                                   refine_scale_px, mid_scale_px, trim,
-                                   seg_positive_px, seg_negative_px, focal_gamma,
-                                   fine_positive_px)
+                                   w_mid_position, w_refine_heatmap, w_mid_heatmap, theta1_cells,
+                                   position_scale_px, refine_scale_px, mid_scale_px, trim,
+                                   seg_positive_px, seg_negative_px, focal_gamma, fine_positive_px)
 
 nlohmann::json ToJson(const TrainConfig& c) {
-  return {{"preset", c.preset}, {"variant", c.variant}, {"init", c.init},
-          {"init_coarse", c.init_coarse}, {"seg_verify", c.seg_verify}, {"photos", c.photos},
-          {"validation_every", c.validation_every}, {"cache_side", c.cache_side},
-          {"width", c.pairs.width}, {"height", c.pairs.height},
-          {"homography", c.pairs.homography}, {"photometric", c.pairs.photometric},
+  return {{"preset", c.preset},
+          {"variant", c.variant},
+          {"init", c.init},
+          {"init_coarse", c.init_coarse},
+          {"seg_verify", c.seg_verify},
+          {"photos", c.photos},
+          {"validation_every", c.validation_every},
+          {"cache_side", c.cache_side},
+          {"width", c.pairs.width},
+          {"height", c.pairs.height},
+          {"homography", c.pairs.homography},
+          {"photometric", c.pairs.photometric},
           {"foreground", c.pairs.foreground},
-          {"depth_layout", c.depth_layout}, {"depth_root", c.depth_root},
-          {"depth_pairs", c.depth_pairs}, {"depth_share", c.depth_share},
-          {"depth_order", c.depth_order}, {"stage", c.stage}, {"freeze", c.freeze},
-          {"batch_size", c.batch_size}, {"steps", c.steps}, {"lr", c.lr},
-          {"weight_decay", c.weight_decay}, {"warmup_steps", c.warmup_steps},
-          {"min_lr_ratio", c.min_lr_ratio}, {"clip_grad", c.clip_grad}, {"loss", c.loss},
-          {"log_every", c.log_every}, {"validate_every", c.validate_every},
-          {"validation_pairs", c.validation_pairs}, {"checkpoint_every", c.checkpoint_every},
-          {"seed", c.seed}, {"device", c.device}};
+          {"depth_layout", c.depth_layout},
+          {"depth_root", c.depth_root},
+          {"depth_pairs", c.depth_pairs},
+          {"depth_share", c.depth_share},
+          {"depth_order", c.depth_order},
+          {"stage", c.stage},
+          {"freeze", c.freeze},
+          {"batch_size", c.batch_size},
+          {"steps", c.steps},
+          {"lr", c.lr},
+          {"weight_decay", c.weight_decay},
+          {"warmup_steps", c.warmup_steps},
+          {"min_lr_ratio", c.min_lr_ratio},
+          {"clip_grad", c.clip_grad},
+          {"loss", c.loss},
+          {"log_every", c.log_every},
+          {"validate_every", c.validate_every},
+          {"validation_pairs", c.validation_pairs},
+          {"checkpoint_every", c.checkpoint_every},
+          {"seed", c.seed},
+          {"device", c.device}};
 }
 
 namespace {
@@ -219,13 +240,44 @@ namespace {
 void Merge(nlohmann::json& target, const nlohmann::json& source, const std::string& where) {
   ETO_REQUIRE(source.is_object(), "recipe{}: expected an object", where);
   for (const auto& [key, value] : source.items()) {
-    ETO_REQUIRE(target.contains(key), "recipe: unknown key '{}{}'", where.empty() ? "" : where + ".", key);
-    if (target[key].is_object()) Merge(target[key], value, where.empty() ? key : where + "." + key);
-    else target[key] = value;
+    ETO_REQUIRE(target.contains(key), "recipe: unknown key '{}{}'",
+                where.empty() ? "" : where + ".", key);
+    if (target[key].is_object())
+      Merge(target[key], value, where.empty() ? key : where + "." + key);
+    else
+      target[key] = value;
   }
 }
 
 }  // namespace
+
+std::string ExpandRecipeVariables(const std::string& path) {
+  std::string out;
+  size_t i = 0;
+  while (i < path.size()) {
+    const size_t open = path.find("${", i);
+    if (open == std::string::npos) {
+      out += path.substr(i);
+      break;
+    }
+    const size_t close = path.find('}', open);
+    ETO_REQUIRE(close != std::string::npos, "recipe: path '{}' has '${{' without a closing '}}'",
+                path);
+    const std::string name = path.substr(open + 2, close - open - 2);
+    const char* value = std::getenv(name.c_str());
+    ETO_REQUIRE(value != nullptr && *value != '\0',
+                "recipe: path '{}' uses ${{{}}}, which is not set: export {}=DIR ({})", path, name,
+                name,
+                name == "ETO_DATA"   ? "the data root holding train/, eval/ and posed/"
+                : name == "ETO_RUNS" ? "the folder holding the training runs and generated rooms"
+                                     : "a folder");
+    out += path.substr(i, open - i);
+    // A relative value is relative to the working folder, as it is in the shell.
+    out += fs::absolute(value).lexically_normal().string();
+    i = close + 1;
+  }
+  return out;
+}
 
 TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base_dir) {
   nlohmann::json m = ToJson(TrainConfig{});
@@ -270,6 +322,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     throw InvalidInput(fmt::format("recipe: {}", e.what()));
   }
   const auto resolve = [&](std::string& p) {
+    p = ExpandRecipeVariables(p);
     if (!p.empty() && !base_dir.empty() && fs::path(p).is_relative())
       p = (fs::path(base_dir) / p).lexically_normal().string();
   };
@@ -299,6 +352,98 @@ double LearningRate(const TrainConfig& c, int step) {
   return c.lr * (c.min_lr_ratio + (1 - c.min_lr_ratio) * 0.5 * (1 + std::cos(M_PI * t)));
 }
 
+namespace {
+
+// Where a run starts: the checkpoint's network and step when resuming, else the recipe's
+// network (from `init`, `init_coarse` or the seed) at step 0.
+struct RunStart {
+  model::EtoNetwork net{nullptr};
+  int step = 0;
+  double best_score = -1;
+  std::string checkpoint;  // empty for a new run
+  nlohmann::json state = nlohmann::json::object();
+};
+
+RunStart StartRun(const TrainConfig& c, const std::string& out_dir, bool resume, int rank) {
+  RunStart r;
+  r.checkpoint = resume ? FindCheckpoint(out_dir) : "";
+  ETO_REQUIRE(!resume || !r.checkpoint.empty(),
+              "--resume: no checkpoint in '{}' (start without --resume)", out_dir);
+  if (!r.checkpoint.empty()) {
+    r.state = nlohmann::json::parse(ReadFile(r.checkpoint + "/state.json", "checkpoint state"));
+    r.net = model::LoadWeights(r.checkpoint + "/model.etow");
+    r.step = r.state.at("step");
+    r.best_score = r.state.value("best_score", -1.0);
+    return r;  // a resumed run scores the segmentation as its checkpoint does
+  }
+  if (!c.init.empty()) {
+    // The init file's network, turned into the recipe's variant: modules that the file lacks
+    // (e.g. the middle refinement of full-m2 started from a full model) start from the seed.
+    model::EtoConfig mc = model::ReadWeightsConfig(c.init);
+    if (mc.VariantName() != c.variant) mc.ApplyVariant(c.variant);
+    torch::manual_seed(c.seed);
+    r.net = model::EtoNetwork(mc);
+    const auto fresh = model::InitFromWeights(c.init, r.net);
+    if (!fresh.empty() && rank == 0)
+      std::fprintf(stderr, "eto train: %zu tensors not in %s start from the seed (%s, ...)\n",
+                   fresh.size(), c.init.c_str(), fresh.front().c_str());
+  } else {
+    torch::manual_seed(c.seed);
+    model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
+    mc.ApplyVariant(c.variant);
+    r.net = model::EtoNetwork(mc);
+  }
+  // A new run scores the segmentation as its recipe says.
+  r.net->SetSegVerify(c.seg_verify);
+  if (!c.init_coarse.empty()) {
+    const auto lacking = model::InitFromWeights(c.init_coarse, r.net, IsCoarse);
+    ETO_REQUIRE(lacking.empty(),
+                "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
+                c.init_coarse, lacking.size(), lacking.front());
+  }
+  return r;
+}
+
+#ifdef ETO_WITH_OPENCV
+using DepthPairsSource = data::DepthPairs;
+#else
+struct DepthPairsSource {};  // the torch-only build trains on photo packs only
+#endif
+
+// One step's batch and its ground truth: from the depth pairs on depth steps, else
+// synthetic homography pairs of the photos; a pure function of (recipe, step, rank).
+struct TrainingBatch {
+  torch::Tensor image0, image1;
+  std::unique_ptr<data::GroundTruth> truth;
+};
+
+TrainingBatch LoadBatch(const TrainConfig& c, int step, int rank, int world,
+                        const data::PhotoCollection& photos, DepthPairsSource* depth_pairs,
+                        const torch::Device& device) {
+  TrainingBatch batch;
+#ifdef ETO_WITH_OPENCV
+  if (depth_pairs && IsDepthStep(c, step)) {
+    auto b = depth_pairs->Load(DepthBatchIndices(c, step, rank, world, depth_pairs->size()),
+                               c.pairs, c.seed, device);
+    batch.image0 = b.image0;
+    batch.image1 = b.image1;
+    batch.truth =
+        std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
+    return batch;
+  }
+#else
+  (void)depth_pairs;
+#endif
+  auto b = data::MakePairs(photos, false, StepBatchIndices(c, step, rank, world), c.seed, c.pairs,
+                           device);
+  batch.image0 = b.image0;
+  batch.image1 = b.image1;
+  batch.truth = data::PairGroundTruth(b);
+  return batch;
+}
+
+}  // namespace
+
 TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume,
                    bool show_progress, int stop_after, const DistributedOptions& distributed) {
   c.Check();
@@ -310,48 +455,17 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   ETO_REQUIRE(!device.is_cuda() || torch::cuda::is_available(),
               "device '{}' requested but CUDA is not available", c.device);
 
-  // Network and starting step.
-  int start = 0;
-  double best_score = -1;
-  model::EtoNetwork net{nullptr};
-  const std::string ckpt = resume ? FindCheckpoint(out_dir) : "";
-  ETO_REQUIRE(!resume || !ckpt.empty(),
-              "--resume: no checkpoint in '{}' (start without --resume)", out_dir);
-  nlohmann::json state = nlohmann::json::object();
-  if (!ckpt.empty()) {
-    state = nlohmann::json::parse(ReadFile(ckpt + "/state.json", "checkpoint state"));
-    net = model::LoadWeights(ckpt + "/model.etow");
-    start = state.at("step");
-    best_score = state.value("best_score", -1.0);
-  } else if (!c.init.empty()) {
-    // The init file's network, turned into the recipe's variant: modules that the file lacks
-    // (e.g. the middle refinement of full-m2 started from a full model) start from the seed.
-    model::EtoConfig mc = model::ReadWeightsConfig(c.init);
-    if (mc.VariantName() != c.variant) mc.ApplyVariant(c.variant);
-    torch::manual_seed(c.seed);
-    net = model::EtoNetwork(mc);
-    const auto fresh = model::InitFromWeights(c.init, net);
-    if (!fresh.empty() && distributed.rank == 0)
-      std::fprintf(stderr, "eto train: %zu tensors not in %s start from the seed (%s, ...)\n",
-                   fresh.size(), c.init.c_str(), fresh.front().c_str());
-  } else {
-    torch::manual_seed(c.seed);
-    model::EtoConfig mc = model::EtoConfig::Preset(c.preset);
-    mc.ApplyVariant(c.variant);
-    net = model::EtoNetwork(mc);
-  }
-  // A new run scores the segmentation as its recipe says; a resumed one as its checkpoint.
-  if (ckpt.empty()) net->SetSegVerify(c.seg_verify);
-  if (ckpt.empty() && !c.init_coarse.empty()) {
-    const auto lacking = model::InitFromWeights(c.init_coarse, net, IsCoarse);
-    ETO_REQUIRE(lacking.empty(), "init_coarse '{}' lacks {} coarse tensor(s) of the network ({}, ...)",
-                c.init_coarse, lacking.size(), lacking.front());
-  }
+  RunStart run = StartRun(c, out_dir, resume, distributed.rank);
+  model::EtoNetwork net = run.net;
+  const int start = run.step;
+  double best_score = run.best_score;
+  const std::string& ckpt = run.checkpoint;
+  const nlohmann::json& state = run.state;
   // Frozen: the fine stage's coarse part and the recipe's `freeze`.
-  const model::TensorFilter frozen = [stage, recipe = model::ModuleFilter(net, c.freeze, "freeze")](
-                                         const std::string& name) {
-    return (stage == Stage::kFine && IsCoarse(name)) || recipe(name);
-  };
+  const model::TensorFilter frozen =
+      [stage, recipe = model::ModuleFilter(net, c.freeze, "freeze")](const std::string& name) {
+        return (stage == Stage::kFine && IsCoarse(name)) || recipe(name);
+      };
   net->to(device);
   WriteFileAtomic(out_dir + "/config.json", ToJson(c).dump(2) + "\n");
 
@@ -385,19 +499,22 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
   const data::PhotoCollection photos(c.photos, net->config().in_channels, c.cache_side,
                                      c.validation_every);
 #ifdef ETO_WITH_OPENCV
-  std::unique_ptr<data::DepthPairs> depth_pairs;
+  std::unique_ptr<DepthPairsSource> depth_pairs;
   if (!c.depth_pairs.empty())
     depth_pairs = data::OpenDepthPairs(c.depth_layout, c.depth_root, c.depth_pairs);
 #else
   // The torch-only build reads neither images nor depth maps: only photo packs.
   ETO_REQUIRE(c.depth_pairs.empty(), "depth_pairs needs the OpenCV build of eto");
-  const bool depth_pairs = false;
-  std::fprintf(stderr, "eto train: this torch-only build has no validation (it needs OpenCV's "
-                         "RANSAC); checkpoints only\n");
+  const std::unique_ptr<DepthPairsSource> depth_pairs;
+  std::fprintf(stderr,
+               "eto train: this torch-only build has no validation (it needs OpenCV's "
+               "RANSAC); checkpoints only\n");
 #endif
   const std::string log_path = out_dir + "/log.jsonl";
-  if (!ckpt.empty()) TruncateLog(log_path, start);
-  else WriteFileAtomic(log_path, "");
+  if (!ckpt.empty())
+    TruncateLog(log_path, start);
+  else
+    WriteFileAtomic(log_path, "");
   std::ofstream log(log_path, std::ios::app);
 
   const std::array<int64_t, 2> size{c.pairs.height, c.pairs.width};
@@ -411,26 +528,10 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     const double lr = LearningRate(c, step);
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-    const std::vector<int64_t> idx = StepBatchIndices(c, step, rank, world);
-    torch::Tensor image0, image1;
-    std::unique_ptr<data::GroundTruth> gt;
-    if (depth_pairs && IsDepthStep(c, step)) {
-#ifdef ETO_WITH_OPENCV
-      auto b = depth_pairs->Load(DepthBatchIndices(c, step, rank, world, depth_pairs->size()),
-                                 c.pairs, c.seed, device);
-      image0 = b.image0;
-      image1 = b.image1;
-      gt = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
-#endif
-    } else {
-      auto b = data::MakePairs(photos, false, idx, c.seed, c.pairs, device);
-      image0 = b.image0;
-      image1 = b.image1;
-      gt = data::PairGroundTruth(b);
-    }
-    const auto out = net->forward(model::NormaliseImages(image0), model::NormaliseImages(image1),
-                                  size, size);
-    LossTerms terms = ComputeLosses(out, *gt, size, net->config(), stage, c.loss);
+    const TrainingBatch batch = LoadBatch(c, step, rank, world, photos, depth_pairs.get(), device);
+    const auto out = net->forward(model::NormaliseImages(batch.image0),
+                                  model::NormaliseImages(batch.image1), size, size);
+    LossTerms terms = ComputeLosses(out, *batch.truth, size, net->config(), stage, c.loss);
     opt.zero_grad();
     terms.total.backward();
     if (dp) dp->AverageGradients(params);
@@ -445,8 +546,11 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (done % c.log_every == 0 || done == end) {
-      nlohmann::json row = {{"step", done}, {"lr", lr}, {"loss", summary.last_loss},
-                            {"grad_norm", grad_norm}, {"parts", terms.parts},
+      nlohmann::json row = {{"step", done},
+                            {"lr", lr},
+                            {"loss", summary.last_loss},
+                            {"grad_norm", grad_norm},
+                            {"parts", terms.parts},
                             {"metrics", terms.metrics},
                             {"steps_per_s", (done - start) / std::max(1e-9, elapsed)}};
       log << row.dump() << "\n" << std::flush;
@@ -461,14 +565,18 @@ TrainSummary Train(const TrainConfig& c, const std::string& out_dir, bool resume
       if (score > best_score) {
         best_score = score;
         model::SaveWeights(out_dir + "/best.etow", net,
-                           {{"trained", true}, {"step", done}, {"validation", summary.last_validation},
+                           {{"trained", true},
+                            {"step", done},
+                            {"validation", summary.last_validation},
                             {"recipe", ToJson(c)}});
       }
     }
 #endif
     if (done % c.checkpoint_every == 0 || done == end) {
       SaveCheckpoint(out_dir, net, opt,
-                     {{"step", done}, {"best_score", best_score}, {"stage", c.stage},
+                     {{"step", done},
+                      {"best_score", best_score},
+                      {"stage", c.stage},
                       {"seconds", elapsed + state.value("seconds", 0.0)}});
     }
     if (show_progress)
@@ -484,8 +592,8 @@ void ExportCheckpoint(const std::string& checkpoint, const std::string& out) {
   std::string dir = checkpoint;
   if (!fs::exists(fs::path(dir) / "model.etow")) {
     const std::string found = FindCheckpoint(checkpoint);
-    ETO_REQUIRE(!found.empty(), "'{}' is neither a checkpoint folder nor a training folder with one",
-                checkpoint);
+    ETO_REQUIRE(!found.empty(),
+                "'{}' is neither a checkpoint folder nor a training folder with one", checkpoint);
     dir = found;
   }
   nlohmann::json meta;

@@ -13,7 +13,7 @@
 #include "eto/train/distributed.h"
 #include "eto/train/losses.h"
 #ifdef ETO_WITH_OPENCV
-#include "eto/geometry/patch_alignment.h"
+#include "eto/matching/patch_alignment.h"
 #endif
 
 namespace eto::train {
@@ -77,6 +77,11 @@ struct TrainConfig {
 nlohmann::json ToJson(const TrainConfig& c);
 // Reads a recipe; unknown keys are errors, missing keys keep their defaults. Relative
 // `photos`, `init` and `init_coarse` paths are resolved against `base_dir` (the recipe's folder).
+// Paths in a recipe may name environment variables as ${NAME}: ${ETO_DATA} (the data root)
+// and ${ETO_RUNS} (training runs, generated rooms), so that no recipe hard-codes where data
+// lives. An unset variable is an InvalidInput naming it; a relative value is relative to the
+// working folder. Other relative paths are relative to `base_dir`, the recipe's folder.
+std::string ExpandRecipeVariables(const std::string& path);
 TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base_dir = "");
 TrainConfig LoadTrainConfig(const std::string& path);
 

@@ -7,7 +7,7 @@
 
 #include "eto/eval/metrics.h"
 #include "eto/geometry/homography.h"
-#include "eto/model/eto_matcher.h"
+#include "eto/matching/eto_matcher.h"
 #include "eto/model/image_tensor.h"
 #include "eto/train/trainer.h"
 
@@ -40,7 +40,8 @@ std::vector<double> LayeredErrors(const data::GroundTruth& gt, int64_t b, int64_
 // Image b of a batch [B, C, H, W] in [0, 1] as a gray CV_32F image (for patch alignment).
 cv::Mat GrayImage(const torch::Tensor& images, int64_t b) {
   const auto g = images[b].mean(0).to(torch::kCPU, torch::kFloat).contiguous();
-  return cv::Mat(static_cast<int>(g.size(0)), static_cast<int>(g.size(1)), CV_32F, g.data_ptr<float>())
+  return cv::Mat(static_cast<int>(g.size(0)), static_cast<int>(g.size(1)), CV_32F,
+                 g.data_ptr<float>())
       .clone();
 }
 
@@ -77,10 +78,9 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
     ++batches;
     for (size_t b = 0; b < idx.size(); ++b) {
       const auto bi = static_cast<int64_t>(b);
-      const Matches m =
-          alignment ? model::FinalMatches(out, bi, GrayImage(batch.image0, bi),
-                                          GrayImage(batch.image1, bi), alignment)
-                    : model::KeptMatches(out, bi);
+      const Matches m = alignment ? model::FinalMatches(out, bi, GrayImage(batch.image0, bi),
+                                                        GrayImage(batch.image1, bi), alignment)
+                                  : model::KeptMatches(out, bi);
       const auto& p0 = m.keypoints0;
       const auto& p1 = m.keypoints1;
       const auto Hd = batch.H[b].to(torch::kCPU, torch::kDouble).contiguous();
@@ -88,11 +88,11 @@ nlohmann::json Validate(model::EtoNetwork& net, const data::PhotoCollection& pho
       matches += p0.size();
       // Point accuracy under the pair's own ground truth (each layer its homography); the
       // corner error is the background's (the one global H; a foreground is outliers to it).
-      point.push_back(FractionBelow(batch.mask0.defined()
-                                        ? LayeredErrors(*gt, static_cast<int64_t>(b),
-                                                        static_cast<int64_t>(idx.size()), m)
-                                        : TransferErrors(H_gt, p0, p1),
-                                    1.0));
+      point.push_back(FractionBelow(
+          batch.mask0.defined()
+              ? LayeredErrors(*gt, static_cast<int64_t>(b), static_cast<int64_t>(idx.size()), m)
+              : TransferErrors(H_gt, p0, p1),
+          1.0));
       const auto fit = EstimateHomography(p0, p1, HomographyOptions{});
       corner.push_back(fit ? MeanCornerError(fit->H, H_gt, {c.pairs.width, c.pairs.height})
                            : std::numeric_limits<double>::infinity());

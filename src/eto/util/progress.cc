@@ -29,8 +29,8 @@ void ProgressBar::Update(size_t done, const std::string& status) {
     const int filled = static_cast<int>(frac * kWidth);
     std::string bar(filled, '#');
     bar.resize(kWidth, '.');
-    std::fprintf(stderr, "\r%s [%s] %zu/%zu %s ETA %s %s\x1b[K", label_.c_str(), bar.c_str(),
-                 done, total_, FormatDuration(elapsed).c_str(), FormatDuration(eta).c_str(),
+    std::fprintf(stderr, "\r%s [%s] %zu/%zu %s ETA %s %s\x1b[K", label_.c_str(), bar.c_str(), done,
+                 total_, FormatDuration(elapsed).c_str(), FormatDuration(eta).c_str(),
                  status.c_str());
   } else {
     const int decile = static_cast<int>(frac * 10);
@@ -50,10 +50,9 @@ void ProgressBar::Finish() {
 }
 
 std::string FormatDuration(double s) {
-  if (s >= 3600) return fmt::format("{}h{:02d}m", static_cast<int>(s / 3600),
-                                    static_cast<int>(s / 60) % 60);
-  if (s >= 60) return fmt::format("{}m{:02d}s", static_cast<int>(s / 60),
-                                  static_cast<int>(s) % 60);
+  if (s >= 3600)
+    return fmt::format("{}h{:02d}m", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  if (s >= 60) return fmt::format("{}m{:02d}s", static_cast<int>(s / 60), static_cast<int>(s) % 60);
   return fmt::format("{:.1f}s", s);
 }
 

@@ -5,10 +5,13 @@ namespace eto {
 
 // Call once at program start (the CLI and the tests do):
 //  * keeps glibc from returning freed memory to the OS after every large tensor, which
-//    costs 2.5-16x in eager torch on our machines (DESIGN.md section 6);
+//    costs several times the compute in eager torch (docs/ARCHITECTURE.md, threads and memory);
 //  * sets torch's intra-op thread count to `threads`, or to the number of cores when
 //    threads <= 0 (torch defaults to 1 here).
 void InitRuntime(int threads = 0);
+
+// The cores this process may run on (its CPU affinity), at least 1.
+int AvailableCores();
 
 // torch's current intra-op thread count.
 int NumThreads();

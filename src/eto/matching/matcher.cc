@@ -1,0 +1,191 @@
+#include "eto/matching/matcher.h"
+
+#include <algorithm>
+#include <map>
+#include <tuple>
+
+#include "eto/geometry/homography.h"
+#include "eto/util/check.h"
+
+namespace eto {
+
+namespace {
+
+void MapToOriginal(std::vector<cv::Point2f>& points, const ImageTransform& t) {
+  if (t.IsIdentity()) return;
+  for (auto& p : points) {
+    const cv::Point2d q = t.ToOriginal(cv::Point2d(p.x, p.y));
+    p = cv::Point2f(static_cast<float>(q.x), static_cast<float>(q.y));
+  }
+}
+
+// Points of a view back in the pixels of the image it was made from.
+void MapFromView(std::vector<cv::Point2f>& points, const ImageView& view) {
+  const cv::Matx33d back = view.from_image.inv();
+  for (auto& p : points) p = cv::Point2f(ApplyHomography(back, p));
+}
+
+// Keeps the matches whose flag is set.
+void KeepFlagged(Matches& m, const std::vector<bool>& keep) {
+  Matches kept;
+  kept.Reserve(m.size());
+  for (size_t i = 0; i < m.size(); ++i)
+    if (keep[i]) kept.Add(m.keypoints0[i], m.keypoints1[i], m.confidence[i]);
+  m = std::move(kept);
+}
+
+// Views smaller than this (shorter side, pixels) are skipped: nothing left to match.
+constexpr int kMinViewSide = 32;
+
+}  // namespace
+
+void MatcherOptions::Check() const {
+  resize.Check();
+  ETO_REQUIRE(max_features >= 8 && max_features <= 1000000,
+              "max_features must be between 8 and 1000000, got {}", max_features);
+  ETO_REQUIRE(ratio > 0.f && ratio <= 1.f, "ratio must be in (0, 1], got {}", ratio);
+  ETO_REQUIRE(orb_ratio > 0.f && orb_ratio <= 1.f, "orb_ratio must be in (0, 1], got {}",
+              orb_ratio);
+  ETO_REQUIRE(dtype == "f32" || dtype == "bf16", "dtype must be f32 or bf16, got '{}'", dtype);
+  inference.Check();
+  view_search.Check();
+  rewarp.Check();
+}
+
+Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
+  ETO_REQUIRE(!image0.empty(), "image 0 is empty");
+  ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  if (options_.view_search.HasViews() && Runs(options_.view_search.use))
+    return MatchViews(image0, image1);
+  return MatchFeatures(*Extract(image0), *Extract(image1));
+}
+
+std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
+  ETO_REQUIRE(!image.empty(), "the image is empty");
+  auto features = ExtractResized(ResizeImage(ToUint8(image), options_.resize));
+  features->original_size = image.size();
+  return features;
+}
+
+Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
+  const ViewSearchOptions& s = options_.view_search;
+  const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
+  const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
+  struct View {
+    int rotation;
+    double scale, tilt, direction;
+  };
+  std::vector<View> views;  // in search order
+  for (int rotation : s.rotations)
+    for (double scale : s.scales)
+      for (double tilt : s.tilts) {
+        if (tilt == 1.0) {  // no tilt has no direction: one view
+          views.push_back({rotation, scale, tilt, 0.0});
+          continue;
+        }
+        for (double direction : s.tilt_directions)
+          views.push_back({rotation, scale, tilt, direction});
+      }
+  // Image 1 is only ever shrunk or narrowed, never turned: one view (and its features) per
+  // (scale, narrowing, direction).
+  struct Image1View {
+    ImageView view;
+    std::shared_ptr<ImageFeatures> features;  // made once the view is big enough to match
+  };
+  std::map<std::tuple<double, double, double>, Image1View> image1_views;
+  Matches best;
+  int best_inliers = -1;
+  for (const auto& [rotation, scale, tilt, direction] : views) {
+    const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
+    const double direction1 = narrow1 < 1 ? direction : 0.0;
+    auto [it, made] = image1_views.try_emplace({scale1, narrow1, direction1});
+    if (made) it->second.view = MakeView(r1.Valid(), scale1, 0, narrow1, direction1);
+    Image1View& i1 = it->second;
+    const ImageView& v1 = i1.view;
+    const ImageView v0 =
+        MakeView(r0.Valid(), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt), direction);
+    if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
+      continue;
+    if (!i1.features) i1.features = ExtractAsIs(v1.image);
+    Matches m = MatchExtracted(*ExtractAsIs(v0.image), *i1.features);
+    MapFromView(m.keypoints0, v0);  // into the resized images' pixels
+    MapFromView(m.keypoints1, v1);
+    const int inliers = FundamentalInliers(m.keypoints0, m.keypoints1, s.ransac_px);
+    const bool accepted = inliers >= s.min_inliers &&
+                          inliers >= s.accept_inlier_ratio * static_cast<double>(m.size());
+    if (inliers > best_inliers) {
+      best_inliers = inliers;
+      best = std::move(m);
+    }
+    if (accepted) break;
+  }
+  if (Runs(options_.rewarp.use)) {
+    // Image 1's unshrunk view is image 1 itself: its features, if made, serve the rewarp.
+    const auto unshrunk = image1_views.find({1.0, 1.0, 0.0});
+    const ImageFeatures* features1 =
+        unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
+    best = Rewarped(r0.Valid(), r1.Valid(), std::move(best), features1);
+  }
+  MapToOriginal(best.keypoints0, r0.transform);
+  MapToOriginal(best.keypoints1, r1.transform);
+  return best;
+}
+
+Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
+  Matches m = MatchExtracted(features0, features1);
+  if (Runs(options_.rewarp.use))
+    m = Rewarped(features0.resized.Valid(), features1.resized.Valid(), std::move(m), &features1);
+  MapToOriginal(m.keypoints0, features0.resized.transform);
+  MapToOriginal(m.keypoints1, features1.resized.transform);
+  return m;
+}
+
+bool Matcher::Runs(StageUse use) const {
+  return use == StageUse::kOn || (use == StageUse::kAuto && StagesByDefault());
+}
+
+Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
+                          const ImageFeatures* features1) {
+  const RewarpOptions& o = options_.rewarp;
+  const std::optional<RewarpPlan> plan =
+      PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), o);
+  if (!plan) return first;
+  const ImageView view = WarpView(image0, plan->H, image1.size());
+  std::shared_ptr<ImageFeatures> made;  // image 1's extract, when not given
+  if (!features1) {
+    made = ExtractAsIs(image1);
+    features1 = made.get();
+  }
+  Matches second = MatchExtracted(*ExtractAsIs(view.image), *features1);
+  // Image 0's keypoints back in its own pixels; those off it matched the black surround (or
+  // the edge of the warp) and go.
+  MapFromView(second.keypoints0, view);
+  std::vector<bool> inside(second.size());
+  for (size_t i = 0; i < second.size(); ++i) {
+    const cv::Point2f& p = second.keypoints0[i];
+    inside[i] = p.x >= 0 && p.y >= 0 && p.x <= image0.cols - 1 && p.y <= image0.rows - 1;
+  }
+  KeepFlagged(second, inside);
+  const bool planar = plan->inliers >= o.planar_share * static_cast<double>(first.size());
+  const double compare_px = planar ? o.compare_px : o.ransac_px;
+  if (FundamentalInliers(second.keypoints0, second.keypoints1, compare_px) <=
+      FundamentalInliers(first.keypoints0, first.keypoints1, compare_px))
+    return first;
+  return second;
+}
+
+std::shared_ptr<ImageFeatures> Matcher::ExtractAsIs(const cv::Mat& image) {
+  return ExtractResized(ResizedImage{image, image.size(), ImageTransform{}});
+}
+
+std::shared_ptr<ImageFeatures> Matcher::ExtractResized(ResizedImage resized) {
+  auto features = std::make_shared<ImageFeatures>();
+  features->resized = std::move(resized);
+  return features;
+}
+
+Matches Matcher::MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1) {
+  return MatchResized(features0.resized.image, features1.resized.image);
+}
+
+}  // namespace eto
