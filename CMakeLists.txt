@@ -76,6 +76,7 @@ set(ETO_UTIL_SOURCES
   src/eto/util/fs.cc
   src/eto/util/framed_file.cc
   src/eto/util/progress.cc
+  src/eto/util/profile.cc
 )
 set(ETO_CORE_SOURCES ${ETO_UTIL_SOURCES} src/eto/eval/metrics.cc)
 if(NOT ETO_WITH_OPENCV)
@@ -187,6 +188,7 @@ add_executable(eto
   src/eto/cli/eval_command.cc
   src/eto/cli/model_command.cc
   src/eto/cli/bench_command.cc
+  src/eto/cli/pipeline_bench.cc
   src/eto/cli/train_command.cc
   src/eto/cli/plot_command.cc
   src/eto/cli/match_pairs_command.cc
@@ -263,6 +265,7 @@ if(ETO_BUILD_TESTS)
     src/eto/testing/cli_run.cc
     src/eto/testing/mutate.cc
     src/eto/util/fs_test.cc
+    src/eto/util/profile_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc
     src/eto/geometry/homography_test.cc

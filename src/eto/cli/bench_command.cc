@@ -1,5 +1,7 @@
 // eto bench [--size WxH] [--variants full,base8-basic,...] [--network small] [--model FILE]
 //           [--dtype f32|bf16] [--device cpu] [--iters N] [--warmup N] [--json OUT]
+// eto bench --pipeline PAIRS [--methods eto,sift] [--presets fast,default,...] ...: the whole
+//           pipeline per pair (eto/cli/pipeline_bench.h; the OpenCV build only)
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
@@ -17,6 +19,9 @@
 #include "eto/util/fs.h"
 #include "eto/util/runtime.h"
 #include "eto/util/timer.h"
+#ifdef ETO_WITH_OPENCV
+#include "eto/cli/pipeline_bench.h"
+#endif
 
 namespace eto::cli {
 
@@ -206,7 +211,35 @@ void AddBenchCommand(CLI::App& app) {
                 "refine only the candidates that pass the coarse checks (default: refine every "
                 "candidate, the same work for every variant)");
   cmd->add_option("--json", a->json, "write the figures as JSON");
+#ifdef ETO_WITH_OPENCV
+  auto p = std::make_shared<PipelineBenchArgs>();
+  p->matcher.resize = "max:640";
+  cmd->add_option("--pipeline", p->pairs,
+                  "time the whole pipeline (decode, matcher stages, estimator) per pair over "
+                  "this pair list (image paths first on each line) instead of the network");
+  cmd->add_option("--images", p->images,
+                  "--pipeline: folder the pair list's names are relative to (default: the "
+                  "list's folder)");
+  cmd->add_option("--methods", p->methods, "--pipeline: methods to time")->capture_default_str();
+  cmd->add_option("--presets", p->presets, "--pipeline: eto presets to time")
+      ->capture_default_str();
+  cmd->add_option("--resize", p->matcher.resize, "--pipeline: resize before matching")
+      ->capture_default_str();
+  cmd->add_option("--limit", p->limit, "--pipeline: time the first N pairs only (0: all)")
+      ->capture_default_str();
+  cmd->callback([a, p, cmd] {
+    if (p->pairs.empty()) return RunBench(*a);
+    p->matcher.model = a->model;
+    p->matcher.dtype = a->dtype;
+    p->matcher.device = a->device;
+    p->matcher.sets = a->sets;
+    p->json = a->json;
+    p->warmup = cmd->count("--warmup") ? a->warmup : 1;
+    RunPipelineBench(*p);
+  });
+#else
   cmd->callback([a] { RunBench(*a); });
+#endif
 }
 
 }  // namespace eto::cli

@@ -134,6 +134,58 @@ TEST_F(Cli, EvalHomographyWritesReportAndRejectsMalformedPairs) {
   EXPECT_NE(r.output.find("expected 38 tokens"), std::string::npos) << r.output;
 }
 
+// `eto bench --pipeline` times every stage of each method and preset over a pair list; the
+// stages of a pair add up to no more than its time.
+TEST_F(Cli, BenchPipelineTimesEveryStage) {
+  WriteFileAtomic(dir_ + "/pairs.txt",
+                  "# name0 name1 [anything]\na.png b.png 1 2 3\nb.png a.png\n");
+  CliRun r = Eto(fmt::format(
+      "--threads 2 bench --pipeline {0}/pairs.txt --methods eto,sift --presets fast,default "
+      "--json {0}/p.json",
+      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("median"), std::string::npos) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/p.json", "json"));
+  EXPECT_EQ(j["pairs"], 2);
+  EXPECT_EQ(j["resize"], "max:640");
+  ASSERT_EQ(j["rows"].size(), 3u);
+  for (const auto& row : j["rows"]) {
+    SCOPED_TRACE(row.dump());
+    const double median = row["median_ms"], p90 = row["p90_ms"];
+    EXPECT_GT(median, 0);
+    EXPECT_GE(p90, median);
+    double stages = 0, pairs = 0;
+    for (const auto& [stage, ms] : row["mean_stage_ms"].items()) stages += ms.get<double>();
+    for (const auto& ms : row["pair_ms"]) pairs += ms.get<double>() / 2;
+    EXPECT_LE(stages, pairs * 1.001);
+    EXPECT_GT(stages, pairs * 0.5);  // the stages account for most of the time
+    for (const char* stage : {"decode", "resize", "estimator"})
+      EXPECT_TRUE(row["mean_stage_ms"].contains(stage)) << stage;
+  }
+  const auto& fast = j["rows"][0];
+  EXPECT_EQ(fast["method"], "eto");
+  EXPECT_EQ(fast["preset"], "fast");
+  for (const char* stage : {"backbone", "transformer", "refinement", "patch alignment"})
+    EXPECT_TRUE(fast["mean_stage_ms"].contains(stage)) << stage;
+  EXPECT_EQ(fast["passes_per_pair"], 1.0);  // fast: one pass, no rewarp
+  EXPECT_GE(j["rows"][1]["passes_per_pair"].get<double>(), 1.0);
+  const auto& sift = j["rows"][2];
+  EXPECT_EQ(sift["method"], "sift");
+  EXPECT_TRUE(sift["mean_stage_ms"].contains("detect"));
+  EXPECT_TRUE(sift["mean_stage_ms"].contains("descriptor matching"));
+  EXPECT_FALSE(sift["mean_stage_ms"].contains("backbone"));
+
+  r = Eto(fmt::format("bench --pipeline {0}/pairs.txt --methods eto --presets quick", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("fast"), std::string::npos) << r.output;  // names the presets
+  r = Eto(fmt::format("bench --pipeline {0}/none.txt", dir_));
+  EXPECT_EQ(r.status, 2) << r.output;
+  WriteFileAtomic(dir_ + "/one.txt", "a.png\n");
+  r = Eto(fmt::format("bench --pipeline {0}/one.txt --methods sift", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("one.txt:1"), std::string::npos) << r.output;
+}
+
 // `eto validate` runs a recipe's validation (held-apart photos) on a weights file, on as many
 // pairs as asked and with the thresholds asked; a missing model or a bad threshold is a usage
 // error.

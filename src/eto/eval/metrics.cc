@@ -46,4 +46,14 @@ double Median(std::vector<double> values) {
   return 0.5 * (lo + hi);
 }
 
+double Quantile(std::vector<double> values, double q) {
+  ETO_REQUIRE(q >= 0 && q <= 1, "quantile must be in [0, 1], got {}", q);
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double at = q * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(at));
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (at - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
 }  // namespace eto

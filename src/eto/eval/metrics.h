@@ -22,4 +22,8 @@ nlohmann::json FiniteOrNull(double value);
 // Median of values (0 for an empty list).
 double Median(std::vector<double> values);
 
+// The q-quantile of values (q in [0, 1]), linearly interpolated between the sorted values
+// (numpy's default): Quantile(v, 0.5) == Median(v). 0 for an empty list.
+double Quantile(std::vector<double> values, double q);
+
 }  // namespace eto

@@ -4,6 +4,8 @@
 
 #include <limits>
 
+#include "eto/util/check.h"
+
 namespace eto {
 namespace {
 
@@ -28,6 +30,17 @@ TEST(Metrics, FractionAndMedian) {
   EXPECT_DOUBLE_EQ(Median({3, 1, 2}), 2.0);
   EXPECT_DOUBLE_EQ(Median({4, 1, 3, 2}), 2.5);
   EXPECT_DOUBLE_EQ(Median({}), 0.0);
+}
+
+TEST(Metrics, QuantileInterpolatesLikeNumpy) {
+  EXPECT_DOUBLE_EQ(Quantile({3, 1, 2}, 0.5), 2.0);
+  EXPECT_DOUBLE_EQ(Quantile({4, 1, 3, 2}, 0.5), 2.5);
+  EXPECT_DOUBLE_EQ(Quantile({1, 2, 3, 4, 5, 6, 7, 8, 9, 10}, 0.9), 9.1);  // numpy: 9.1
+  EXPECT_DOUBLE_EQ(Quantile({5}, 0.9), 5.0);
+  EXPECT_DOUBLE_EQ(Quantile({2, 1}, 0.0), 1.0);
+  EXPECT_DOUBLE_EQ(Quantile({2, 1}, 1.0), 2.0);
+  EXPECT_DOUBLE_EQ(Quantile({}, 0.9), 0.0);
+  EXPECT_THROW(Quantile({1, 2}, 1.5), InvalidInput);
 }
 
 }  // namespace

@@ -63,12 +63,14 @@ std::vector<std::string> ListImages(const std::string& dir, const std::string& w
   std::error_code ec;
   ETO_REQUIRE(fs::is_directory(dir, ec), "{} '{}' does not exist or is not a folder", what, dir);
   std::vector<std::string> names;
+  const fs::path root = fs::path(dir).lexically_normal();
   fs::recursive_directory_iterator it(dir, fs::directory_options::skip_permission_denied, ec);
   ETO_REQUIRE(!ec, "cannot read {} '{}': {}", what, dir, ec.message());
   for (const fs::recursive_directory_iterator end; it != end; it.increment(ec)) {
     ETO_REQUIRE(!ec, "cannot read {} '{}': {}", what, dir, ec.message());
     if (!it->is_regular_file(ec) || !IsImageFile(it->path())) continue;
-    names.push_back(fs::relative(it->path(), dir).generic_string());
+    // The name as listed, not its target's: a linked image keeps its own name.
+    names.push_back(it->path().lexically_normal().lexically_relative(root).generic_string());
   }
   ETO_REQUIRE(!names.empty(),
               "{} '{}' holds no image (jpg, jpeg, png, bmp, tif, tiff, webp, ppm, pgm, pnm)", what,

@@ -162,6 +162,15 @@ TEST(ListImages, RecursiveSortedAndErrors) {
   for (const char* n : {"b.JPG", "a.png", "sub/c.tif", "notes.txt"})
     WriteFileAtomic(dir + "/" + n, "x");
   EXPECT_EQ(ListImages(dir), (std::vector<std::string>{"a.png", "b.JPG", "sub/c.tif"}));
+  EXPECT_EQ(ListImages(dir + "/"), ListImages(dir));
+  EXPECT_EQ(ListImages(dir + "/./sub/.."), ListImages(dir));
+  // Linked images keep their own names (not their targets'); a dangling link is no image.
+  std::filesystem::create_directories(dir + "/links");
+  std::filesystem::create_symlink(dir + "/a.png", dir + "/links/x.png");
+  std::filesystem::create_symlink("../sub/c.tif", dir + "/links/y.tif");
+  std::filesystem::create_symlink(dir + "/gone.png", dir + "/links/z.png");
+  EXPECT_EQ(ListImages(dir + "/links"), (std::vector<std::string>{"x.png", "y.tif"}));
+  std::filesystem::remove_all(dir + "/links");
   EXPECT_THROW(ListImages(dir + "/missing"), InvalidInput);
   EXPECT_THROW(ListImages(dir + "/sub/c.tif"), InvalidInput);
   std::filesystem::create_directories(dir + "/empty");

@@ -5,6 +5,7 @@
 #include <algorithm>
 
 #include "eto/util/check.h"
+#include "eto/util/profile.h"
 
 namespace eto {
 
@@ -50,6 +51,7 @@ class ClassicalMatcher final : public Matcher {
   }
 
   std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
+    StageTimer timer("detect");
     auto f = std::make_shared<KeypointFeatures>();
     Detect(resized.image, f->keypoints, f->descriptors);
     f->resized = std::move(resized);
@@ -60,6 +62,7 @@ class ClassicalMatcher final : public Matcher {
     const auto& f0 = dynamic_cast<const KeypointFeatures&>(features0);
     const auto& f1 = dynamic_cast<const KeypointFeatures&>(features1);
     const auto &kp0 = f0.keypoints, &kp1 = f1.keypoints;
+    StageTimer timer("descriptor matching");
     Matches out;
     if (kp0.size() < 2 || kp1.size() < 2) return out;
 

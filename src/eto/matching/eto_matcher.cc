@@ -6,6 +6,7 @@
 #include "eto/model/layers.h"
 #include "eto/model/weights.h"
 #include "eto/util/check.h"
+#include "eto/util/profile.h"
 
 namespace eto::model {
 
@@ -60,6 +61,7 @@ class EtoMatcher final : public Matcher {
   }
 
   std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
+    StageTimer timer("backbone");
     auto f = std::make_shared<NetworkFeatures>();
     f->padded = PadForNetwork(resized.image);
     torch::InferenceMode guard;
@@ -74,6 +76,7 @@ class EtoMatcher final : public Matcher {
     const auto& f0 = dynamic_cast<const NetworkFeatures&>(features0);
     const auto& f1 = dynamic_cast<const NetworkFeatures&>(features1);
     torch::InferenceMode guard;
+    CountEvent("network passes");
     return FinalMatches(network_->forward_features(f0.features, f1.features, ValidSize(f0.padded),
                                                    ValidSize(f1.padded)),
                         0, f0.resized.image, f1.resized.image, Alignment());
@@ -105,13 +108,16 @@ class EtoMatcher final : public Matcher {
 Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::Mat& image1,
                          const torch::Device& device, bool bf16,
                          const PatchAlignmentOptions* alignment, StageTimes* times) {
+  StageTimer inputs("backbone");  // padding and tensors; forward() times the rest
   const ResizedImage p0 = PadForNetwork(image0), p1 = PadForNetwork(image1);
   const int channels = network->config().in_channels;
   torch::InferenceMode guard;
+  CountEvent("network passes");
+  const torch::Tensor t0 = ImageToTensor(p0.image, channels, device);
+  const torch::Tensor t1 = ImageToTensor(p1.image, channels, device);
+  inputs.Stop();
   network->SetBf16(bf16);
-  const NetworkOutput out = network->forward(ImageToTensor(p0.image, channels, device),
-                                             ImageToTensor(p1.image, channels, device),
-                                             ValidSize(p0), ValidSize(p1), times);
+  const NetworkOutput out = network->forward(t0, t1, ValidSize(p0), ValidSize(p1), times);
   return FinalMatches(out, 0, image0, image1, alignment);
 }
 
@@ -143,7 +149,10 @@ std::vector<cv::Matx22f> KeptJacobians(const NetworkOutput& out, int64_t b) {
 
 Matches FinalMatches(const NetworkOutput& out, int64_t b, const cv::Mat& image0,
                      const cv::Mat& image1, const PatchAlignmentOptions* alignment) {
+  StageTimer readout("readout");
   Matches m = KeptMatches(out, b);
+  readout.Stop();
+  StageTimer align("patch alignment");
   if (alignment) AlignPatches(image0, image1, KeptJacobians(out, b), m, *alignment);
   return m;
 }

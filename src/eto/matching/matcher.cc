@@ -6,6 +6,7 @@
 
 #include "eto/geometry/homography.h"
 #include "eto/util/check.h"
+#include "eto/util/profile.h"
 
 namespace eto {
 
@@ -62,15 +63,20 @@ Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
 
 std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
   ETO_REQUIRE(!image.empty(), "the image is empty");
-  auto features = ExtractResized(ResizeImage(ToUint8(image), options_.resize));
+  StageTimer resize("resize");
+  ResizedImage resized = ResizeImage(ToUint8(image), options_.resize);
+  resize.Stop();
+  auto features = ExtractResized(std::move(resized));
   features->original_size = image.size();
   return features;
 }
 
 Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   const ViewSearchOptions& s = options_.view_search;
+  StageTimer resize("resize");
   const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
   const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
+  resize.Stop();
   struct View {
     int rotation;
     double scale, tilt, direction;
@@ -98,6 +104,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
   for (const auto& [rotation, scale, tilt, direction] : views) {
     const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
     const double direction1 = narrow1 < 1 ? direction : 0.0;
+    StageTimer search("view search");
     auto [it, made] = image1_views.try_emplace({scale1, narrow1, direction1});
     if (made) it->second.view = MakeView(r1.Valid(), scale1, 0, narrow1, direction1);
     Image1View& i1 = it->second;
@@ -106,8 +113,11 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
         MakeView(r0.Valid(), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt), direction);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
+    search.Stop();
+    CountEvent("views");
     if (!i1.features) i1.features = ExtractAsIs(v1.image);
     Matches m = MatchExtracted(*ExtractAsIs(v0.image), *i1.features);
+    StageTimer check("view search");
     MapFromView(m.keypoints0, v0);  // into the resized images' pixels
     MapFromView(m.keypoints1, v1);
     const int inliers = FundamentalInliers(m.keypoints0, m.keypoints1, s.ransac_px);
@@ -147,16 +157,20 @@ bool Matcher::Runs(StageUse use) const {
 Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
                           const ImageFeatures* features1) {
   const RewarpOptions& o = options_.rewarp;
+  StageTimer planning("rewarp");
   const std::optional<RewarpPlan> plan =
       PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), o);
   if (!plan) return first;
   const ImageView view = WarpView(image0, plan->H, image1.size());
+  planning.Stop();
+  CountEvent("rewarps");
   std::shared_ptr<ImageFeatures> made;  // image 1's extract, when not given
   if (!features1) {
     made = ExtractAsIs(image1);
     features1 = made.get();
   }
   Matches second = MatchExtracted(*ExtractAsIs(view.image), *features1);
+  StageTimer comparing("rewarp");
   // Image 0's keypoints back in its own pixels; those off it matched the black surround (or
   // the edge of the warp) and go.
   MapFromView(second.keypoints0, view);

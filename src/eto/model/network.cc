@@ -7,13 +7,18 @@
 #include "eto/model/grid.h"
 #include "eto/model/loftr_coarse.h"
 #include "eto/util/check.h"
+#include "eto/util/profile.h"
 
 namespace eto::model {
 
 // Records the time since the previous mark under a stage name (synchronising CUDA).
 class StageClock {
  public:
-  StageClock(StageTimes* times, const torch::Device& device) : times_(times), device_(device) {
+  StageClock(StageTimes* times, const torch::Device& device)
+      : times_(times             ? times
+               : ActiveProfile() ? &ActiveProfile()->ms
+                                 : nullptr),
+        device_(device) {
     start_ = std::chrono::steady_clock::now();
   }
   void Mark(const std::string& stage) {

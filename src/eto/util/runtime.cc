@@ -4,7 +4,12 @@
 #include <malloc.h>
 #include <sched.h>
 
+#include <atomic>
 #include <thread>
+
+#ifdef ETO_WITH_OPENCV
+#include <opencv2/core/utility.hpp>
+#endif
 
 namespace eto {
 
@@ -29,7 +34,16 @@ int AvailableCores() {
 
 void SetNumThreads(int threads) {
   if (threads <= 0) threads = AvailableCores();
-  at::set_num_threads(threads);
+  // torch's OpenMP threads (which OpenBLAS's OpenMP build shares): a count OpenMP keeps per
+  // calling thread. Only when it changes: setting it also empties oneDNN's cache of compiled
+  // kernels, which every later pass would then rebuild.
+  if (at::get_num_threads() != threads) at::set_num_threads(threads);
+#ifdef ETO_WITH_OPENCV
+  // OpenCV's own pool (TBB in Debian's build: SIFT, warps, RANSAC) is one for the process, and
+  // remaking it waits for the work in it: only when the count changes.
+  static std::atomic<int> opencv_threads{-1};
+  if (opencv_threads.exchange(threads) != threads) cv::setNumThreads(threads);
+#endif
 }
 
 }  // namespace eto

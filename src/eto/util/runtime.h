@@ -16,7 +16,9 @@ int AvailableCores();
 // torch's current intra-op thread count.
 int NumThreads();
 
-// Sets torch's intra-op thread count (<= 0: the number of cores).
+// Sets the thread count of every pool eto's work runs on (<= 0: the number of cores):
+// torch's intra-op OpenMP threads (and so OpenBLAS's, built on OpenMP) and, in the OpenCV
+// build, OpenCV's. Two matchers on two threads with 1 each then use one core each.
 void SetNumThreads(int threads);
 
 }  // namespace eto
