@@ -118,6 +118,7 @@ set(ETO_MATCH_SOURCES ${ETO_UTIL_SOURCES}
 )
 set(ETO_EVAL_SOURCES
   src/eto/data/pairs.cc
+  src/eto/data/colmap_model.cc
   src/eto/eval/metrics.cc
   src/eto/eval/homography_eval.cc
   src/eto/eval/pose_eval.cc
@@ -277,6 +278,7 @@ if(ETO_BUILD_TESTS)
     src/eto/matching/factory_test.cc
     src/eto/eval/metrics_test.cc
     src/eto/data/pairs_test.cc
+    src/eto/data/colmap_model_test.cc
     src/eto/eval/eval_test.cc
     src/eto/cli/cli_test.cc
     src/eto/model/hypothesis_geometry_test.cc

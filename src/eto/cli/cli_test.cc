@@ -4,11 +4,13 @@
 
 #include <filesystem>
 
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <nlohmann/json.hpp>
 
+#include "eto/data/colmap_model.h"
 #include "eto/data/pairs.h"
 #include "eto/io/image_io.h"
 #include "eto/matching/factory.h"
@@ -184,6 +186,64 @@ TEST_F(Cli, BenchPipelineTimesEveryStage) {
   r = Eto(fmt::format("bench --pipeline {0}/one.txt --methods sift", dir_));
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.output.find("one.txt:1"), std::string::npos) << r.output;
+}
+
+// `eto eval pose --scenes`: scenes given by a SuperGlue pair list or by a COLMAP model with a
+// plain pair list give the same per-pair figures, and the pooled figures cover both.
+TEST_F(Cli, EvalPoseOverScenesFromPairListsAndColmapModels) {
+  namespace fs = std::filesystem;
+  // A textured plane 5 m in front of camera 0; camera 1 turned and moved: image 1 is image 0
+  // through the plane's homography.
+  const cv::Matx33d K(500, 0, 320, 0, 500, 240, 0, 0, 1);
+  cv::Matx33d R;
+  cv::Rodrigues(cv::Vec3d(0.02, 0.12, -0.03), R);
+  const cv::Vec3d t(-0.6, 0.05, 0.1);
+  const cv::Matx33d H = K * (R + t * cv::Vec3d(0, 0, 1).t() * (1.0 / 5)) * K.inv();
+  const cv::Mat a = testing::MakeTexturedImage({640, 480}, 44);
+  for (const char* scene : {"sA", "sB"}) {
+    fs::create_directories(fmt::format("{}/{}/images", dir_, scene));
+    cv::imwrite(fmt::format("{}/{}/images/a.png", dir_, scene), a);
+    cv::imwrite(fmt::format("{}/{}/images/b.png", dir_, scene),
+                testing::WarpImage(a, H, {640, 480}));
+  }
+  std::string line = "images/a.png images/b.png 0 0";
+  for (int k = 0; k < 2; ++k)
+    for (int i = 0; i < 9; ++i) line += fmt::format(" {:.17g}", K.val[i]);
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c)
+      line += fmt::format(" {:.17g}", r < 3 ? (c < 3 ? R(r, c) : t[r]) : (c == 3 ? 1.0 : 0.0));
+  WriteFileAtomic(dir_ + "/sA/pairs_with_gt.txt", line + "\n");
+  ColmapModel model;
+  model.cameras[1] = {1, "PINHOLE", 640, 480, {500, 500, 320, 240}};
+  model.images[1] = {1, {1, 0, 0, 0}, {0, 0, 0}, 1, "a.png", {}, {}};
+  model.images[2] = {2, RotationToQuaternion(R), t, 1, "b.png", {}, {}};
+  WriteColmapModelText(model, dir_ + "/sB/sparse");
+  WriteFileAtomic(dir_ + "/sB/pairs.txt", "a.png b.png\n");
+
+  CliRun r = Eto(fmt::format(
+      "eval pose --scenes {0}/sA,{0}/sB --method sift --resize none -q --json {0}/r.json", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("pooled over 2 scenes"), std::string::npos) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(dir_ + "/r.json", "json"));
+  EXPECT_EQ(j["pairs"], 2);
+  ASSERT_TRUE(j["scenes"].contains("sA") && j["scenes"].contains("sB")) << j.dump();
+  const auto& pa = j["scenes"]["sA"]["per_pair"][0];
+  const auto& pb = j["scenes"]["sB"]["per_pair"][0];
+  EXPECT_EQ(pa["scene"], "sA");
+  EXPECT_EQ(pa["pose_error_deg"], pb["pose_error_deg"]);  // the same pair, the same truth
+  EXPECT_LT(pa["pose_error_deg"].get<double>(), 5.0);
+  EXPECT_EQ(j["per_pair"][1]["scene"], "sB");
+
+  EXPECT_EQ(
+      Eto(fmt::format("eval pose --scenes {0}/sA --pairs {0}/sA/pairs_with_gt.txt", dir_)).status,
+      2);
+  r = Eto(fmt::format("eval pose --scenes {0}", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("neither pairs_with_gt.txt"), std::string::npos) << r.output;
+  WriteFileAtomic(dir_ + "/sB/pairs.txt", "a.png c.png\n");
+  r = Eto(fmt::format("eval pose --scenes {0}/sB", dir_));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.output.find("'c.png' is not in the COLMAP model"), std::string::npos) << r.output;
 }
 
 // `eto validate` runs a recipe's validation (held-apart photos) on a weights file, on as many

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "eto/cli/commands.h"
+#include "eto/data/colmap_model.h"
 #include "eto/eval/homography_eval.h"
 #include "eto/eval/metrics.h"
 #include "eto/eval/pose_eval.h"
@@ -26,6 +27,8 @@ namespace {
 
 struct EvalArgs {
   std::string pairs, images, json, plot, resize, estimator = "ransac";
+  std::vector<std::string> scenes;  // eval pose only
+  double model_pixel_centre = 0.5;
   double ransac_px = 0.0;
   int warmup = 1;
   bool quiet = false;
@@ -56,9 +59,11 @@ Series CumulativeCurve(const std::string& name, const std::vector<double>& error
 // The axes and title of --plot.
 PlotOptions ErrorPlot(const EvalArgs& args, size_t pairs, const std::string& x_label) {
   PlotOptions plot;
-  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px",
-                           std::filesystem::path(args.pairs).filename().string(), pairs,
-                           args.resize, args.estimator, args.ransac_px);
+  const std::string set = args.pairs.empty()
+                              ? fmt::format("{} scenes", args.scenes.size())
+                              : std::filesystem::path(args.pairs).filename().string();
+  plot.title = fmt::format("{}: {} pairs, resize {}, {} {} px", set, pairs, args.resize,
+                           args.estimator, args.ransac_px);
   plot.x_label = x_label;
   plot.y_label = "% of pairs below";
   return plot;
@@ -98,7 +103,7 @@ void RunForEachMethod(const EvalArgs& args, const PlotOptions& plot, Evaluate ev
 }
 
 void AddCommonFlags(CLI::App* cmd, EvalArgs& args, const std::string& resize_help) {
-  cmd->add_option("--pairs", args.pairs, "pairs file")->required();
+  cmd->add_option("--pairs", args.pairs, "pairs file");
   cmd->add_option("--images", args.images,
                   "folder the image paths are relative to (default: the "
                   "folder of the pairs file)");
@@ -118,6 +123,7 @@ void AddCommonFlags(CLI::App* cmd, EvalArgs& args, const std::string& resize_hel
 }
 
 void RunHomography(const EvalArgs& args) {
+  ETO_REQUIRE(!args.pairs.empty(), "--pairs FILE is required");
   HomographyEvalOptions options;
   options.resize = ResizeOptions::Parse(args.resize);
   options.homography.threshold_px = args.ransac_px;
@@ -136,6 +142,61 @@ void RunHomography(const EvalArgs& args) {
   });
 }
 
+// A scene folder's pose pairs: SCENE/pairs_with_gt.txt (names relative to SCENE), or a
+// COLMAP model SCENE/sparse (text or binary) with a plain pair list SCENE/pairs.txt (names as
+// in the model, images in SCENE/images).
+std::vector<PosePair> ScenePairs(const std::string& scene, double pixel_centre) {
+  namespace fs = std::filesystem;
+  const fs::path dir(scene);
+  std::error_code ec;
+  ETO_REQUIRE(fs::is_directory(dir, ec), "scene folder '{}' does not exist", scene);
+  std::vector<PosePair> pairs;
+  if (fs::exists(dir / "pairs_with_gt.txt", ec)) {
+    pairs = ReadPosePairs((dir / "pairs_with_gt.txt").string(), scene);
+  } else {
+    ETO_REQUIRE(fs::exists(dir / "sparse", ec) && fs::exists(dir / "pairs.txt", ec),
+                "scene folder '{}' has neither pairs_with_gt.txt nor a COLMAP model sparse/ with "
+                "a pair list pairs.txt",
+                scene);
+    const ColmapModel model = ReadColmapModel((dir / "sparse").string(), pixel_centre);
+    const auto names = ReadNamePairs((dir / "pairs.txt").string());
+    pairs = PosePairsFromModel(model, names, (dir / "images").string());
+  }
+  return pairs;
+}
+
+// eval pose --scenes: each method on each scene, then the pooled figures of all their pairs.
+void RunPoseScenes(const EvalArgs& args, const PoseEvalOptions& options) {
+  std::vector<std::pair<std::string, std::vector<PosePair>>> scenes;
+  size_t total = 0;
+  for (const auto& dir : args.scenes) {
+    const std::string name = std::filesystem::path(dir).lexically_normal().filename().string();
+    scenes.emplace_back(name.empty() ? dir : name, ScenePairs(dir, args.model_pixel_centre));
+    total += scenes.back().second.size();
+  }
+  const PlotOptions plot =
+      ErrorPlot(args, total, "pose error: max(rotation, translation) (degrees)");
+  RunForEachMethod(args, plot, [&](Matcher& matcher, std::vector<Series>& curves) {
+    std::vector<PoseEvalReport> reports;
+    nlohmann::json per_scene = nlohmann::json::object();
+    for (const auto& [name, pairs] : scenes) {
+      PoseEvalReport r = EvaluatePose(matcher, pairs, options, !args.quiet);
+      for (auto& row : r.per_pair) row.scene = name;
+      fmt::print("scene {}: {}", name, FormatTable(r));
+      per_scene[name] = ToJson(r);
+      reports.push_back(std::move(r));
+    }
+    const PoseEvalReport pooled = PoolPoseReports(reports);
+    fmt::print("pooled over {} scenes: {}\n", scenes.size(), FormatTable(pooled));
+    std::vector<double> errors;
+    for (const auto& r : pooled.per_pair) errors.push_back(r.pose_error);
+    curves.push_back(CumulativeCurve(pooled.method, errors, 20.0));
+    nlohmann::json j = ToJson(pooled);
+    j["scenes"] = per_scene;
+    return j;
+  });
+}
+
 void RunPose(const EvalArgs& args) {
   PoseEvalOptions options;
   options.resize = ResizeOptions::Parse(args.resize);
@@ -143,6 +204,9 @@ void RunPose(const EvalArgs& args) {
   options.pose.estimator = ParseRobustEstimator(args.estimator);
   options.warmup = args.warmup;
   options.Check();
+  ETO_REQUIRE(args.pairs.empty() != args.scenes.empty(),
+              "give exactly one of --pairs FILE and --scenes DIR[,DIR...]");
+  if (!args.scenes.empty()) return RunPoseScenes(args, options);
   const auto pairs = ReadPosePairs(args.pairs, args.images);
   const PlotOptions plot =
       ErrorPlot(args, pairs.size(), "pose error: max(rotation, translation) (degrees)");
@@ -176,6 +240,15 @@ void AddEvalCommand(CLI::App& app) {
   CLI::App* pc = eval->add_subcommand(
       "pose", "Relative pose protocol: AUC of the pose error at 5/10/20 degrees");
   AddCommonFlags(pc, *p, "resize both images (intrinsics follow): 640x480, 640, none");
+  pc->add_option("--scenes", p->scenes,
+                 "scene folders instead of --pairs (comma-separated): each with "
+                 "pairs_with_gt.txt, or a COLMAP model sparse/ and a pair list pairs.txt; "
+                 "per-scene and pooled figures")
+      ->delimiter(',');
+  pc->add_option("--model-pixel-centre", p->model_pixel_centre,
+                 "--scenes: where the COLMAP models put the top-left pixel's centre (COLMAP: "
+                 "0.5; eto and OpenCV: 0)")
+      ->capture_default_str();
   pc->callback([p] { RunPose(*p); });
 }
 

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "eto/data/pairs.h"
 #include "eto/eval/metrics.h"
 #include "eto/io/image_io.h"
 #include "eto/matching/factory.h"
@@ -39,31 +40,20 @@ std::vector<std::string> SplitList(const std::string& list, const char* what) {
   return out;
 }
 
-// The first two tokens of each line: image paths, relative to `root` (default: the pairs
-// file's folder). Homography and pose pair lists, COLMAP's and hloc's pair files all fit.
+// The pair list's image paths, relative to `root` (default: the list's folder).
 std::vector<std::pair<std::string, std::string>> ReadImagePairs(const std::string& path,
                                                                 const std::string& root) {
-  const std::string text = ReadTextFile(path, "pairs file");
   const std::filesystem::path base =
       root.empty() ? std::filesystem::path(path).parent_path() : std::filesystem::path(root);
-  std::vector<std::pair<std::string, std::string>> pairs;
-  std::stringstream lines(text);
-  std::string line;
-  int number = 0;
-  while (std::getline(lines, line)) {
-    ++number;
-    std::stringstream tokens(line);
-    std::string a, b;
-    if (!(tokens >> a) || a[0] == '#') continue;
-    ETO_REQUIRE(static_cast<bool>(tokens >> b), "{}:{}: a pair needs two image names, got '{}'",
-                path, number, line);
-    const auto resolve = [&](const std::string& name) {
-      const std::filesystem::path p(name);
-      return (p.is_absolute() ? p : base / p).string();
-    };
-    pairs.emplace_back(resolve(a), resolve(b));
+  const auto resolve = [&](const std::string& name) {
+    const std::filesystem::path p(name);
+    return (p.is_absolute() ? p : base / p).string();
+  };
+  auto pairs = ReadNamePairs(path);
+  for (auto& [a, b] : pairs) {
+    a = resolve(a);
+    b = resolve(b);
   }
-  ETO_REQUIRE(!pairs.empty(), "pairs file '{}' lists no pair", path);
   return pairs;
 }
 

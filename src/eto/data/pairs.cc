@@ -79,6 +79,16 @@ std::string DefaultRoot(const std::string& pairs_path, const std::string& image_
 
 }  // namespace
 
+std::vector<std::pair<std::string, std::string>> ReadNamePairs(const std::string& path) {
+  std::vector<std::pair<std::string, std::string>> pairs;
+  for (const Line& line : ReadLines(path)) {
+    ETO_REQUIRE(line.tokens.size() >= 2, "{}:{}: a pair needs two image names, got '{}'", path,
+                line.number, line.tokens[0]);
+    pairs.emplace_back(line.tokens[0], line.tokens[1]);
+  }
+  return pairs;
+}
+
 std::vector<HomographyPair> ReadHomographyPairs(const std::string& path,
                                                 const std::string& image_root) {
   const std::string root = DefaultRoot(path, image_root);

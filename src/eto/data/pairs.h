@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace eto {
@@ -36,6 +37,10 @@ struct PosePair {
   cv::Matx33d R;
   cv::Vec3d t;
 };
+
+// The first two tokens of each line: image names as written (further tokens are ignored, so
+// homography and pose lists, COLMAP's and hloc's pair files all fit).
+std::vector<std::pair<std::string, std::string>> ReadNamePairs(const std::string& path);
 
 std::vector<HomographyPair> ReadHomographyPairs(const std::string& path,
                                                 const std::string& image_root = "");

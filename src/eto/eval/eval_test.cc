@@ -7,13 +7,16 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <nlohmann/json.hpp>
+#include <limits>
 #include <random>
 
 #include "eto/eval/homography_eval.h"
+#include "eto/eval/metrics.h"
 #include "eto/eval/pose_eval.h"
 #include "eto/geometry/homography.h"
 #include "eto/matching/factory.h"
 #include "eto/testing/scratch.h"
+#include "eto/util/check.h"
 #include "eto/util/fs.h"
 
 namespace eto {
@@ -160,6 +163,35 @@ TEST(EvaluatePose, ScalesIntrinsicsWithTheImagesAndScoresAuc) {
   EXPECT_NE(FormatTable(rot).find("P@5px"), std::string::npos) << FormatTable(rot);
   EXPECT_NE(FormatTable(rot).find("n/a"), std::string::npos) << FormatTable(rot);
   EXPECT_TRUE(ToJson(rot)["epipolar_precision"]["1"].is_null());
+}
+
+// Pooled figures are those of all the scenes' pairs together: AUC over every error, the
+// precision averaged over the pairs that have one, the median over every time.
+TEST(EvaluatePose, PooledReportSummarisesEveryPair) {
+  const auto row = [](double error, double ms, int matches, double p1) {
+    PosePairResult r;
+    r.pose_error = error;
+    r.match_ms = ms;
+    r.num_matches = matches;
+    if (p1 >= 0) r.precision = {{1.0, p1}, {5.0, p1 + 10}};
+    return r;
+  };
+  PoseEvalReport a, b;
+  a.method = b.method = "sift";
+  a.per_pair = {row(1.0, 10, 100, 50), row(30.0, 20, 50, 20)};
+  b.per_pair = {row(std::numeric_limits<double>::infinity(), 40, 0, 0), row(4.0, 30, 10, -1)};
+  Summarize(a);
+  Summarize(b);
+  const PoseEvalReport pooled = PoolPoseReports({a, b});
+  ASSERT_EQ(pooled.per_pair.size(), 4u);
+  const std::vector<double> errors = {1.0, 30.0, std::numeric_limits<double>::infinity(), 4.0};
+  for (double t : {5.0, 10.0, 20.0})
+    EXPECT_DOUBLE_EQ(pooled.auc.at(t), 100.0 * CumulativeAuc(errors, t));
+  EXPECT_DOUBLE_EQ(pooled.precision.at(1.0), (50.0 + 20.0 + 0.0) / 3);  // 3 pairs have one
+  EXPECT_DOUBLE_EQ(pooled.median_ms, 25.0);
+  EXPECT_DOUBLE_EQ(pooled.mean_matches, 40.0);
+  EXPECT_DOUBLE_EQ(a.precision.at(5.0), 45.0);
+  EXPECT_THROW(PoolPoseReports({}), InvalidInput);
 }
 
 }  // namespace

@@ -32,10 +32,6 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
   report.method = matcher.Name();
   report.options = options;
   ProgressBar bar(show_progress ? pairs.size() : 0, "eval pose");
-  std::vector<double> errors, ms;
-  double matches = 0;
-  int epipolar_pairs = 0;
-  for (double t : options.precision_px) report.precision[t] = 0.0;
   for (size_t i = 0; i < pairs.size(); ++i) {
     const PosePair& pair = pairs[i];
     const ResizedImage im0 = ResizeImage(LoadImage(pair.image0), options.resize);
@@ -63,29 +59,51 @@ PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs
     // A pair without translation has no epipolar geometry: no precision for it.
     if (cv::norm(pair.t) > 1e-12) {
       const auto epi = EpipolarErrors(m.keypoints0, m.keypoints1, K0, K1, pair.R, pair.t);
-      for (double t : options.precision_px) {
-        row.precision[t] = 100.0 * FractionBelow(epi, t);
-        report.precision[t] += row.precision[t];
-      }
-      ++epipolar_pairs;
+      for (double t : options.precision_px) row.precision[t] = 100.0 * FractionBelow(epi, t);
     }
-    errors.push_back(row.pose_error);
-    ms.push_back(row.match_ms);
-    matches += row.num_matches;
     report.per_pair.push_back(row);
     if (show_progress)
       bar.Update(i + 1,
                  fmt::format("{} matches, pose err {:.1f}deg", row.num_matches, row.pose_error));
   }
   bar.Finish();
-  for (double t : options.auc_thresholds) report.auc[t] = 100.0 * CumulativeAuc(errors, t);
+  Summarize(report);
+  return report;
+}
+
+void Summarize(PoseEvalReport& report) {
+  std::vector<double> errors, ms;
+  double matches = 0;
+  int epipolar_pairs = 0;
+  report.precision.clear();
+  for (double t : report.options.precision_px) report.precision[t] = 0.0;
+  for (const PosePairResult& row : report.per_pair) {
+    errors.push_back(row.pose_error);
+    ms.push_back(row.match_ms);
+    matches += row.num_matches;
+    if (row.precision.empty()) continue;  // no translation: no epipolar geometry
+    for (auto& [t, sum] : report.precision) sum += row.precision.at(t);
+    ++epipolar_pairs;
+  }
+  report.auc.clear();
+  for (double t : report.options.auc_thresholds) report.auc[t] = 100.0 * CumulativeAuc(errors, t);
   // No pair with a translation: the precision is undefined (NaN: "n/a", null in JSON), not
   // left out.
   for (auto& [t, sum] : report.precision)
     sum = epipolar_pairs > 0 ? sum / epipolar_pairs : std::numeric_limits<double>::quiet_NaN();
   report.median_ms = Median(ms);
-  report.mean_matches = pairs.empty() ? 0.0 : matches / pairs.size();
-  return report;
+  report.mean_matches = report.per_pair.empty() ? 0.0 : matches / report.per_pair.size();
+}
+
+PoseEvalReport PoolPoseReports(const std::vector<PoseEvalReport>& reports) {
+  ETO_REQUIRE(!reports.empty(), "no report to pool");
+  PoseEvalReport pooled;
+  pooled.method = reports[0].method;
+  pooled.options = reports[0].options;
+  for (const PoseEvalReport& r : reports)
+    pooled.per_pair.insert(pooled.per_pair.end(), r.per_pair.begin(), r.per_pair.end());
+  Summarize(pooled);
+  return pooled;
 }
 
 nlohmann::json ToJson(const PoseEvalReport& report) {
@@ -116,6 +134,7 @@ nlohmann::json ToJson(const PoseEvalReport& report) {
                     {"pose_error_deg", FiniteOrNull(r.pose_error)},
                     {"epipolar_precision", pair_precision},
                     {"match_ms", r.match_ms}});
+    if (!r.scene.empty()) rows.back()["scene"] = r.scene;
   }
   j["per_pair"] = rows;
   return j;

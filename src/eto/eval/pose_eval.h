@@ -36,6 +36,7 @@ struct PoseEvalOptions {
 };
 
 struct PosePairResult {
+  std::string scene;  // the scene the pair belongs to (eval pose --scenes); may be empty
   std::string name0, name1;
   int num_matches = 0;
   int num_inliers = 0;
@@ -58,6 +59,12 @@ struct PoseEvalReport {
 
 PoseEvalReport EvaluatePose(Matcher& matcher, const std::vector<PosePair>& pairs,
                             const PoseEvalOptions& options, bool show_progress = true);
+
+// Recomputes a report's summary (AUC, precision, median time, mean matches) from its
+// per-pair rows and options.
+void Summarize(PoseEvalReport& report);
+// One report over the pairs of several (of one method and options): the pooled figures.
+PoseEvalReport PoolPoseReports(const std::vector<PoseEvalReport>& reports);
 
 // The JSON of `eto eval pose --json` (AUC in percent).
 nlohmann::json ToJson(const PoseEvalReport& report);
