@@ -8,6 +8,7 @@ import eto.viz
 import json
 import os
 import random
+import statistics
 import subprocess
 import sys
 import threading
@@ -137,7 +138,7 @@ def test_mutated_image_files_give_images_or_value_errors(tmp_path):
 
 def test_matching_releases_the_gil_and_threads_give_the_same_matches():
     """While a match runs, other Python threads run; two threads with two matchers give the
-    matches one thread gives. (Their speed-up is the machine's: docs/PYTHON.md.)"""
+    matches one thread gives."""
     image0, image1 = eto.load_image(GRAF1), eto.load_image(GRAF3)
     matcher = eto.Matcher(method="sift")
     done = threading.Event()
@@ -169,6 +170,35 @@ def test_matching_releases_the_gil_and_threads_give_the_same_matches():
         t.join()
     for r in got:
         assert np.array_equal(r.keypoints1, want.keypoints1)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+@pytest.mark.parametrize("method", ["eto", "sift"])
+def test_two_threads_match_in_parallel(method):
+    """Two Python threads, two matchers of one thread each: one match in each at once takes
+    less than 1.6x one match alone (docs/PYTHON.md has the measured figures)."""
+    image0, image1 = eto.load_image(GRAF1), eto.load_image(GRAF3)
+    preset = "fast" if method == "eto" else None
+    pair = [eto.Matcher(method=method, preset=preset, threads=1) for _ in range(2)]
+
+    def both():
+        ts = [threading.Thread(target=m.match, args=(image0, image1)) for m in pair]
+        t0 = time.perf_counter()
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        return time.perf_counter() - t0
+
+    both()
+    alone, together = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        pair[0].match(image0, image1)
+        alone.append(time.perf_counter() - t0)
+        together.append(both())
+    ratio = statistics.median(together) / statistics.median(alone)
+    assert ratio < 1.6, f"two threads took {ratio:.2f}x one alone"
 
 
 def test_match_pairs_database_and_hloc_export(tmp_path):

@@ -18,6 +18,11 @@ void InitRuntime(int threads) {
   if (!malloc_tuned) {
     mallopt(M_MMAP_THRESHOLD, 512 << 20);
     mallopt(M_TRIM_THRESHOLD, 512 << 20);
+    // One arena for every thread: the per-thread arenas glibc gives other threads are heaps
+    // it hands back to the system and faults in again, so a match on a second thread ran 27 %
+    // slower than on the main one and two threads at once 2-3x one alone; with the main
+    // arena, 1.1x (docs/ARCHITECTURE.md, threads and memory).
+    mallopt(M_ARENA_MAX, 1);
     malloc_tuned = true;
   }
   SetNumThreads(threads);

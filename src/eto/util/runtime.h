@@ -5,7 +5,8 @@ namespace eto {
 
 // Call once at program start (the CLI and the tests do):
 //  * keeps glibc from returning freed memory to the OS after every large tensor, which
-//    costs several times the compute in eager torch (docs/ARCHITECTURE.md, threads and memory);
+//    costs several times the compute in eager torch, and gives every thread the main arena
+//    (docs/ARCHITECTURE.md, threads and memory);
 //  * sets torch's intra-op thread count to `threads`, or to the number of cores when
 //    threads <= 0 (torch defaults to 1 here).
 void InitRuntime(int threads = 0);
