@@ -144,7 +144,7 @@ void RunHomography(const EvalArgs& args) {
 
 // A scene folder's pose pairs: SCENE/pairs_with_gt.txt (names relative to SCENE), or a
 // COLMAP model SCENE/sparse (text or binary) with a plain pair list SCENE/pairs.txt (names as
-// in the model, images in SCENE/images).
+// in the model, relative to SCENE/images if that folder exists, else to SCENE).
 std::vector<PosePair> ScenePairs(const std::string& scene, double pixel_centre) {
   namespace fs = std::filesystem;
   const fs::path dir(scene);
@@ -160,7 +160,8 @@ std::vector<PosePair> ScenePairs(const std::string& scene, double pixel_centre) 
                 scene);
     const ColmapModel model = ReadColmapModel((dir / "sparse").string(), pixel_centre);
     const auto names = ReadNamePairs((dir / "pairs.txt").string());
-    pairs = PosePairsFromModel(model, names, (dir / "images").string());
+    const fs::path images = fs::is_directory(dir / "images", ec) ? dir / "images" : dir;
+    pairs = PosePairsFromModel(model, names, images.string());
   }
   return pairs;
 }
@@ -242,8 +243,8 @@ void AddEvalCommand(CLI::App& app) {
   AddCommonFlags(pc, *p, "resize both images (intrinsics follow): 640x480, 640, none");
   pc->add_option("--scenes", p->scenes,
                  "scene folders instead of --pairs (comma-separated): each with "
-                 "pairs_with_gt.txt, or a COLMAP model sparse/ and a pair list pairs.txt; "
-                 "per-scene and pooled figures")
+                 "pairs_with_gt.txt, or a COLMAP model sparse/ and a pair list pairs.txt (images "
+                 "in images/, else in the folder); per-scene and pooled figures")
       ->delimiter(',');
   pc->add_option("--model-pixel-centre", p->model_pixel_centre,
                  "--scenes: where the COLMAP models put the top-left pixel's centre (COLMAP: "

@@ -337,7 +337,8 @@ void AddRenderRoomsCommand(CLI::App& app) {
       "render-rooms",
       "Render box-shaped rooms textured with photos, with depth and camera poses, in ScanNet's "
       "layout: OUT/pairs.txt trains (depth_pairs, depth_layout scannet), OUT/pairs_with_gt.txt "
-      "evaluates (eto eval pose)");
+      "evaluates (eto eval pose); each room folder is also a COLMAP scene (sparse/, pairs.txt: "
+      "eto eval pose --scenes)");
   cmd->add_option("--photos", a->photos, "folder of photos to texture the rooms with")->required();
   cmd->add_option("--out,-o", a->out, "folder to write the rooms and pair lists into")->required();
   cmd->add_option("--rooms,-n", a->rooms, "rooms to render")

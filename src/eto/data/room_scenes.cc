@@ -12,6 +12,7 @@
 #include <limits>
 #include <random>
 
+#include "eto/data/colmap_model.h"
 #include "eto/geometry/pose.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -411,6 +412,32 @@ int WriteRooms(const std::vector<cv::Mat>& photos, const std::string& root, int6
       WriteFileAtomic(dir + "/pose/" + frame + ".txt",
                       matrix_text(view.cam_to_world.val, 16) + "\n");
     }
+    // The room as a COLMAP model of known cameras and poses (no points): the input of
+    // COLMAP's point_triangulator, and a scene of `eto eval pose --scenes`.
+    ColmapModel model;
+    model.cameras[1] = {1,
+                        "PINHOLE",
+                        o.width,
+                        o.height,
+                        {scene.K(0, 0), scene.K(1, 1), scene.K(0, 2), scene.K(1, 2)}};
+    for (size_t v = 0; v < scene.views.size(); ++v) {
+      const cv::Matx44d& T = scene.views[v].cam_to_world;
+      const cv::Matx33d R_cw(T(0, 0), T(0, 1), T(0, 2), T(1, 0), T(1, 1), T(1, 2), T(2, 0), T(2, 1),
+                             T(2, 2));
+      const cv::Matx33d R = R_cw.t();  // world to camera
+      ColmapImage im;
+      im.id = static_cast<int>(v) + 1;
+      im.q = RotationToQuaternion(R);
+      im.t = -(R * cv::Vec3d(T(0, 3), T(1, 3), T(2, 3)));
+      im.camera_id = 1;
+      im.name = fmt::format("color/{:02d}.jpg", v);
+      model.images[im.id] = im;
+    }
+    WriteColmapModelText(model, dir + "/sparse");
+    std::string room_pairs;
+    for (const auto& [i, j] : scene.pairs)
+      room_pairs += fmt::format("color/{:02d}.jpg color/{:02d}.jpg\n", i, j);
+    WriteFileAtomic(dir + "/pairs.txt", room_pairs);
     for (const auto& [i, j] : scene.pairs) {
       list += fmt::format("{} {:02d} {:02d}\n", name, i, j);
       const cv::Matx44d T =

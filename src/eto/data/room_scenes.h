@@ -9,6 +9,9 @@
 //
 //   ROOT/room_NNNNN/color/VV.jpg, depth/VV.png (16-bit mm), pose/VV.txt (camera-to-world),
 //   ROOT/room_NNNNN/intrinsic/intrinsic_color.txt
+//   ROOT/room_NNNNN/sparse/    the cameras and poses as a COLMAP text model (no points;
+//                              eto/data/colmap_model.h), names relative to the room folder
+//   ROOT/room_NNNNN/pairs.txt  the room's pairs by those names (`eto eval pose --scenes`)
 //   ROOT/pairs.txt            `room_NNNNN VV WW` lines (training: ScanNetPairs)
 //   ROOT/pairs_with_gt.txt    the same pairs in the 38-token format of eto/data/pairs.h
 //                             (evaluation: `eto eval pose --pairs ROOT/pairs_with_gt.txt`)

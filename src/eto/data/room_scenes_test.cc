@@ -2,10 +2,15 @@
 // and ground truth training uses, and their two pair lists describe the same pairs.
 #include "eto/data/room_scenes.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
 
 #include <opencv2/imgproc.hpp>
 
+#include "eto/data/colmap_model.h"
 #include "eto/data/depth_pairs.h"
 #include "eto/data/ground_truth.h"
 #include "eto/data/pairs.h"
@@ -114,6 +119,27 @@ TEST(RoomScenes, WrittenRoomsAgreeWithTheirDepthAndPoses) {
       for (int c = 0; c < 3; ++c)
         EXPECT_NEAR(b.T_0to1[i][r][c].item<float>(), eval[i].R(r, c), 1e-4);
     }
+
+  // Each room's COLMAP model gives the same intrinsics and poses as the evaluation list.
+  size_t checked = 0;
+  for (int room = 0; room < 3; ++room) {
+    const std::string dir = fmt::format("{}/room_{:05d}", root, room);
+    const ColmapModel model = ReadColmapModel(dir + "/sparse");
+    const auto names = ReadNamePairs(dir + "/pairs.txt");
+    const auto from_model = PosePairsFromModel(model, names, dir);
+    for (const PosePair& p : from_model) {
+      const auto same = std::find_if(eval.begin(), eval.end(), [&](const PosePair& e) {
+        return std::filesystem::path(e.image0) == std::filesystem::path(p.image0) &&
+               std::filesystem::path(e.image1) == std::filesystem::path(p.image1);
+      });
+      ASSERT_NE(same, eval.end()) << p.image0 << " " << p.image1;
+      EXPECT_LT(cv::norm(p.K0 - same->K0), 1e-5);
+      EXPECT_LT(cv::norm(p.R - same->R), 1e-6);
+      EXPECT_LT(cv::norm(p.t - same->t), 1e-6);
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, static_cast<size_t>(written));
 
   std::vector<float> grid;
   for (int y = 4; y < o.height; y += 6)
