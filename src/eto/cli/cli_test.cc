@@ -2,6 +2,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 
 #include <opencv2/calib3d.hpp>
@@ -350,6 +352,65 @@ TEST_F(Cli, SamplePairsWritesAnEvaluationSet) {
 
 // `eto render-rooms` writes rooms that `eval pose` evaluates and `train` trains on (half the
 // steps from the rooms, half from homography pairs).
+// scripts/posed-gt.py triangulates a scene of known cameras and poses (a generated room, whose
+// depth is exact) with COLMAP: the kept points lie at the rendered depth.
+TEST_F(Cli, PosedGroundTruthTriangulatesAGeneratedRoomAtItsDepth) {
+  ASSERT_EQ(testing::RunShell("command -v colmap").status, 0)
+      << "colmap is not installed: run scripts/setup.sh --tests (as root)";
+  // Real photos (Debian's opencv-doc) as textures: SIFT finds too little on generated noise.
+  std::filesystem::create_directories(dir_ + "/photos");
+  for (const char* name : {"baboon", "building", "fruits", "orange", "messi5", "home", "board",
+                           "apple", "butterfly"}) {
+    const std::string from = fmt::format("/usr/share/doc/opencv-doc/examples/data/{}.jpg", name);
+    ASSERT_TRUE(std::filesystem::exists(from)) << from << ": run scripts/setup.sh --tests";
+    std::filesystem::copy_file(from, fmt::format("{}/photos/{}.jpg", dir_, name));
+  }
+  CliRun r = Eto(fmt::format(
+      "render-rooms --photos {0}/photos --out {0}/rooms --rooms 1 --views 8 --cache-side 360",
+      dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::string room = dir_ + "/rooms/room_00000";
+  r = testing::RunShell(
+      fmt::format("{}/scripts/posed-gt.py {} {}/gt --threads 1 2>&1", ETO_SOURCE_DIR, room, dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const ColmapModel gt = ReadColmapModel(dir_ + "/gt/sparse");
+  const ColmapModel known = ReadColmapModel(room + "/sparse");
+  ASSERT_EQ(gt.images.size(), known.images.size());
+  std::vector<double> errors;
+  for (const auto& [id, im] : gt.images) {
+    const ColmapImage* truth = known.FindImage(im.name);
+    ASSERT_NE(truth, nullptr) << im.name;
+    EXPECT_LT(cv::norm(im.R() - truth->R()), 1e-9) << "poses stay as given";
+    EXPECT_LT(cv::norm(im.t - truth->t), 1e-9);
+    std::string depth_name = im.name;
+    depth_name.replace(depth_name.find("color/"), 6, "depth/");
+    depth_name.replace(depth_name.rfind(".jpg"), 4, ".png");
+    const cv::Mat depth = cv::imread(room + "/" + depth_name, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(depth.type(), CV_16U) << depth_name;
+    for (size_t k = 0; k < im.points2d.size(); ++k) {
+      if (im.point3d_ids[k] < 0) continue;
+      const cv::Vec3d X = im.R() * gt.points.at(im.point3d_ids[k]).xyz + im.t;
+      const cv::Point p(static_cast<int>(std::lround(im.points2d[k].x)),
+                        static_cast<int>(std::lround(im.points2d[k].y)));
+      if (p.x < 0 || p.y < 0 || p.x >= depth.cols || p.y >= depth.rows) continue;
+      const double d = depth.at<uint16_t>(p) / 1000.0;
+      if (d > 0) errors.push_back(std::abs(X[2] - d) / d);
+    }
+  }
+  ASSERT_GT(errors.size(), 300u) << r.output;
+  std::sort(errors.begin(), errors.end());
+  const double median = errors[errors.size() / 2];
+  const double far = static_cast<double>(std::count_if(errors.begin(), errors.end(),
+                                                       [](double e) { return e > 0.05; })) /
+                     errors.size();
+  EXPECT_LT(median, 0.005) << "median relative depth error";
+  EXPECT_LT(far, 0.01) << "share of observations more than 5 % off";
+  std::printf(
+      "posed-gt on a generated room: %zu observations, median relative depth error "
+      "%.5f, %.4f beyond 5 %%\n",
+      errors.size(), median, far);
+}
+
 TEST_F(Cli, RenderRoomsFeedEvalPoseAndTraining) {
   const std::string recipe = PhotoRecipe(fmt::format(
       R"(, "width": 160, "height": 128, "steps": 2, "depth_layout": "scannet",
