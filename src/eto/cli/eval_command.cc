@@ -8,7 +8,6 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "eto/cli/commands.h"
 #include "eto/data/colmap_model.h"
@@ -20,6 +19,7 @@
 #include "eto/matching/factory.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
+#include "eto/util/parse.h"
 
 namespace eto::cli {
 
@@ -34,16 +34,6 @@ struct EvalArgs {
   bool quiet = false;
   MatcherFlags matcher;
 };
-
-std::vector<std::string> SplitMethods(const std::string& list) {
-  std::vector<std::string> out;
-  std::stringstream ss(list);
-  std::string m;
-  while (std::getline(ss, m, ','))
-    if (!m.empty()) out.push_back(m);
-  ETO_REQUIRE(!out.empty(), "--method: no method named");
-  return out;
-}
 
 // The curve of --plot: % of pairs whose error is at most x, for x in [0, max_x].
 Series CumulativeCurve(const std::string& name, const std::vector<double>& errors, double max_x) {
@@ -82,7 +72,7 @@ void RunForEachMethod(const EvalArgs& args, const PlotOptions& plot, Evaluate ev
   MatcherOptions base = MatcherFromFlags(args.matcher);
   base.resize = ResizeOptions{};  // the protocol resizes; the matcher must not do it again
   std::vector<MatcherOptions> methods;
-  for (const auto& name : SplitMethods(base.method)) {
+  for (const auto& name : ParseNames(base.method, "--method")) {
     MatcherOptions o = base;
     o.method = name;
     CreateMatcher(o);  // fail on an unknown name before any evaluation runs

@@ -5,9 +5,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <filesystem>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "eto/data/pairs.h"
 #include "eto/eval/metrics.h"
@@ -16,6 +14,7 @@
 #include "eto/matching/view_search.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
+#include "eto/util/parse.h"
 #include "eto/util/profile.h"
 #include "eto/util/runtime.h"
 #include "eto/util/timer.h"
@@ -29,33 +28,6 @@ const char* kStageOrder[] = {"decode",       "resize",      "detect",     "descr
                              "backbone",     "transformer", "hypotheses", "decoder",
                              "segmentation", "refinement",  "readout",    "patch alignment",
                              "view search",  "rewarp",      "estimator"};
-
-std::vector<std::string> SplitList(const std::string& list, const char* what) {
-  std::vector<std::string> out;
-  std::stringstream ss(list);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  ETO_REQUIRE(!out.empty(), "{}: nothing named in '{}'", what, list);
-  return out;
-}
-
-// The pair list's image paths, relative to `root` (default: the list's folder).
-std::vector<std::pair<std::string, std::string>> ReadImagePairs(const std::string& path,
-                                                                const std::string& root) {
-  const std::filesystem::path base =
-      root.empty() ? std::filesystem::path(path).parent_path() : std::filesystem::path(root);
-  const auto resolve = [&](const std::string& name) {
-    const std::filesystem::path p(name);
-    return (p.is_absolute() ? p : base / p).string();
-  };
-  auto pairs = ReadNamePairs(path);
-  for (auto& [a, b] : pairs) {
-    a = resolve(a);
-    b = resolve(b);
-  }
-  return pairs;
-}
 
 struct Row {
   std::string method, preset;
@@ -115,10 +87,10 @@ void RunPipelineBench(const PipelineBenchArgs& a) {
 
   // Every configuration is built (and so checked) before any is timed.
   std::vector<std::pair<MatcherOptions, std::string>> configs;
-  for (const auto& method : SplitList(a.methods, "--methods")) {
+  for (const auto& method : ParseNames(a.methods, "--methods")) {
     const bool presets = method == "eto";
     for (const auto& preset :
-         presets ? SplitList(a.presets, "--presets") : std::vector<std::string>{"default"}) {
+         presets ? ParseNames(a.presets, "--presets") : std::vector<std::string>{"default"}) {
       MatcherFlags flags = a.matcher;
       flags.method = method;
       flags.preset = preset;

@@ -89,6 +89,17 @@ std::vector<std::pair<std::string, std::string>> ReadNamePairs(const std::string
   return pairs;
 }
 
+std::vector<std::pair<std::string, std::string>> ReadImagePairs(const std::string& path,
+                                                                const std::string& image_root) {
+  const std::string root = DefaultRoot(path, image_root);
+  auto pairs = ReadNamePairs(path);
+  for (auto& [a, b] : pairs) {
+    a = Resolve(root, a);
+    b = Resolve(root, b);
+  }
+  return pairs;
+}
+
 std::vector<HomographyPair> ReadHomographyPairs(const std::string& path,
                                                 const std::string& image_root) {
   const std::string root = DefaultRoot(path, image_root);

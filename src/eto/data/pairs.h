@@ -41,6 +41,9 @@ struct PosePair {
 // The first two tokens of each line: image names as written (further tokens are ignored, so
 // homography and pose lists, COLMAP's and hloc's pair files all fit).
 std::vector<std::pair<std::string, std::string>> ReadNamePairs(const std::string& path);
+// The same names resolved as image paths (relative to `image_root`, as above).
+std::vector<std::pair<std::string, std::string>> ReadImagePairs(const std::string& path,
+                                                                const std::string& image_root = "");
 
 std::vector<HomographyPair> ReadHomographyPairs(const std::string& path,
                                                 const std::string& image_root = "");

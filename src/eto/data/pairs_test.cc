@@ -70,6 +70,26 @@ TEST(Pairs, ReadsPosePairs) {
   EXPECT_DOUBLE_EQ(p.R(1, 1), 1.0);
 }
 
+// Name pairs from any list whose lines start with two names; as image paths, relative to
+// the list's folder or to the given root, absolute ones kept.
+TEST(Pairs, NamePairsAndImagePaths) {
+  const std::string path = Write("names.txt", "# c\nsub/a.jpg b.jpg 1 2 3\n/abs/c.png d.png\n");
+  const auto names = ReadNamePairs(path);
+  ASSERT_EQ(names.size(), 2u);
+  EXPECT_EQ(names[0], (std::pair<std::string, std::string>{"sub/a.jpg", "b.jpg"}));
+  const std::string folder = path.substr(0, path.rfind('/'));
+  const auto images = ReadImagePairs(path);
+  EXPECT_EQ(images[0].first, folder + "/sub/a.jpg");
+  EXPECT_EQ(images[1].first, "/abs/c.png");
+  EXPECT_EQ(ReadImagePairs(path, "/data")[0].second, "/data/b.jpg");
+  try {
+    ReadNamePairs(Write("one.txt", "a.jpg\n"));
+    FAIL() << "a line with one name was accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("one.txt:1"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Pairs, MalformedLinesNameFileAndLine) {
   ExpectParseError("a b 1 0 0 0 1 0 0 0\n", false, ":1: expected");
   ExpectParseError("# c\na b 1 0 0 0 1 0 0 0 1 g\na b 1 0 zero 0 1 0 0 0 1 g\n", false,

@@ -37,6 +37,17 @@ inline bool ParseBool(const std::string& text, const std::string& what) {
       fmt::format("{}: '{}' is not a boolean; use true or false (1 or 0)", what, text));
 }
 
+// A comma-separated list of at least one name (empty items are skipped), e.g. "eto,sift".
+inline std::vector<std::string> ParseNames(const std::string& text, const std::string& what) {
+  std::vector<std::string> names;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) names.push_back(item);
+  ETO_REQUIRE(!names.empty(), "{}: nothing named in '{}'", what, text);
+  return names;
+}
+
 // A comma-separated list of at least one number, e.g. "1,0.5,2".
 template <typename T>
 std::vector<T> ParseList(const std::string& text, const std::string& what) {
