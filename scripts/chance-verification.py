@@ -6,17 +6,20 @@ one image folder (links named SCENE__IMAGE) and one pair list: every listed pair
 scenes (related) and as many pairs of images of two different scenes (unrelated; the two
 Herz-Jesu scenes show one facade and are never paired as unrelated). Matches them once with
 `eto match-pairs`, then rewrites the COLMAP tables under each verification setting (a string
-of match-pairs flags) and prints how many related and unrelated pairs enter
-two_view_geometries.
+of match-pairs flags) and prints how many pairs enter two_view_geometries: related pairs whose
+inliers agree with the true pose (median symmetric epipolar distance under the pairs file's
+K0, K1, T_0to1 at most 4 px), related pairs verified with a wrong geometry, unrelated pairs.
 
   scripts/chance-verification.py POSED_DIR OUT_DIR [--scenes a,b,...] [--unrelated N]
-      [--setting "--verify-px 4" --setting "--verify-px 1 --min-inliers 30" ...]
-      [--eto build/eto] [--threads 2] [-- extra match-pairs flags]
+      [--setting "--min-inliers 15 --min-inlier-ratio 0" --setting "--verify-px 1" ...]
+      [--eto build/eto] [--threads 2] [--match-flags "--method sift"]
 """
 import argparse
+import math
 import os
 import random
 import sqlite3
+import struct
 import subprocess
 import sys
 
@@ -32,11 +35,12 @@ def main():
     ap.add_argument("--scenes", default=TRAINING)
     ap.add_argument("--unrelated", type=int, default=300)
     ap.add_argument("--setting", action="append", default=None,
-                    help="match-pairs verification flags (repeatable; default: its own)")
+                    help="match-pairs verification flags (repeatable; default: match-pairs' own)")
     ap.add_argument("--eto", default=os.path.join(os.path.dirname(__file__), "..", "build", "eto"))
     ap.add_argument("--threads", default="2")
     ap.add_argument("--seed", type=int, default=5)
-    ap.add_argument("extra", nargs="*")
+    ap.add_argument("--match-flags", default="",
+                    help="more match-pairs flags, the same for every setting, e.g. '--method sift'")
     a = ap.parse_args()
 
     scenes = a.scenes.split(",")
@@ -44,6 +48,7 @@ def main():
     os.makedirs(images_dir, exist_ok=True)
     names = {}
     related = []
+    truth = {}
     for s in scenes:
         src = os.path.join(os.path.abspath(a.posed), s, "images")
         names[s] = sorted(os.listdir(src))
@@ -55,7 +60,10 @@ def main():
             for line in f:
                 t = line.split()
                 if len(t) >= 2:
-                    related.append((f"{s}__{os.path.basename(t[0])}", f"{s}__{os.path.basename(t[1])}"))
+                    pair = (f"{s}__{os.path.basename(t[0])}", f"{s}__{os.path.basename(t[1])}")
+                    related.append(pair)
+                    if len(t) >= 38:
+                        truth[pair] = TrueFundamental([float(v) for v in t[4:38]])
     rng = random.Random(a.seed)
     unrelated = set()
     while len(unrelated) < a.unrelated:
@@ -73,27 +81,82 @@ def main():
     print(f"{len(related)} related pairs of {len(scenes)} scenes, {len(unrelated)} unrelated",
           flush=True)
     rows = []
-    for value in a.setting or ["--verify-px 4 --min-inliers 15"]:
+    for value in a.setting or [""]:
         cmd = [a.eto, "--threads", a.threads, "match-pairs", "--images", images_dir, "--pairs",
-               pairs_file, "--out", db] + value.split() + a.extra
+               pairs_file, "--out", db] + value.split() + a.match_flags.split()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        con = sqlite3.connect(db)
-        ids = dict(con.execute("SELECT name, image_id FROM images"))
-        verified = {r[0] for r in con.execute("SELECT pair_id FROM two_view_geometries WHERE rows > 0")}
-        con.close()
-
-        def pair_id(p):
-            i, j = sorted((ids[p[0]], ids[p[1]]))
-            return i * 2147483647 + j
-
-        r = sum(pair_id(p) in verified for p in related)
-        u = sum(pair_id(p) in verified for p in unrelated)
-        rows.append((value, r, u))
-    width = max(len(v) for v, _, _ in rows)
-    print(f"{'setting':>{width}} | related verified | unrelated verified")
-    for value, r, u in rows:
-        print(f"{value:>{width}} | {r:4d} / {len(related)} ({100 * r / len(related):5.1f} %) | "
+        inliers = VerifiedInliers(db)
+        correct = sum(p in inliers and p in truth and MedianEpipolar(truth[p], inliers[p]) <= 4
+                      for p in related)
+        wrong = sum(p in inliers for p in related) - correct
+        u = sum(p in inliers for p in unrelated)
+        rows.append((value or "(defaults)", correct, wrong, u))
+    width = max(len(v) for v, *_ in rows)
+    print(f"{'setting':>{width}} | related, true geometry | related, wrong geometry | "
+          f"unrelated verified")
+    for value, c, w, u in rows:
+        print(f"{value:>{width}} | {c:4d} / {len(related)} ({100 * c / len(related):5.1f} %) | "
+              f"{w:4d} / {len(related)} ({100 * w / len(related):5.1f} %) | "
               f"{u:4d} / {len(unrelated)} ({100 * u / len(unrelated):5.1f} %)")
+
+
+def MatMul(A, B):
+    return [[sum(A[i][k] * B[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def Inverse(m):
+    (a, b, c), (d, e, f), (g, h, i) = m
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return [[(e * i - f * h) / det, (c * h - b * i) / det, (b * f - c * e) / det],
+            [(f * g - d * i) / det, (a * i - c * g) / det, (c * d - a * f) / det],
+            [(d * h - e * g) / det, (b * g - a * h) / det, (a * e - b * d) / det]]
+
+
+def TrueFundamental(v):
+    """F = K1^-T [t]x R K0^-1 from a pairs_with_gt.txt row's K0 (9), K1 (9), T_0to1 (16)."""
+    K0 = [v[0:3], v[3:6], v[6:9]]
+    K1 = [v[9:12], v[12:15], v[15:18]]
+    P = v[18:34]
+    R = [P[0:3], P[4:7], P[8:11]]
+    t = [P[3], P[7], P[11]]
+    tx = [[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]]
+    K1inv_t = [list(r) for r in zip(*Inverse(K1))]
+    return MatMul(MatMul(K1inv_t, MatMul(tx, R)), Inverse(K0))
+
+
+def MedianEpipolar(F, points):
+    """Median symmetric epipolar distance (px) of (x0, y0, x1, y1) under F."""
+    d = []
+    for x0, y0, x1, y1 in points:
+        l1 = [F[r][0] * x0 + F[r][1] * y0 + F[r][2] for r in range(3)]
+        l0 = [F[0][c] * x1 + F[1][c] * y1 + F[2][c] for c in range(3)]
+        e = abs(l1[0] * x1 + l1[1] * y1 + l1[2])
+        d.append(0.5 * (e / max(1e-12, math.hypot(l1[0], l1[1])) +
+                        e / max(1e-12, math.hypot(l0[0], l0[1]))))
+    d.sort()
+    return d[len(d) // 2] if d else float("inf")
+
+
+def VerifiedInliers(db):
+    """{(name0, name1): [(x0, y0, x1, y1), ...]} of two_view_geometries, both name orders, in
+    eto's pixels (COLMAP's minus 0.5)."""
+    con = sqlite3.connect(db)
+    names = dict(con.execute("SELECT image_id, name FROM images"))
+    points = {}
+    for image_id, rows, cols, data in con.execute("SELECT image_id, rows, cols, data FROM keypoints"):
+        f = struct.unpack(f"<{rows * cols}f", data)
+        points[image_id] = [(f[r * cols] - 0.5, f[r * cols + 1] - 0.5) for r in range(rows)]
+    out = {}
+    for pair_id, rows, data in con.execute("SELECT pair_id, rows, data FROM two_view_geometries"):
+        if rows <= 0:
+            continue
+        i, j = divmod(pair_id, 2147483647)
+        u = struct.unpack(f"<{2 * rows}I", data)
+        m = [points[i][u[2 * r]] + points[j][u[2 * r + 1]] for r in range(rows)]
+        out[(names[i], names[j])] = m
+        out[(names[j], names[i])] = [(x1, y1, x0, y0) for x0, y0, x1, y1 in m]
+    con.close()
+    return out
 
 
 if __name__ == "__main__":

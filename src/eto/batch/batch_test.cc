@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -209,6 +210,47 @@ TEST(ColmapExport, TablesFollowColmapsConventions) {
   EXPECT_THROW(WriteColmapTables(db, o), InvalidInput);
 }
 
+// What a pair on two unrelated images looks like to the verification: one coherent patch (here
+// 60 matches under one translation, all fundamental-matrix inliers) among many matches that
+// follow no geometry. COLMAP's 15 inliers accept it; the ratio (60-70 of 560, < 13 %) and
+// eto's 64 inliers each refuse it. A related pair (the patch alone) still verifies.
+TEST(ColmapExport, VerificationRefusesChanceGeometry) {
+  EXPECT_EQ(MinInliers("method=eto resize=max:1600 dtype=f32"), 64);
+  EXPECT_EQ(MinInliers("method=sift resize=max:1600"), 15);
+  EXPECT_EQ(MinInliers(""), 15);
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  db.AddImage({"a.png", 640, 480});
+  db.AddImage({"b.png", 640, 480});
+  db.AddImage({"c.png", 640, 480});
+  Matches chance = SomeMatches(60, 5.f);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> x(0, 639), y(0, 479);
+  for (int i = 0; i < 500; ++i) chance.Add({x(rng), y(rng)}, {x(rng), y(rng)}, 0.4f);
+  db.AddPair({"a.png", "b.png"}, chance);
+  db.AddPair({"a.png", "c.png"}, SomeMatches(80, 3.f));
+  const auto verified = [&](const ColmapOptions& o) {
+    const ColmapSummary s = WriteColmapTables(db, o);
+    SQLite::Database sql(dir + "/m.db");
+    std::set<int64_t> ids;
+    SQLite::Statement q(sql, "SELECT pair_id FROM two_view_geometries WHERE rows > 0");
+    while (q.executeStep()) ids.insert(q.getColumn(0).getInt64());
+    EXPECT_EQ(ids.size(), s.verified_pairs);
+    return ids;
+  };
+  ColmapOptions colmap;  // COLMAP's own rule
+  colmap.min_inliers = 15;
+  colmap.min_inlier_ratio = 0;
+  EXPECT_EQ(verified(colmap), (std::set<int64_t>{ColmapPairId(1, 2), ColmapPairId(1, 3)}));
+  ColmapOptions o;  // defaults: 15 % of the matches
+  EXPECT_EQ(verified(o), (std::set<int64_t>{ColmapPairId(1, 3)}));
+  ColmapOptions many;  // eto's own count, without the ratio
+  many.min_inliers = 64;
+  many.min_inlier_ratio = 0;
+  EXPECT_EQ(verified(many), (std::set<int64_t>{ColmapPairId(1, 3)}));
+  o.min_inlier_ratio = 1.5;
+  EXPECT_THROW(o.Check(), InvalidInput);
+}
 TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {
   const auto make = [](int side) {
     auto f = std::make_shared<ImageFeatures>();
@@ -425,6 +467,56 @@ TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {
   while (std::getline(points, line))
     if (!line.empty() && line[0] != '#') ++n3d;
   EXPECT_GT(n3d, 100);
+}
+
+// Pairs of unrelated photos (opencv-doc's) enter two_view_geometries under COLMAP's own rule
+// (15 inliers) with eto's matches, and not under the default rule; the related pairs verify
+// under both, and SIFT's too.
+TEST_F(MatchPairsCli, UnrelatedPhotosAreNotVerified) {
+  const std::string data = ETO_OPENCV_DATA;
+  if (!fs::exists(data + "/graf1.png")) GTEST_SKIP() << "opencv-doc is not installed";
+  const std::string d = testing::ScratchDir();
+  fs::create_directories(d + "/images");
+  const std::vector<std::pair<std::string, std::string>> related = {
+      {"graf1.png", "graf3.png"},
+      {"aloeL.jpg", "aloeR.jpg"},
+      {"leuvenA.jpg", "leuvenB.jpg"},
+      {"Blender_Suzanne1.jpg", "Blender_Suzanne2.jpg"}};
+  const std::vector<std::string> apart = {"graf1.png",        "aloeL.jpg",
+                                          "leuvenA.jpg",      "Blender_Suzanne1.jpg",
+                                          "box_in_scene.png", "home.jpg"};
+  std::string list;
+  for (const auto& [a, b] : related) {
+    list += a + " " + b + "\n";
+    for (const auto& name : {a, b}) fs::copy_file(data + "/" + name, d + "/images/" + name);
+  }
+  fs::copy_file(data + "/box_in_scene.png", d + "/images/box_in_scene.png");
+  fs::copy_file(data + "/home.jpg", d + "/images/home.jpg");
+  for (size_t i = 0; i < apart.size(); ++i)
+    for (size_t j = i + 1; j < apart.size(); ++j) list += apart[i] + " " + apart[j] + "\n";
+  WriteFileAtomic(d + "/pairs.txt", list);
+  const auto verified = [&](const std::string& method, const std::string& flags) {
+    const auto r = RunEto(fmt::format(
+        "--threads 2 match-pairs --method {} --images {}/images --pairs {}/pairs.txt --out "
+        "{}/{}.db --resize max:640 {}",
+        method, d, d, d, method, flags));
+    EXPECT_EQ(r.status, 0) << r.output;
+    SQLite::Database sql(fmt::format("{}/{}.db", d, method));
+    std::set<std::string> pairs;
+    SQLite::Statement q(sql,
+                        "SELECT a.name, b.name FROM two_view_geometries g JOIN images a ON "
+                        "a.image_id = g.pair_id / 2147483647 JOIN images b ON b.image_id = "
+                        "g.pair_id % 2147483647 WHERE g.rows > 0");
+    while (q.executeStep())
+      pairs.insert(q.getColumn(0).getString() + " " + q.getColumn(1).getString());
+    return pairs;
+  };
+  std::set<std::string> truth;
+  for (const auto& [a, b] : related) truth.insert(a < b ? a + " " + b : b + " " + a);
+  // COLMAP's rule on eto's matches: chance geometry on unrelated pairs (the defect).
+  EXPECT_GT(verified("eto", "--min-inliers 15 --min-inlier-ratio 0").size(), truth.size() + 5);
+  EXPECT_EQ(verified("eto", ""), truth);  // the same stored matches, the default rule
+  EXPECT_EQ(verified("sift", ""), truth);
 }
 
 }  // namespace

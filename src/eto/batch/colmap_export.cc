@@ -37,7 +37,16 @@ void ColmapOptions::Check() const {
   ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
   ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
               "verification confidence must be in (0, 1), got {}", ransac_confidence);
-  ETO_REQUIRE(min_inliers >= 8, "min inliers must be >= 8, got {}", min_inliers);
+  ETO_REQUIRE(min_inliers == 0 || min_inliers >= 8, "min inliers must be >= 8, got {}",
+              min_inliers);
+  ETO_REQUIRE(min_inlier_ratio >= 0 && min_inlier_ratio <= 1,
+              "min inlier ratio must be in [0, 1], got {}", min_inlier_ratio);
+}
+
+int MinInliers(const std::string& matcher_signature) {
+  const bool eto =
+      matcher_signature.rfind("method=eto ", 0) == 0 || matcher_signature == "method=eto";
+  return eto ? 64 : 15;
 }
 
 KeypointMerger::KeypointMerger(double radius) : radius_(radius) {}
@@ -204,8 +213,9 @@ struct Verified {
   std::vector<double> F_column_major;
 };
 
-std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const ColmapOptions& o) {
-  if (static_cast<int>(pair.p0.size()) < o.min_inliers) return std::nullopt;
+std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const ColmapOptions& o,
+                                   int min_inliers) {
+  if (static_cast<int>(pair.p0.size()) < min_inliers) return std::nullopt;
   cv::Mat mask;
   cv::Mat F = cv::findFundamentalMat(swap ? pair.p1 : pair.p0, swap ? pair.p0 : pair.p1,
                                      cv::FM_RANSAC, o.ransac_px, o.ransac_confidence, mask);
@@ -216,7 +226,10 @@ std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const Colmap
     v.inliers.push_back(pair.rows[2 * i]);
     v.inliers.push_back(pair.rows[2 * i + 1]);
   }
-  if (static_cast<int>(v.inliers.size() / 2) < o.min_inliers) return std::nullopt;
+  const size_t inliers = v.inliers.size() / 2;
+  if (static_cast<int>(inliers) < min_inliers ||
+      static_cast<double>(inliers) < o.min_inlier_ratio * static_cast<double>(pair.p0.size()))
+    return std::nullopt;
   // F in COLMAP's pixels (eto's shifted by +0.5: F_c = T^-T F T^-1, T the shift), stored
   // column-major like COLMAP's Eigen matrices.
   const cv::Matx33d T(1, 0, kColmapPixelOffset, 0, 1, kColmapPixelOffset, 0, 0, 1);
@@ -244,6 +257,8 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   }
 
   ColmapSummary summary;
+  summary.min_inliers = o.min_inliers > 0 ? o.min_inliers : MinInliers(db.Matcher());
+  summary.min_inlier_ratio = o.min_inlier_ratio;
   SQLite::Transaction t(sql);
   sql.exec(
       "DELETE FROM two_view_geometries; DELETE FROM matches; DELETE FROM descriptors; "
@@ -280,7 +295,7 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
     match.reset();
     ++summary.pairs;
 
-    const auto verified = VerifyPair(one, swap, o);
+    const auto verified = VerifyPair(one, swap, o, summary.min_inliers);
     if (!verified) return;
     geometry.bind(1, pair_id);
     geometry.bind(2, static_cast<int64_t>(verified->inliers.size() / 2));

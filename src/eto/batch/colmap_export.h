@@ -17,13 +17,24 @@ struct ColmapOptions {
   double merge_radius_px = 2.0;
   // One camera for all images (they must share a size) instead of one per image.
   bool single_camera = false;
-  // Geometric verification: fundamental-matrix RANSAC threshold (px), confidence, and the
-  // inliers a pair needs to enter two_view_geometries (COLMAP's defaults: 4 px, 15).
+  // Geometric verification: fundamental-matrix RANSAC threshold (px) and confidence (COLMAP's
+  // 4 px), then what a pair needs to enter two_view_geometries: at least `min_inliers`
+  // inliers, making at least `min_inlier_ratio` of its one-to-one matches. min_inliers 0: the
+  // matching method's own (MinInliers).
   double ransac_px = 4.0;
   double ransac_confidence = 0.9999;
-  int min_inliers = 15;
+  int min_inliers = 0;
+  double min_inlier_ratio = 0.15;
   void Check() const;
 };
+
+// The inliers a matching method's verified pairs need by default (`matcher_signature`: the
+// database's "method=NAME ..." record). Keypoint methods (SIFT, ORB, AKAZE): COLMAP's own 15.
+// eto's semi-dense matches on two unrelated images come in coherent patches (each coarse cell
+// follows one homography), and one fundamental matrix fits 15-140 of them by chance, at 4-25 %
+// of the matches: 64, with the 15 % ratio, chosen on the training posed scenes
+// (docs/EXPERIMENTS.md).
+int MinInliers(const std::string& matcher_signature);
 
 // Assigns points to keypoints: a point within `radius` of an existing keypoint joins the
 // nearest one, otherwise it becomes a new keypoint (at its own position). Deterministic for
@@ -50,6 +61,8 @@ std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
 
 struct ColmapSummary {
   size_t images = 0, keypoints = 0, pairs = 0, verified_pairs = 0;
+  int min_inliers = 0;  // what a verified pair needed
+  double min_inlier_ratio = 0;
 };
 
 // Rewrites COLMAP's tables of `db` from its eto tables, in one transaction (readers see the

@@ -43,7 +43,10 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
                   "COLMAP two_view_geometries: fundamental-matrix RANSAC threshold (px)")
       ->capture_default_str();
   cmd->add_option("--min-inliers", f.options.min_inliers,
-                  "COLMAP two_view_geometries: inliers a verified pair needs")
+                  "COLMAP two_view_geometries: inliers a verified pair needs (default: 64 for "
+                  "eto, 15 for keypoint methods)");
+  cmd->add_option("--min-inlier-ratio", f.options.min_inlier_ratio,
+                  "COLMAP two_view_geometries: share of a pair's matches that must be inliers")
       ->capture_default_str();
   cmd->add_flag("--no-colmap", f.skip, "do not (re)write the COLMAP tables");
 }
@@ -51,8 +54,10 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
 void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
   const ColmapSummary s = WriteColmapTables(db, flags.options);
-  fmt::print("COLMAP tables: {} images, {} keypoints, {} pairs, {} verified\n", s.images,
-             s.keypoints, s.pairs, s.verified_pairs);
+  fmt::print(
+      "COLMAP tables: {} images, {} keypoints, {} pairs, {} verified (>= {} inliers, >= {:g} % "
+      "of the matches)\n",
+      s.images, s.keypoints, s.pairs, s.verified_pairs, s.min_inliers, 100 * s.min_inlier_ratio);
 }
 
 // SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
