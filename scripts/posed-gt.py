@@ -5,12 +5,14 @@ with the poses held fixed, kept when seen in >= 3 images with a low reprojection
 A scene folder holds a COLMAP model `sparse/` (cameras and world-to-camera poses; its points
 are ignored) and its images in `images/` (or in the folder itself, as `eto render-rooms`
 writes rooms). The chain: `colmap feature_extractor` (SIFT) -> the known model rewritten with
-the database's image ids (COLMAP numbers images in its own order) -> `exhaustive_matcher` ->
+the database's image ids (COLMAP numbers images in its own order) -> `exhaustive_matcher` (or,
+with --neighbours K, `matches_importer` on each image's K nearest cameras by viewing direction,
+which the known poses give) ->
 `point_triangulator` (poses and intrinsics fixed) -> the points filtered -> OUT/sparse, a COLMAP
 text model whose points give each image sparse depth (eto/data/colmap_model.h reads it).
 
   scripts/posed-gt.py SCENE OUT [--pixel-centre 0.5] [--min-track 3] [--max-error 1]
-                      [--threads 2] [--colmap colmap]
+                      [--neighbours K] [--threads 2] [--colmap colmap]
 
 --pixel-centre: where the scene's model puts the top-left pixel's centre (COLMAP: 0.5; the
 posed scenes of ../shared/data/posed store OpenCV's 0). OUT is a work folder (database,
@@ -40,6 +42,32 @@ def run(cmd, log):
         sys.exit(f"posed-gt: {' '.join(cmd[:2])} failed ({r.returncode}); see {log}")
 
 
+def rotation(qw, qx, qy, qz):
+    return [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]]
+
+
+def neighbour_pairs(headers, k):
+    """Each image with the k others whose viewing directions are nearest (then the nearest
+    centres): the pairs worth matching when the poses are known. headers: images.txt rows."""
+    views = []
+    for h in headers:
+        q = [float(v) for v in h[1:5]]
+        t = [float(v) for v in h[5:8]]
+        R = rotation(*q)
+        centre = [-sum(R[r][c] * t[r] for r in range(3)) for c in range(3)]
+        views.append((h[9], [R[2][c] for c in range(3)], centre))  # R^T (0, 0, 1)
+    pairs = set()
+    for i, (name, d, c) in enumerate(views):
+        def key(j):
+            dot = sum(a * b for a, b in zip(d, views[j][1]))
+            return (-round(dot, 6), sum((a - b) ** 2 for a, b in zip(c, views[j][2])))
+        for j in sorted((j for j in range(len(views)) if j != i), key=key)[:k]:
+            pairs.add(tuple(sorted((name, views[j][0]))))
+    return sorted(pairs)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("scene")
@@ -47,6 +75,8 @@ def main():
     ap.add_argument("--pixel-centre", type=float, default=0.5)
     ap.add_argument("--min-track", type=int, default=3)
     ap.add_argument("--max-error", type=float, default=1.0)
+    ap.add_argument("--neighbours", type=int, default=0,
+                    help="match each image with this many nearest cameras only (0: every pair)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--colmap", default="colmap")
     a = ap.parse_args()
@@ -104,8 +134,16 @@ def main():
         f.write("".join(line + "\n" for line in out_images))
     open(os.path.join(known, "points3D.txt"), "w").close()
 
-    run([a.colmap, "exhaustive_matcher", "--database_path", db, "--SiftMatching.use_gpu", "0",
-         "--SiftMatching.num_threads", t], os.path.join(a.out, "exhaustive_matcher.log"))
+    if a.neighbours > 0 and a.neighbours < len(headers) - 1:
+        match_list = os.path.join(a.out, "match-list.txt")
+        with open(match_list, "w") as f:
+            f.write("".join(f"{x} {y}\n" for x, y in neighbour_pairs(headers, a.neighbours)))
+        run([a.colmap, "matches_importer", "--database_path", db, "--match_list_path", match_list,
+             "--match_type", "pairs", "--SiftMatching.use_gpu", "0", "--SiftMatching.num_threads",
+             t], os.path.join(a.out, "matches_importer.log"))
+    else:
+        run([a.colmap, "exhaustive_matcher", "--database_path", db, "--SiftMatching.use_gpu",
+             "0", "--SiftMatching.num_threads", t], os.path.join(a.out, "exhaustive_matcher.log"))
     run([a.colmap, "point_triangulator", "--database_path", db, "--image_path", images,
          "--input_path", known, "--output_path", tri], os.path.join(a.out, "point_triangulator.log"))
     run([a.colmap, "model_converter", "--input_path", tri, "--output_path", tri, "--output_type",

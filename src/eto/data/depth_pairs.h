@@ -25,14 +25,29 @@
 // keeps the same facts in pickled scene-info .npz files; writing one line per pair from them
 // gives this list.)
 //
-// Both: images and depth are resized to the training size (depth by nearest neighbour) and
-// the intrinsics scaled with the same transform. Ground truth: DepthGroundTruth.
+// Real posed scenes with sparse ground truth (scripts/posed-gt.py's output; docs/TRAINING.md),
+// layout name "colmap":
+//
+//   ROOT/<scene>/sparse/     COLMAP model: undistorted cameras, world-to-camera poses, 3D
+//                            points with their tracks (COLMAP's pixel convention)
+//   ROOT/<scene>/images/     the images, named as in the model
+//
+// and a pair list `<scene> <name0> <name1>` ('#' comments allowed). Depth is sparse: a pair's
+// views get the points whose track holds both images, each at its projection and in the
+// pixels within `radius` (2 radius + 1 square; the nearest point's depth), unknown where two
+// points there disagree by more than 5 % (a depth edge between them). The occlusion check of
+// DepthGroundTruth then keeps a target only where image 1 holds the same point.
+//
+// All: images and depth are resized to the training size (depth by nearest neighbour) and
+// the intrinsics scaled with the same transform. Ground truth: DepthGroundTruth (sparse for
+// "colmap": DepthPairs::Sparse).
 #pragma once
 
 #include <torch/torch.h>
 
 #include <opencv2/core.hpp>
 
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -54,10 +69,13 @@ class DepthPairs {
  public:
   virtual ~DepthPairs() = default;
   virtual size_t size() const = 0;
-  // Loads pairs `indices` (modulo size()) at width x height with photometric noise drawn
-  // from (seed, index).
+  // Whether the depth is known at a few points only (GroundTruth::Complete false).
+  virtual bool Sparse() const { return false; }
+  // Loads pairs `indices` (modulo size()) at width x height with photometric noise and the
+  // view augmentation drawn from (seed, index).
   DepthPairBatch Load(const std::vector<int64_t>& indices, const PairOptions& options,
-                      uint64_t seed, const torch::Device& device = torch::kCPU) const;
+                      uint64_t seed, const torch::Device& device = torch::kCPU,
+                      const ViewAugmentOptions& views = {}) const;
 
  protected:
   struct View {
@@ -105,7 +123,35 @@ class MegaDepthPairs : public DepthPairs {
   std::vector<PosePair> pairs_;
 };
 
-// The loader of `layout` ("scannet" or "megadepth").
+class ColmapScenePairs : public DepthPairs {
+ public:
+  // Reads every listed scene's model and checks the list (scenes, images and their files
+  // must exist, cameras must be undistorted); `radius` in stored pixels, in [0, 16].
+  ColmapScenePairs(const std::string& root, const std::string& pairs_file, int radius = 4);
+  ~ColmapScenePairs() override;
+  size_t size() const override { return pairs_.size(); }
+  bool Sparse() const override { return true; }
+
+ protected:
+  View ReadView(size_t pair, int k) const override;
+  cv::Matx44d RelativePose(size_t pair) const override;
+
+ private:
+  struct Scene;
+  struct Pair {
+    const Scene* scene;
+    int image0, image1;  // image ids of the scene's model
+  };
+  // Checks and adds line `number` of the list (its tokens), reading its scene on first use.
+  void AddPair(const std::string& pairs_file, int number, const std::vector<std::string>& tok,
+               std::map<std::string, const Scene*>& by_name);
+  std::string root_;
+  int radius_;
+  std::vector<std::unique_ptr<Scene>> scenes_;
+  std::vector<Pair> pairs_;
+};
+
+// The loader of `layout` ("scannet", "megadepth" or "colmap").
 std::unique_ptr<DepthPairs> OpenDepthPairs(const std::string& layout, const std::string& root,
                                            const std::string& pairs_file);
 std::vector<std::string> DepthLayoutNames();

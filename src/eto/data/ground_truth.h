@@ -17,6 +17,10 @@ class GroundTruth {
   virtual ~GroundTruth() = default;
   // points0 [B, N, 2] pixels of image 0 -> (targets [B, N, 2] pixels of image 1, valid [B, N]).
   virtual std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const = 0;
+  // Whether a point without a valid target is known to have none (off image 1, occluded):
+  // true for dense truth. Sparse truth (depth known at a few points only) is false: there an
+  // invalid point is unknown, and the losses must not teach "no match" at it.
+  virtual bool Complete() const { return true; }
 };
 
 // x1 ~ H x0; valid where the target lies inside image 1 (h, w).
@@ -52,23 +56,28 @@ class LayeredGroundTruth final : public GroundTruth {
 // Reprojection through depth: X0 = z0 K0^-1 (x, y, 1), X1 = R X0 + t, x1 = K1 X1 / z1.
 // Valid where image 0 has a depth (> 0), X1 lies in front of camera 1 and inside image 1,
 // and image 1's own depth there agrees with z1 within `max_relative_error` (occlusion check).
-// Depths are looked up at the nearest pixel (no interpolation across depth edges).
+// Depths are looked up at the nearest pixel (no interpolation across depth edges). K1 may be
+// any 3x3 matrix whose last row is (0, 0, 1) (an in-plane rotation or zoom of image 1 folded
+// into it). `complete`: false for sparse depth (GroundTruth::Complete).
 class DepthGroundTruth final : public GroundTruth {
  public:
   // depth [B, H, W] (any unit, 0 = unknown), K [B, 3, 3], T_0to1 [B, 4, 4].
   DepthGroundTruth(torch::Tensor depth0, torch::Tensor depth1, torch::Tensor K0, torch::Tensor K1,
-                   torch::Tensor T_0to1, double max_relative_error = 0.1)
+                   torch::Tensor T_0to1, double max_relative_error = 0.1, bool complete = true)
       : depth0_(std::move(depth0)),
         depth1_(std::move(depth1)),
         K0_(std::move(K0)),
         K1_(std::move(K1)),
         T_(std::move(T_0to1)),
-        max_relative_error_(max_relative_error) {}
+        max_relative_error_(max_relative_error),
+        complete_(complete) {}
   std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& points0) const override;
+  bool Complete() const override { return complete_; }
 
  private:
   torch::Tensor depth0_, depth1_, K0_, K1_, T_;
   double max_relative_error_;
+  bool complete_;
 };
 
 // The ground truth of a synthetic batch: LayeredGroundTruth when it has a foreground layer,

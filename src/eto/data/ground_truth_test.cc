@@ -11,6 +11,8 @@
 
 #include <filesystem>
 
+#include <fmt/format.h>
+
 #include "eto/data/depth_pairs.h"
 #include "eto/testing/scene.h"
 #include "eto/testing/scratch.h"
@@ -83,6 +85,120 @@ TEST(ScanNetPairs, MissingFilesAndBadLinesAreReported) {
   }
   WriteFileAtomic(root + "/bad.txt", "sceneX 0\n");
   EXPECT_THROW(ScanNetPairs(root, root + "/bad.txt"), InvalidInput);
+}
+
+// The sparse truth of a posed scene (COLMAP layout: points with tracks, no depth maps) agrees
+// with the dense truth of the same generated scene wherever it is known, covers what the
+// points cover, and knows nothing of the wall the occluder hides from camera 1.
+TEST(ColmapScenePairs, SparseTruthAgreesWithTheDenseTruthOfAGeneratedScene) {
+  const std::string dense_root = testing::ScratchDir(), sparse_root = testing::ScratchDir();
+  testing::WriteTwoViewScene(dense_root, "room");
+  testing::WriteTwoViewScene(sparse_root, "room", testing::SceneLayout::kColmap);
+  const auto dense = OpenDepthPairs("scannet", dense_root, dense_root + "/pairs.txt");
+  const auto sparse = OpenDepthPairs("colmap", sparse_root, sparse_root + "/pairs.txt");
+  EXPECT_FALSE(dense->Sparse());
+  ASSERT_TRUE(sparse->Sparse());
+  PairOptions o;
+  o.width = kW;
+  o.height = kH;
+  o.photometric = PhotometricOptions{0, 0, 0, 0, 0, 0.3};
+  const DepthPairBatch a = dense->Load({0}, o, 3), b = sparse->Load({0}, o, 3);
+  EXPECT_TRUE(torch::equal(a.image0, b.image0));
+  EXPECT_TRUE(torch::allclose(a.K1, b.K1, 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(a.T_0to1, b.T_0to1, 1e-5, 1e-5));
+  const DepthGroundTruth full(a.depth0, a.depth1, a.K0, a.K1, a.T_0to1);
+  const DepthGroundTruth known(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1, 0.1, false);
+  EXPECT_FALSE(known.Complete());
+  std::vector<float> pts;
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) pts.insert(pts.end(), {float(x), float(y)});
+  const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat).clone();
+  const auto [q_full, v_full] = full.Map(p);
+  const auto [q_known, v_known] = known.Map(p);
+  const auto both = v_full & v_known;
+  const int64_t n_known = v_known.sum().item<int64_t>(), n_full = v_full.sum().item<int64_t>();
+  // Points every 6 px, each known within 4 px: most of what the dense truth knows.
+  EXPECT_GT(n_known, n_full / 2);
+  // Known only where the dense truth knows too (a handful of pixels at the occluder's edge,
+  // nearer to a wall point than to any occluder point, may not).
+  EXPECT_GE(both.sum().item<int64_t>(), n_known * 98 / 100);
+  const auto err = (q_full - q_known).norm(2, -1).masked_select(both);
+  // Both planes face camera 0, so the truth is exact (the dense one to whole mm), except at the
+  // occluder's edge: a pixel whose window holds points of the far surface only takes their
+  // depth (50 of 17520 pixels here).
+  EXPECT_LT((err > 0.1).sum().item<int64_t>(), n_known / 100);
+  // The wall behind the occluder, seen by camera 0 only: its points have no track in camera 1.
+  int hidden = 0, hidden_known = 0;
+  for (int64_t i = 0; i < p.size(1); ++i) {
+    const double u = pts[2 * i], v = pts[2 * i + 1];
+    if (v_full[0][i].item<bool>() || u < 8 || u > kW - 9 || v < 8 || v > kH - 9) continue;
+    const auto hit = testing::CastRay(cv::Matx44d::eye(), u, v);
+    if (hit.depth < 5) continue;  // the occluder itself
+    ++hidden;
+    hidden_known += v_known[0][i].item<bool>();
+  }
+  EXPECT_GT(hidden, 20);
+  EXPECT_LE(hidden_known, hidden / 20);  // (next to the occlusion's edge, a visible point's depth)
+}
+
+// Image 1 turned and zoomed by the view augmentation still shows, at the true targets, what
+// image 0 shows at the queries; the targets move with the image (its K is A K).
+TEST(ColmapScenePairs, TurnedAndZoomedImageOneKeepsItsTruth) {
+  const std::string root = testing::ScratchDir();
+  testing::WriteTwoViewScene(root, "room", testing::SceneLayout::kColmap);
+  const auto pairs = OpenDepthPairs("colmap", root, root + "/pairs.txt");
+  PairOptions o;
+  o.width = kW;
+  o.height = kH;
+  o.in_channels = 1;
+  o.photometric = PhotometricOptions{0, 0, 0, 0, 0, 0.3};
+  ViewAugmentOptions views;
+  views.probability = 1;
+  views.rotation_deg = 180;
+  views.zoom_max = 1.5;
+  const DepthPairBatch plain = pairs->Load({0}, o, 5);
+  std::vector<float> pts;
+  for (int y = 4; y < kH; y += 3)
+    for (int x = 4; x < kW; x += 3) pts.insert(pts.end(), {float(x), float(y)});
+  const auto p = torch::from_blob(pts.data(), {1, (long)pts.size() / 2, 2}, torch::kFloat).clone();
+  const auto sample = [](const torch::Tensor& image, const torch::Tensor& xy) {
+    const float w = image.size(3), h = image.size(2);
+    const auto g =
+        torch::stack({xy.select(-1, 0) * 2 / (w - 1) - 1, xy.select(-1, 1) * 2 / (h - 1) - 1}, -1);
+    return torch::nn::functional::grid_sample(
+               image, g.unsqueeze(1),
+               torch::nn::functional::GridSampleFuncOptions().align_corners(true))
+        .view({-1});
+  };
+  // At the true targets image 1 shows what image 0 shows at the queries, and not 3 px off.
+  const auto check = [&](const DepthPairBatch& b, const std::string& what) {
+    const DepthGroundTruth gt(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1, 0.1, false);
+    const auto [q, valid] = gt.Map(p);
+    ASSERT_GT(valid.sum().item<int64_t>(), 100) << what;
+    const auto v0 = sample(b.image0, p).masked_select(valid.view({-1}));
+    const auto v1 = sample(b.image1, q).masked_select(valid.view({-1}));
+    const auto shifted = sample(b.image1, q + 3.0).masked_select(valid.view({-1}));
+    const double at_truth = (v0 - v1).abs().mean().item<double>();
+    EXPECT_LT(at_truth, 0.06) << what;
+    EXPECT_LT(3 * at_truth, (v0 - shifted).abs().mean().item<double>()) << what;
+  };
+  int turned = 0;
+  for (uint64_t seed = 0; seed < 4; ++seed) {
+    const DepthPairBatch b = pairs->Load({0}, o, seed, torch::kCPU, views);
+    EXPECT_TRUE(torch::equal(b.image0, plain.image0));
+    turned += !torch::allclose(b.K1, plain.K1);
+    check(b, fmt::format("seed {}", seed));
+  }
+  EXPECT_EQ(turned, 4);
+  // A canvas of another shape (portrait, the views landscape): both views turned a quarter
+  // and cropped onto it, K following.
+  o.width = 96;
+  o.height = 128;
+  const DepthPairBatch portrait = pairs->Load({0}, o, 9);
+  ASSERT_EQ(portrait.image0.sizes(), (torch::IntArrayRef{1, 1, 128, 96}));
+  check(portrait, "portrait canvas");
+  views.zoom_max = 0.5;
+  EXPECT_THROW(views.Check(), InvalidInput);
 }
 
 // The same scene in MegaDepth's layout (HDF5 depth, 38-token pair list with K and T) loads

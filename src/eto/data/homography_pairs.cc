@@ -259,6 +259,15 @@ void ForegroundOptions::Check() const {
               "foreground: need shift in [0, 1], rotation_deg in [0, 180], scale >= 1");
 }
 
+void ViewAugmentOptions::Check() const {
+  ETO_REQUIRE(probability >= 0 && probability <= 1,
+              "view augmentation probability must be in [0, 1], got {}", probability);
+  ETO_REQUIRE(rotation_deg >= 0 && rotation_deg <= 180,
+              "view augmentation rotation must be in [0, 180] degrees, got {}", rotation_deg);
+  ETO_REQUIRE(zoom_max >= 1 && zoom_max <= 8,
+              "view augmentation zoom_max must be in [1, 8], got {}", zoom_max);
+}
+
 void PairOptions::Check() const {
   ETO_REQUIRE(width >= 32 && height >= 32 && width % 32 == 0 && height % 32 == 0,
               "pairs: width and height must be multiples of 32, got {}x{}", width, height);

@@ -73,6 +73,19 @@ struct PairOptions {
   void Check() const;
 };
 
+// Geometric augmentation of image 1 of a depth pair, so that real pairs also show the large
+// rotations and zooms: with `probability`, image 1 turns about its centre by an angle uniform
+// in [-rotation_deg, rotation_deg] and zooms by a factor log-uniform in [1 / zoom_max,
+// zoom_max] (black where nothing is seen); its depth follows and its K becomes A K (A the
+// image map), which DepthGroundTruth takes as it is
+// (DepthPairs::Load in depth_pairs.h).
+struct ViewAugmentOptions {
+  double probability = 0.0;
+  double rotation_deg = 180.0;
+  double zoom_max = 2.0;
+  void Check() const;
+};
+
 // A batch of pairs: images in [0, 1] (model::NormaliseImages before the network).
 struct PairBatch {
   torch::Tensor image0;  // [B, C, H, W]

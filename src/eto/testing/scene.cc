@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <vector>
 
+#include "eto/data/colmap_model.h"
 #include "eto/image/synthetic.h"
 #include "eto/util/fs.h"
 
@@ -48,6 +49,10 @@ void Render(const std::string& dir, const std::string& frame, const cv::Matx44d&
             const cv::Mat& texture, SceneLayout layout) {
   cv::Mat depth;
   const cv::Mat colour = RenderView(pose, kK, {kW, kH}, texture, &depth);
+  if (layout == SceneLayout::kColmap) {
+    cv::imwrite(dir + "/images/" + frame + ".png", colour);
+    return;
+  }
   if (layout == SceneLayout::kScanNet) {
     cv::imwrite(dir + "/color/" + frame + ".png", colour);
     cv::imwrite(dir + "/depth/" + frame + ".png", depth);
@@ -61,6 +66,53 @@ void Render(const std::string& dir, const std::string& frame, const cv::Matx44d&
   h5->dscreate(metres.rows, metres.cols, CV_32F, "depth");
   h5->dswrite(metres, "depth");
   h5->close();
+}
+// The COLMAP model of the two views: cameras, poses and the points under a grid of view 0.
+void WriteColmapModel(const std::string& dir, const cv::Matx44d& pose1) {
+  ColmapModel model;
+  ColmapCamera camera;
+  camera.id = 1;
+  camera.model = "PINHOLE";
+  camera.width = kW;
+  camera.height = kH;
+  camera.params = {kK(0, 0), kK(1, 1), kK(0, 2), kK(1, 2)};
+  model.cameras[1] = camera;
+  const cv::Matx44d world_to[2] = {cv::Matx44d::eye(), pose1.inv()};
+  for (int k = 0; k < 2; ++k) {
+    ColmapImage image;
+    image.id = k + 1;
+    image.camera_id = 1;
+    image.name = k == 0 ? "0.png" : "10.png";
+    const cv::Matx44d& T = world_to[k];
+    image.q = RotationToQuaternion(cv::Matx33d(T(0, 0), T(0, 1), T(0, 2), T(1, 0), T(1, 1), T(1, 2),
+                                               T(2, 0), T(2, 1), T(2, 2)));
+    image.t = {T(0, 3), T(1, 3), T(2, 3)};
+    model.images[k + 1] = image;
+  }
+  int64_t next = 1;
+  for (int y = 3; y < kH; y += 6) {
+    for (int x = 3; x < kW; x += 6) {
+      const SceneHit hit = CastRay(cv::Matx44d::eye(), x, y);
+      ColmapPoint3D point;
+      point.id = next++;
+      point.xyz = hit.X;
+      const auto observe = [&](int k, cv::Point2d p) {
+        ColmapImage& image = model.images[k + 1];
+        point.track.push_back({k + 1, static_cast<int>(image.points2d.size())});
+        image.points2d.push_back(p);
+        image.point3d_ids.push_back(point.id);
+      };
+      observe(0, {static_cast<double>(x), static_cast<double>(y)});
+      const cv::Vec4d X1 = world_to[1] * cv::Vec4d(hit.X[0], hit.X[1], hit.X[2], 1);
+      const cv::Vec3d p1 = kK * cv::Vec3d(X1[0], X1[1], X1[2]);
+      const double u = p1[0] / p1[2], v = p1[1] / p1[2];
+      if (u >= 0 && u <= kW - 1 && v >= 0 && v <= kH - 1 &&
+          std::abs(CastRay(pose1, u, v).depth - X1[2]) < 1e-6 * X1[2])
+        observe(1, {u, v});
+      model.points[point.id] = point;
+    }
+  }
+  WriteColmapModelText(model, dir + "/sparse");
 }
 }  // namespace
 
@@ -87,7 +139,9 @@ cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
   const std::string dir = root + "/" + scene;
   const bool scannet = layout == SceneLayout::kScanNet;
   for (const char* sub : scannet ? std::vector<const char*>{"color", "depth", "pose", "intrinsic"}
-                                 : std::vector<const char*>{"dense0/imgs", "dense0/depths"})
+                         : layout == SceneLayout::kColmap
+                             ? std::vector<const char*>{"images", "sparse"}
+                             : std::vector<const char*>{"dense0/imgs", "dense0/depths"})
     std::filesystem::create_directories(dir + "/" + sub);
   const cv::Mat texture = MakeTexturedImage({600, 500}, 5);
   const double a = 0.12;  // camera 1: moved right, turned back towards the scene
@@ -95,6 +149,11 @@ cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
                           std::cos(a), 0.1, 0, 0, 0, 1);
   Render(dir, "0", cv::Matx44d::eye(), texture, layout);
   Render(dir, "10", pose1, texture, layout);
+  if (layout == SceneLayout::kColmap) {
+    WriteColmapModel(dir, pose1);
+    WriteFileAtomic(root + "/pairs.txt", "# scene image0 image1\n" + scene + " 0.png 10.png\n");
+    return pose1;
+  }
   if (scannet) {
     WriteFileAtomic(dir + "/intrinsic/intrinsic_color.txt",
                     fmt::format("{} 0 {} 0\n0 {} {} 0\n0 0 1 0\n0 0 0 1\n", kK(0, 0), kK(0, 2),

@@ -21,11 +21,13 @@ struct SceneHit {
 SceneHit CastRay(const cv::Matx44d& cam_to_world, double u, double v,
                  const cv::Matx33d& K = SceneIntrinsics());
 
-enum class SceneLayout { kScanNet, kMegaDepth };
+enum class SceneLayout { kScanNet, kMegaDepth, kColmap };
 // Writes two views (frames "0" and "10") and ROOT/pairs.txt listing the pair. ScanNet:
 // ROOT/<scene>/{color,depth,pose,intrinsic}; MegaDepth: ROOT/<scene>/dense0/{imgs,depths}
-// with a 38-token pair line (the same depths, in metres). Returns pose1 (pose0 is the
-// identity).
+// with a 38-token pair line (the same depths, in metres); COLMAP: ROOT/<scene>/images/{0,10}.png
+// and a text model ROOT/<scene>/sparse whose 3D points are the surface points under a 6-px
+// grid of view 0 (tracked in view 1 where it sees them, else in view 0 alone), as
+// scripts/posed-gt.py writes real scenes. Returns pose1 (pose0 is the identity).
 cv::Matx44d WriteTwoViewScene(const std::string& root, const std::string& scene,
                               SceneLayout layout = SceneLayout::kScanNet);
 

@@ -147,6 +147,7 @@ struct CellTruth {
   torch::Tensor errors, cand_valid;                     // [B, N2, 9]
   torch::Tensor unit_near;                              // [B, N2]: its own cell is near
   int64_t w1 = 0;                                       // 1/32 columns of image 1
+  bool complete = true;                                 // data::GroundTruth::Complete
 };
 
 CellTruth MapTruth(const model::NetworkOutput& out, const data::GroundTruth& gt,
@@ -154,6 +155,7 @@ CellTruth MapTruth(const model::NetworkOutput& out, const data::GroundTruth& gt,
   const auto& hyp = out.hypotheses;
   const auto& seg = out.segmented;
   CellTruth t;
+  t.complete = gt.Complete();
   const int64_t B = hyp.c_s.size(0);
   t.w1 = (size[1] + kCoarseStride - 1) / kCoarseStride;
   const auto [gt_cell, cell_valid] = gt.Map(hyp.c_s);  // [B, N0, 2], [B, N0]
@@ -201,9 +203,12 @@ torch::Tensor HypothesisLoss(const model::Hypotheses& hyp, const CellTruth& t, c
     keep = keep & (best <= cut);
   }
   const auto l_pos = MaskedMean(best.pow(2), keep);
-  // Confidence c_i: a cell with a true match whose predicted cell is near it.
-  const auto l_conf = torch::nn::functional::binary_cross_entropy(
-      hyp.conf.clamp(1e-6, 1 - 1e-6), t.near.to(hyp.conf.scalar_type()));
+  // Confidence c_i: a cell with a true match whose predicted cell is near it. Under sparse
+  // truth only the cells whose truth is known are labelled (an unknown cell is no negative).
+  const auto bce = torch::nn::functional::binary_cross_entropy(
+      hyp.conf.clamp(1e-6, 1 - 1e-6), t.near.to(hyp.conf.scalar_type()),
+      torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone));
+  const auto l_conf = t.complete ? bce.mean() : MaskedMean(bce, t.cell_valid);
   terms.parts["classify"] = o.w_classify * l_cls.item<double>();
   terms.parts["position"] = o.w_position * l_pos.item<double>();
   terms.parts["confidence"] = o.w_confidence * l_conf.item<double>();

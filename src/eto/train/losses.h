@@ -4,7 +4,8 @@
 //        the predicted cell is more than theta_1 cells from the true one, otherwise a
 //        correspondence loss: for the unit anchors of the cell, the error of the best of the 9
 //        neighbouring hypotheses (non-centre errors x2, largest errors trimmed); plus a BCE
-//        on the hypothesis confidence c_i.
+//        on the hypothesis confidence c_i (under sparse truth, data::GroundTruth::Complete
+//        false, on the cells whose truth is known only).
 //   L_s  segmentation: focal loss (gamma 2) on the 9 candidate scores; positive = the
 //        candidate with least error if under 3 px, negatives = those over 5 px.
 //   L_r  refinement: L2 between the refined and the true target inside the window, and a

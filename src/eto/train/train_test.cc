@@ -81,15 +81,10 @@ struct Fixture {
   }
 };
 
-TEST(Losses, MinimalAtGroundTruth) {
-  Fixture f;
-  f.net->train();
-  model::NetworkOutput out = f.Forward();
-  const LossOptions o;
-  const auto& cfg = f.net->config();
-  const LossTerms before = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
-  // Plant the ground truth: every hypothesis is the true H, the target distribution peaks at
-  // the true cell, the confidences are certain, the refinement lands on the truth.
+// Plants the ground truth in `out`: every hypothesis is the true H, the target distribution
+// peaks at the true cell (returned), the confidences are certain, the refinement lands on the
+// truth.
+torch::Tensor PlantTruth(const Fixture& f, model::NetworkOutput& out) {
   const int64_t B = 2, N0 = out.hypotheses.c_s.size(1);
   out.hypotheses.H = f.batch.H.unsqueeze(1).expand({B, N0, 3, 3});
   const auto gt = geometry::ApplyHomographies(f.batch.H, out.hypotheses.c_s);
@@ -106,6 +101,17 @@ TEST(Losses, MinimalAtGroundTruth) {
   out.refined.P_t = gt_units;
   out.refined.centre = model::SnapToFineCell(gt_units);
   out.refined.conf = torch::ones_like(out.refined.conf);
+  return index;
+}
+
+TEST(Losses, MinimalAtGroundTruth) {
+  Fixture f;
+  f.net->train();
+  model::NetworkOutput out = f.Forward();
+  const LossOptions o;
+  const auto& cfg = f.net->config();
+  const LossTerms before = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
+  const torch::Tensor index = PlantTruth(f, out);
   const LossTerms at_gt = ComputeLosses(out, f.Gt(), f.size, cfg, Stage::kEndToEnd, o);
   for (const char* part : {"classify", "position", "confidence", "refine_position"})
     EXPECT_LT(at_gt.parts.at(part), 1e-3) << part;
@@ -136,6 +142,50 @@ TEST(Losses, MinimalAtGroundTruth) {
   moved.hypotheses.logits = torch::zeros_like(out.hypotheses.logits);
   EXPECT_GT(ComputeLosses(moved, f.Gt(), f.size, cfg, Stage::kCoarse, strict).parts.at("classify"),
             100.0);  // 100 x log(4)
+}
+
+// Truth known at some points only (sparse: data::GroundTruth::Complete false), here the left
+// half of image 0.
+class LeftHalfKnown final : public data::GroundTruth {
+ public:
+  explicit LeftHalfKnown(const data::GroundTruth& full) : full_(full) {}
+  std::pair<torch::Tensor, torch::Tensor> Map(const torch::Tensor& p) const override {
+    auto [q, valid] = full_.Map(p);
+    return {q, valid & (p.select(-1, 0) < 32)};
+  }
+  bool Complete() const override { return false; }
+
+ private:
+  const data::GroundTruth& full_;
+};
+
+// Under sparse truth every term is still minimal at the planted truth, and a cell whose truth
+// is unknown is no negative of the hypothesis confidence (dense truth would call it wrong).
+TEST(Losses, SparseTruthLabelsOnlyTheKnownCells) {
+  Fixture f;
+  f.net->train();
+  model::NetworkOutput out = f.Forward();
+  PlantTruth(f, out);
+  const data::HomographyGroundTruth dense = f.Gt();
+  const LeftHalfKnown sparse(dense);
+  const auto terms = [&](const model::NetworkOutput& o, const data::GroundTruth& gt) {
+    return ComputeLosses(o, gt, f.size, f.net->config(), Stage::kEndToEnd, LossOptions{});
+  };
+  const LossTerms at_gt = terms(out, sparse);
+  for (const char* part : {"classify", "position", "confidence", "refine_position"})
+    EXPECT_LT(at_gt.parts.at(part), 1e-3) << part;
+  const auto right = out.hypotheses.c_s.select(-1, 0) >= 32;
+  ASSERT_TRUE(right.any().item<bool>());
+  model::NetworkOutput unsure = out;
+  unsure.hypotheses.conf = out.hypotheses.conf.masked_fill(right, 0.0);
+  EXPECT_LT(terms(unsure, sparse).parts.at("confidence"), 1e-3);
+  EXPECT_GT(terms(unsure, dense).parts.at("confidence"), 1.0);
+  unsure.hypotheses.conf = out.hypotheses.conf.masked_fill(~right, 0.0);  // wrong where known
+  EXPECT_GT(terms(unsure, sparse).parts.at("confidence"), 1.0);
+  // Moving the refinement off the truth at known units still costs.
+  model::NetworkOutput moved = out;
+  moved.refined.P_t = out.refined.P_t + 1.0;
+  EXPECT_GT(terms(moved, sparse).parts.at("refine_position"), 1e-2);
 }
 
 TEST(Losses, FallUnderGradientSteps) {
@@ -452,12 +502,16 @@ TEST(Trainer, TwoProcessesOnLoopbackKeepIdenticalReplicas) {
   EXPECT_TRUE(moved);  // they trained, identically
 }
 
-TEST(Trainer, TrainsOnDepthPosePairsInScanNetAndMegaDepthLayouts) {
-  for (const auto layout : {testing::SceneLayout::kScanNet, testing::SceneLayout::kMegaDepth}) {
+TEST(Trainer, TrainsOnDepthPosePairsInScanNetMegaDepthAndColmapLayouts) {
+  for (const auto layout : {testing::SceneLayout::kScanNet, testing::SceneLayout::kMegaDepth,
+                            testing::SceneLayout::kColmap}) {
     const std::string root = testing::ScratchDir();
     testing::WriteTwoViewScene(root, "scene0000_00", layout);
     TrainConfig c = TinyRecipe();
-    c.depth_layout = layout == testing::SceneLayout::kScanNet ? "scannet" : "megadepth";
+    c.depth_layout = layout == testing::SceneLayout::kScanNet     ? "scannet"
+                     : layout == testing::SceneLayout::kMegaDepth ? "megadepth"
+                                                                  : "colmap";
+    if (layout == testing::SceneLayout::kColmap) c.depth_views.probability = 0.5;
     c.depth_root = root;
     c.depth_pairs = root + "/pairs.txt";
     c.pairs.width = testing::kSceneWidth;

@@ -143,6 +143,7 @@ void TrainConfig::Check() const {
               depth_share);
   ETO_REQUIRE(depth_order == "step" || depth_order == "shuffled",
               "depth_order must be step or shuffled, got '{}'", depth_order);
+  depth_views.Check();
 }
 
 bool IsDepthStep(const TrainConfig& c, int step) {
@@ -187,6 +188,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(PhotometricOptions, brightness, contrast, gam
                                    blur_prob, blur_sigma)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ForegroundOptions, probability, size_min, size_max, shift,
                                    rotation_deg, scale)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(ViewAugmentOptions, probability, rotation_deg, zoom_max)
 }  // namespace eto::data
 
 namespace eto::train {
@@ -216,6 +218,7 @@ nlohmann::json ToJson(const TrainConfig& c) {
           {"depth_pairs", c.depth_pairs},
           {"depth_share", c.depth_share},
           {"depth_order", c.depth_order},
+          {"depth_views", c.depth_views},
           {"stage", c.stage},
           {"freeze", c.freeze},
           {"batch_size", c.batch_size},
@@ -302,6 +305,7 @@ TrainConfig TrainConfigFromJson(const nlohmann::json& j, const std::string& base
     m.at("depth_pairs").get_to(c.depth_pairs);
     m.at("depth_share").get_to(c.depth_share);
     m.at("depth_order").get_to(c.depth_order);
+    m.at("depth_views").get_to(c.depth_views);
     m.at("freeze").get_to(c.freeze);
     m.at("stage").get_to(c.stage);
     m.at("batch_size").get_to(c.batch_size);
@@ -424,11 +428,11 @@ TrainingBatch LoadBatch(const TrainConfig& c, int step, int rank, int world,
 #ifdef ETO_WITH_OPENCV
   if (depth_pairs && IsDepthStep(c, step)) {
     auto b = depth_pairs->Load(DepthBatchIndices(c, step, rank, world, depth_pairs->size()),
-                               c.pairs, c.seed, device);
+                               c.pairs, c.seed, device, c.depth_views);
     batch.image0 = b.image0;
     batch.image1 = b.image1;
-    batch.truth =
-        std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1);
+    batch.truth = std::make_unique<data::DepthGroundTruth>(b.depth0, b.depth1, b.K0, b.K1, b.T_0to1,
+                                                           0.1, !depth_pairs->Sparse());
     return batch;
   }
 #else

@@ -50,6 +50,9 @@ struct TrainConfig {
   // batch takes the next batch_size entries of a seeded permutation of the list, drawn anew
   // for every pass over it (each entry once per pass, parts interleaved).
   std::string depth_order = "step";
+  // With depth_pairs: in-plane rotation and zoom of their image 1 (data::ViewAugmentOptions;
+  // probability 0: none).
+  data::ViewAugmentOptions depth_views;
   // Optimisation.
   std::string stage = "coarse";  // coarse, fine, end2end
   // Top-level modules (model::EtoNetwork's children, e.g. "segmentation") kept as they are:
