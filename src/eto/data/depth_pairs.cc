@@ -66,6 +66,16 @@ std::string ColourPath(const std::string& dir, const std::string& frame) {
   return dir + "/color/" + frame + ".jpg";
 }
 
+// T_0to1 of a pose pair as a 4x4 matrix.
+cv::Matx44d PoseMatrix(const PosePair& p) {
+  cv::Matx44d T = cv::Matx44d::eye();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) T(r, c) = p.R(r, c);
+    T(r, 3) = p.t[r];
+  }
+  return T;
+}
+
 // Calls visit(line number, tokens) for each `<scene> <a> <b>` line of a pair list ('#'
 // comments and blank lines skipped); `form` names the tokens in the error for a bad line.
 void ForEachScenePair(const std::string& pairs_file, const char* form,
@@ -181,15 +191,7 @@ DepthPairs::View MegaDepthPairs::ReadView(size_t index, int k) const {
   return v;
 }
 
-cv::Matx44d MegaDepthPairs::RelativePose(size_t index) const {
-  const PosePair& p = pairs_[index];
-  cv::Matx44d T = cv::Matx44d::eye();
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) T(r, c) = p.R(r, c);
-    T(r, 3) = p.t[r];
-  }
-  return T;
-}
+cv::Matx44d MegaDepthPairs::RelativePose(size_t index) const { return PoseMatrix(pairs_[index]); }
 
 struct ColmapScenePairs::Scene {
   std::string dir;
@@ -243,7 +245,8 @@ void ColmapScenePairs::AddPair(const std::string& pairs_file, int number,
     ids[k] = image->id;
   }
   ETO_REQUIRE(ids[0] != ids[1], "{}:{}: a pair needs two different images", pairs_file, number);
-  pairs_.push_back({&scene, ids[0], ids[1]});
+  pairs_.push_back({&scene, ids[0], ids[1],
+                    PosePairsFromModel(scene.model, {{tok[1], tok[2]}}, scene.dir + "/images")[0]});
 }
 
 ColmapScenePairs::~ColmapScenePairs() = default;
@@ -297,17 +300,7 @@ DepthPairs::View ColmapScenePairs::ReadView(size_t index, int k) const {
 }
 
 cv::Matx44d ColmapScenePairs::RelativePose(size_t index) const {
-  const Pair& pair = pairs_[index];
-  const ColmapImage& a = pair.scene->model.images.at(pair.image0);
-  const ColmapImage& b = pair.scene->model.images.at(pair.image1);
-  const cv::Matx33d R = b.R() * a.R().t();
-  const cv::Vec3d t = b.t - R * a.t;
-  cv::Matx44d T = cv::Matx44d::eye();
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) T(i, j) = R(i, j);
-    T(i, 3) = t[i];
-  }
-  return T;
+  return PoseMatrix(pairs_[index].pose);
 }
 
 std::unique_ptr<DepthPairs> OpenDepthPairs(const std::string& layout, const std::string& root,

@@ -141,6 +141,7 @@ class ColmapScenePairs : public DepthPairs {
   struct Pair {
     const Scene* scene;
     int image0, image1;  // image ids of the scene's model
+    PosePair pose;       // K0, K1, T_0to1 (PosePairsFromModel)
   };
   // Checks and adds line `number` of the list (its tokens), reading its scene on first use.
   void AddPair(const std::string& pairs_file, int number, const std::vector<std::string>& tok,
