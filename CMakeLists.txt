@@ -108,6 +108,7 @@ set(ETO_MATCH_SOURCES ${ETO_UTIL_SOURCES}
   src/eto/matching/matcher.cc
   src/eto/matching/rewarp.cc
   src/eto/matching/view_search.cc
+  src/eto/matching/time_budget.cc
   src/eto/matching/classical_matcher.cc
   src/eto/matching/factory.cc
   src/eto/matching/settings.cc
@@ -274,6 +275,7 @@ if(ETO_BUILD_TESTS)
     src/eto/geometry/pose_test.cc
     src/eto/matching/rewarp_test.cc
     src/eto/matching/view_search_test.cc
+    src/eto/matching/time_budget_test.cc
     src/eto/matching/classical_matcher_test.cc
     src/eto/matching/factory_test.cc
     src/eto/eval/metrics_test.cc

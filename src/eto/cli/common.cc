@@ -22,6 +22,11 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
       fmt::format("eto: weights file (default: the shipped model, {})", DefaultModelPath()));
   cmd->add_option("--device", flags.device, "eto: cpu, cuda or cuda:N")->capture_default_str();
   cmd->add_option("--dtype", flags.dtype, "eto: f32 or bf16")->capture_default_str();
+  cmd->add_option("--time-budget-ms", flags.time_budget_ms,
+                  "milliseconds a pair may take: the view search and the rewarp stop when their "
+                  "next pass would not fit, and the best pass found is kept (the first pass "
+                  "always runs; default: no limit)")
+      ->check(CLI::Range(0.0, 1e7));
   cmd->add_option("--set", flags.sets,
                   "KEY=VALUE: one setting of the pipeline on top of the preset, repeatable "
                   "(e.g. --set fine_threshold=0.1 --set view_search=off; `--help-all` lists them)")
@@ -52,6 +57,7 @@ MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   o.device = flags.device;
   o.dtype = flags.dtype;
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
+  if (flags.time_budget_ms >= 0) o.time_budget_ms = flags.time_budget_ms;
   if (!flags.config.empty())
     ApplyMatcherSettingsJson(o, ReadFile(flags.config, "settings file"),
                              fmt::format("settings file '{}'", flags.config));

@@ -1,12 +1,14 @@
 #include "eto/matching/matcher.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <tuple>
 
 #include "eto/geometry/homography.h"
 #include "eto/util/check.h"
 #include "eto/util/profile.h"
+#include "eto/util/timer.h"
 
 namespace eto {
 
@@ -48,6 +50,9 @@ void MatcherOptions::Check() const {
   ETO_REQUIRE(orb_ratio > 0.f && orb_ratio <= 1.f, "orb_ratio must be in (0, 1], got {}",
               orb_ratio);
   ETO_REQUIRE(dtype == "f32" || dtype == "bf16", "dtype must be f32 or bf16, got '{}'", dtype);
+  ETO_REQUIRE(std::isfinite(time_budget_ms) && time_budget_ms >= 0 && time_budget_ms <= 1e7,
+              "time_budget_ms must be between 0 (no limit) and 1e7 milliseconds, got {}",
+              time_budget_ms);
   inference.Check();
   view_search.Check();
   rewarp.Check();
@@ -56,22 +61,26 @@ void MatcherOptions::Check() const {
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   ETO_REQUIRE(!image0.empty(), "image 0 is empty");
   ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  PassBudget budget(options_.time_budget_ms);
   if (options_.view_search.HasViews() && Runs(options_.view_search.use))
-    return MatchViews(image0, image1);
-  return MatchFeatures(*Extract(image0), *Extract(image1));
+    return MatchViews(image0, image1, budget);
+  const auto features0 = Extract(image0), features1 = Extract(image1);
+  return MatchFeaturesWithin(*features0, *features1, budget, 0.0);
 }
 
 std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
   ETO_REQUIRE(!image.empty(), "the image is empty");
+  const Timer clock;
   StageTimer resize("resize");
   ResizedImage resized = ResizeImage(ToUint8(image), options_.resize);
   resize.Stop();
   auto features = ExtractResized(std::move(resized));
   features->original_size = image.size();
+  features->extract_ms = clock.ElapsedMs();
   return features;
 }
 
-Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
+Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBudget& budget) {
   const ViewSearchOptions& s = options_.view_search;
   StageTimer resize("resize");
   const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
@@ -99,9 +108,14 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     std::shared_ptr<ImageFeatures> features;  // made once the view is big enough to match
   };
   std::map<std::tuple<double, double, double>, Image1View> image1_views;
+  // The view search keeps room for the rewarp, predicted as a pass over the whole pair.
+  const double pair_pixels = static_cast<double>(r0.Valid().total() + r1.Valid().total());
+  const double reserve = Runs(options_.rewarp.use) ? pair_pixels : 0.0;
   Matches best;
   int best_inliers = -1;
+  bool first = true;
   for (const auto& [rotation, scale, tilt, direction] : views) {
+    const double started_ms = first ? 0.0 : budget.ElapsedMs();
     const double scale1 = std::min(1.0, 1.0 / scale), narrow1 = std::min(1.0, tilt);
     const double direction1 = narrow1 < 1 ? direction : 0.0;
     StageTimer search("view search");
@@ -113,6 +127,11 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
         MakeView(r0.Valid(), std::min(1.0, scale), rotation, std::min(1.0, 1.0 / tilt), direction);
     if (std::min({v0.image.cols, v0.image.rows, v1.image.cols, v1.image.rows}) < kMinViewSide)
       continue;
+    const double pixels = static_cast<double>(v0.image.total() + v1.image.total());
+    if (!first && !budget.Fits(pixels, reserve)) {
+      CountEvent("views over the time budget");
+      continue;
+    }
     search.Stop();
     CountEvent("views");
     if (!i1.features) i1.features = ExtractAsIs(v1.image);
@@ -127,6 +146,9 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
       best_inliers = inliers;
       best = std::move(m);
     }
+    // The first pass counts from the call: its resize is part of it.
+    budget.Record(pixels, budget.ElapsedMs() - started_ms);
+    first = false;
     if (accepted) break;
   }
   if (Runs(options_.rewarp.use)) {
@@ -134,7 +156,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
     const auto unshrunk = image1_views.find({1.0, 1.0, 0.0});
     const ImageFeatures* features1 =
         unshrunk == image1_views.end() ? nullptr : unshrunk->second.features.get();
-    best = Rewarped(r0.Valid(), r1.Valid(), std::move(best), features1);
+    best = Rewarped(r0.Valid(), r1.Valid(), std::move(best), features1, budget);
   }
   MapToOriginal(best.keypoints0, r0.transform);
   MapToOriginal(best.keypoints1, r1.transform);
@@ -142,9 +164,20 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1) {
 }
 
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
+  PassBudget budget(options_.time_budget_ms);
+  budget.Charge(features0.extract_ms + features1.extract_ms);
+  return MatchFeaturesWithin(features0, features1, budget, 0.0);
+}
+
+Matches Matcher::MatchFeaturesWithin(const ImageFeatures& features0, const ImageFeatures& features1,
+                                     PassBudget& budget, double first_pass_started_ms) {
   Matches m = MatchExtracted(features0, features1);
+  const double pixels =
+      static_cast<double>(features0.resized.Valid().total() + features1.resized.Valid().total());
+  budget.Record(pixels, budget.ElapsedMs() - first_pass_started_ms);
   if (Runs(options_.rewarp.use))
-    m = Rewarped(features0.resized.Valid(), features1.resized.Valid(), std::move(m), &features1);
+    m = Rewarped(features0.resized.Valid(), features1.resized.Valid(), std::move(m), &features1,
+                 budget);
   MapToOriginal(m.keypoints0, features0.resized.transform);
   MapToOriginal(m.keypoints1, features1.resized.transform);
   return m;
@@ -155,12 +188,16 @@ bool Matcher::Runs(StageUse use) const {
 }
 
 Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
-                          const ImageFeatures* features1) {
+                          const ImageFeatures* features1, const PassBudget& budget) {
   const RewarpOptions& o = options_.rewarp;
   StageTimer planning("rewarp");
   const std::optional<RewarpPlan> plan =
       PlanRewarp(first.keypoints0, first.keypoints1, image0.size(), o);
   if (!plan) return first;
+  if (!budget.Fits(static_cast<double>(image0.total() + image1.total()))) {
+    CountEvent("rewarps over the time budget");
+    return first;
+  }
   const ImageView view = WarpView(image0, plan->H, image1.size());
   planning.Stop();
   CountEvent("rewarps");

@@ -10,6 +10,7 @@
 
 #include "eto/matching/matches.h"
 #include "eto/matching/rewarp.h"
+#include "eto/matching/time_budget.h"
 #include "eto/matching/view_search.h"
 #include "eto/matching/patch_alignment.h"
 #include "eto/image/image.h"
@@ -57,6 +58,12 @@ struct MatcherOptions {
   // (eto/matching/rewarp.h), in Match() and MatchFeatures() alike, after the view search if that
   // is on. By default eto's (use auto); the classical methods match once unless use is on.
   RewarpOptions rewarp;
+  // Milliseconds a Match() (from its call) or MatchFeatures() (from its images' extraction)
+  // may take; 0: no limit. The first pass always runs; a further view of the view search or
+  // the rewarp runs only when its predicted cost fits what is left, so a hard pair returns
+  // the best pass found in time (eto/matching/time_budget.h). The view search keeps room for
+  // the rewarp.
+  double time_budget_ms = 0;
 
   // Throws InvalidInput naming the bad field.
   void Check() const;
@@ -77,6 +84,8 @@ class ImageFeatures {
   // original pixels.
   ResizedImage resized;
   cv::Size original_size;
+  // Milliseconds Matcher::Extract took (resize included): a time budget's first pass counts it.
+  double extract_ms = 0;
   // Memory held, in bytes (for caches).
   virtual size_t Bytes() const { return resized.image.total() * resized.image.elemSize(); }
 };
@@ -118,13 +127,17 @@ class Matcher {
   bool Runs(StageUse use) const;
   // ExtractResized of an image already as the matcher should see it (a view, a warp).
   std::shared_ptr<ImageFeatures> ExtractAsIs(const cv::Mat& image);
-  // Match() with the view search on.
-  Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1);
+  // Match() with the view search on; the budget started at the call.
+  Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBudget& budget);
+  // MatchFeatures() under a budget that has not yet recorded the first pass.
+  Matches MatchFeaturesWithin(const ImageFeatures& features0, const ImageFeatures& features1,
+                              PassBudget& budget, double first_pass_started_ms);
   // The rewarp's second pass on two images (the valid parts of resized ones) given the first
   // pass's matches in their pixels: returns the pass it keeps. features1, when given, is
   // image 1's extract (image 1 is not warped).
+  // The second pass runs only when it fits `budget`.
   Matches Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches first,
-                   const ImageFeatures* features1 = nullptr);
+                   const ImageFeatures* features1, const PassBudget& budget);
 };
 
 }  // namespace eto

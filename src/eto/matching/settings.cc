@@ -162,6 +162,9 @@ const std::vector<MatcherSetting>& MatcherSettings() {
       ETO_NUMBER("rewarp.planar_share", rewarp.planar_share, double,
                  "a pair is near-planar when its homography explains this share of the first "
                  "pass's matches"),
+      ETO_NUMBER("time_budget_ms", time_budget_ms, double,
+                 "milliseconds a pair may take (0: no limit): further views and the rewarp run "
+                 "only while their predicted cost fits; the first pass always runs"),
       ETO_NUMBER("max_features", max_features, int, "classical methods: features per image"),
       ETO_NUMBER("ratio", ratio, float, "SIFT / AKAZE: ratio test threshold"),
       ETO_NUMBER("orb_ratio", orb_ratio, float, "ORB: ratio test threshold"),
