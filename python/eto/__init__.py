@@ -152,7 +152,7 @@ def default_model_path():
 
 
 def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=True,
-                progress=False):
+                progress=False, max_keypoints=0):
     """Matches many pairs of a folder into a database that is also a COLMAP database, as
     `eto match-pairs` does (resumable; per-image work cached).
 
@@ -164,6 +164,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
         matcher: an eto.Matcher (default: eto.Matcher()); its view search does not apply here.
         force: write into an existing database eto did not make.
         colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end.
+        max_keypoints: at most this many COLMAP keypoints per image, spread over it and
+            ranked by their matches' confidence (0: all), as `--max-keypoints`.
     Returns:
         {"requested", "matched", "skipped", "matches", "seconds"}.
     """
@@ -173,7 +175,7 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
     elif isinstance(pairs, os.PathLike):
         pairs = os.fspath(pairs)
     return dict(_eto.match_pairs(matcher._m, os.fspath(images_dir), pairs, os.fspath(out_db),
-                                 force, colmap, progress))
+                                 force, colmap, progress, int(max_keypoints)))
 
 
 def read_database(path):

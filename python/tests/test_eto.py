@@ -213,6 +213,13 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     assert summary["requested"] == 3 and summary["matched"] == 3
     again = eto.match_pairs(images, "exhaustive", tmp_path / "db.db", matcher=sift)
     assert again["skipped"] == 3 and again["matched"] == 0
+    eto.match_pairs(images, "exhaustive", tmp_path / "budget.db", matcher=sift, max_keypoints=100)
+    import sqlite3
+    con = sqlite3.connect(tmp_path / "budget.db")
+    assert max(rows for (rows,) in con.execute("SELECT rows FROM keypoints")) == 100
+    con.close()
+    with pytest.raises(ValueError, match="max keypoints"):
+        eto.match_pairs(images, "exhaustive", tmp_path / "bad.db", matcher=sift, max_keypoints=5)
     with pytest.raises(ValueError, match="not made by eto"):
         import sqlite3
         con = sqlite3.connect(tmp_path / "other.db")

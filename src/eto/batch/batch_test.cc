@@ -10,8 +10,10 @@
 
 #include <chrono>
 #include <csignal>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <set>
 #include <nlohmann/json.hpp>
@@ -251,6 +253,98 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   o.min_inlier_ratio = 1.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
+// The keypoint budget keeps exactly the budget, spread over the image even when the best
+// scores crowd into one corner, the best of each cell first; kept ids follow the old order.
+TEST(SelectKeypoints, KeepsTheBudgetSpreadOverTheImageBestFirst) {
+  const cv::Size size(640, 480);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> x(0, 639.99f), y(0, 479.99f);
+  std::vector<cv::Point2f> points;
+  std::vector<double> score;
+  for (int i = 0; i < 20000; ++i) {
+    points.push_back({x(rng), y(rng)});
+    // The top-left quarter scores 10x: a ranking alone would keep it only.
+    const bool corner = points.back().x < 320 && points.back().y < 240;
+    score.push_back((corner ? 10.0 : 1.0) * (1 + (i % 97) / 97.0));
+  }
+  const auto ids = SelectKeypoints(points, score, size, 2000);
+  std::vector<int> per_quarter(4, 0);
+  uint32_t next = 0;
+  for (size_t k = 0; k < ids.size(); ++k) {
+    if (ids[k] == kDroppedKeypoint) continue;
+    EXPECT_EQ(ids[k], next++);
+    ++per_quarter[(points[k].x >= 320) + 2 * (points[k].y >= 240)];
+  }
+  EXPECT_EQ(next, 2000u);
+  for (int q = 0; q < 4; ++q) {
+    EXPECT_GT(per_quarter[q], 400) << "quarter " << q;
+    EXPECT_LT(per_quarter[q], 600) << "quarter " << q;
+  }
+  // Within a ~11 px cell holding several keypoints, the kept one scores highest.
+  const double side = std::sqrt(640.0 * 480 / 2000);
+  std::map<std::pair<int, int>, std::pair<double, double>> best_kept_dropped;
+  for (size_t k = 0; k < ids.size(); ++k) {
+    auto& [kept, dropped] = best_kept_dropped[{static_cast<int>(points[k].x / side),
+                                               static_cast<int>(points[k].y / side)}];
+    (ids[k] == kDroppedKeypoint ? dropped : kept) =
+        std::max(ids[k] == kDroppedKeypoint ? dropped : kept, score[k]);
+  }
+  for (const auto& [cell, kd] : best_kept_dropped)
+    if (kd.first > 0) EXPECT_GE(kd.first, kd.second);
+  // No budget, or not more keypoints than it: everything, unchanged.
+  for (const int budget : {0, 20000}) {
+    const auto all = SelectKeypoints(points, score, size, budget);
+    for (size_t k = 0; k < all.size(); ++k) ASSERT_EQ(all[k], k);
+  }
+}
+
+// With a keypoint budget, each image holds at most the budget, every match row names a kept
+// keypoint, and a pair of consistent matches still verifies.
+TEST(ColmapExport, KeypointBudgetBoundsEveryImage) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  for (const char* name : {"a.png", "b.png", "c.png"}) db.AddImage({name, 640, 480});
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> x(0, 600), y(0, 440), c(0.2f, 1.f);
+  const auto shifted = [&](float dx) {
+    Matches m;
+    for (int i = 0; i < 3000; ++i) {
+      const cv::Point2f p(x(rng), y(rng));
+      m.Add(p, p + cv::Point2f(dx, 3), c(rng));
+    }
+    return m;
+  };
+  db.AddPair({"a.png", "b.png"}, shifted(8));
+  db.AddPair({"b.png", "c.png"}, shifted(-5));
+  db.AddPair({"a.png", "c.png"}, shifted(2));
+  ColmapOptions o;
+  o.max_keypoints = 1000;
+  const ColmapSummary s = WriteColmapTables(db, o);
+  EXPECT_EQ(s.keypoints, 3000u);
+  EXPECT_EQ(s.verified_pairs, 3u);
+  SQLite::Database sql(dir + "/m.db");
+  std::map<int64_t, int> count;
+  {
+    SQLite::Statement kp(sql, "SELECT image_id, rows FROM keypoints");
+    while (kp.executeStep()) count[kp.getColumn(0).getInt64()] = kp.getColumn(1).getInt();
+  }
+  for (const auto& [id, n] : count) EXPECT_EQ(n, 1000) << "image " << id;
+  SQLite::Statement mt(sql, "SELECT pair_id, rows, data FROM matches");
+  while (mt.executeStep()) {
+    const int64_t pair_id = mt.getColumn(0).getInt64();
+    const int64_t id1 = pair_id / 2147483647, id2 = pair_id % 2147483647;
+    const int rows = mt.getColumn(1).getInt();
+    EXPECT_GT(rows, 100);
+    const auto* ids = static_cast<const uint32_t*>(mt.getColumn(2).getBlob());
+    for (int r = 0; r < rows; ++r) {
+      ASSERT_LT(ids[2 * r], static_cast<uint32_t>(count[id1]));
+      ASSERT_LT(ids[2 * r + 1], static_cast<uint32_t>(count[id2]));
+    }
+  }
+  o.max_keypoints = 10;
+  EXPECT_THROW(o.Check(), InvalidInput);
+}
+
 TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {
   const auto make = [](int side) {
     auto f = std::make_shared<ImageFeatures>();
@@ -467,6 +561,34 @@ TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {
   while (std::getline(points, line))
     if (!line.empty() && line[0] != '#') ++n3d;
   EXPECT_GT(n3d, 100);
+}
+
+// scripts/bench-reconstruction.sh runs both pipelines (COLMAP's own, eto's match-pairs with
+// a keypoint budget) into mapper models and prints one table row per side.
+TEST_F(MatchPairsCli, ReconstructionBenchmarkPrintsBothPipelines) {
+  ASSERT_EQ(RunShell("command -v colmap").status, 0)
+      << "colmap is not installed: run scripts/setup.sh --tests (as root)";
+  const std::string d = testing::ScratchDir();
+  const auto r = RunShell(
+      fmt::format("RUNS=1 THREADS=1 PAIRS=exhaustive ETO_BIN={} ETO_FLAGS='--max-keypoints 1500' "
+                  "{}/scripts/bench-reconstruction.sh {} {}/bench 2>&1",
+                  ETO_CLI_PATH, ETO_SOURCE_DIR, Images(), d));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::string table = ReadFile(d + "/bench/table.md", "table.md");
+  for (const char* side : {"colmap", "eto"}) {
+    // | side | 1 | match s | mapper s | total s | registered | models | points | error |
+    const size_t at = table.find(fmt::format("| {} | 1 |", side));
+    ASSERT_NE(at, std::string::npos) << table;
+    std::vector<std::string> cells;
+    std::istringstream row(table.substr(at, table.find('\n', at) - at));
+    for (std::string cell; std::getline(row, cell, '|');)
+      if (cell.find_first_not_of(' ') != std::string::npos) cells.push_back(cell);
+    ASSERT_EQ(cells.size(), 9u) << table;
+    EXPECT_EQ(std::stoi(cells[5]), kViews) << side << ": registered\n" << table;
+    EXPECT_GT(std::stoi(cells[7]), 100) << side << ": points\n" << table;
+    EXPECT_LT(std::stod(cells[8]), 1.0) << side << ": reprojection error\n" << table;
+  }
+  EXPECT_NE(table.find("eto database: "), std::string::npos);
 }
 
 // Pairs of unrelated photos (opencv-doc's) enter two_view_geometries under COLMAP's own rule

@@ -34,6 +34,8 @@ std::vector<uint32_t> ReadIds(const SQLite::Column& c) {
 void ColmapOptions::Check() const {
   ETO_REQUIRE(merge_radius_px >= 0 && merge_radius_px <= 50,
               "merge radius must be in [0, 50] px, got {}", merge_radius_px);
+  ETO_REQUIRE(max_keypoints == 0 || (max_keypoints >= 64 && max_keypoints <= 10000000),
+              "max keypoints must be 0 (all) or in [64, 10000000], got {}", max_keypoints);
   ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
   ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
               "verification confidence must be in (0, 1), got {}", ransac_confidence);
@@ -84,6 +86,51 @@ uint32_t KeypointMerger::Add(const cv::Point2f& p) {
   keypoints_.push_back(p);
   grid_[CellKey(cx, cy)].push_back(id);
   return id;
+}
+
+std::vector<uint32_t> SelectKeypoints(const std::vector<cv::Point2f>& keypoints,
+                                      const std::vector<double>& score, cv::Size image_size,
+                                      int max_keypoints) {
+  ETO_REQUIRE(score.size() == keypoints.size(), "select keypoints: {} scores for {} keypoints",
+              score.size(), keypoints.size());
+  const size_t n = keypoints.size();
+  std::vector<uint32_t> ids(n);
+  if (max_keypoints <= 0 || n <= static_cast<size_t>(max_keypoints)) {
+    std::iota(ids.begin(), ids.end(), uint32_t{0});
+    return ids;
+  }
+  const double w = std::max(1, image_size.width), h = std::max(1, image_size.height);
+  const double side = std::sqrt(w * h / max_keypoints);
+  const int cols = std::max(1, static_cast<int>(std::ceil(w / side)));
+  const int rows = std::max(1, static_cast<int>(std::ceil(h / side)));
+  const auto better = [&](uint32_t a, uint32_t b) {
+    return score[a] > score[b] || (score[a] == score[b] && a < b);
+  };
+  std::vector<std::vector<uint32_t>> cells(static_cast<size_t>(cols) * rows);
+  for (uint32_t k = 0; k < n; ++k) {
+    const int cx = std::clamp(static_cast<int>(std::floor(keypoints[k].x / side)), 0, cols - 1);
+    const int cy = std::clamp(static_cast<int>(std::floor(keypoints[k].y / side)), 0, rows - 1);
+    cells[static_cast<size_t>(cy) * cols + cx].push_back(k);
+  }
+  for (auto& c : cells) std::sort(c.begin(), c.end(), better);
+  std::vector<bool> kept(n, false);
+  size_t taken = 0;
+  std::vector<uint32_t> round;
+  for (size_t r = 0; taken < static_cast<size_t>(max_keypoints); ++r) {
+    round.clear();
+    for (const auto& c : cells)
+      if (r < c.size()) round.push_back(c[r]);
+    if (round.empty()) break;
+    std::sort(round.begin(), round.end(), better);
+    for (uint32_t k : round) {
+      if (taken == static_cast<size_t>(max_keypoints)) break;
+      kept[k] = true;
+      ++taken;
+    }
+  }
+  uint32_t next = 0;
+  for (size_t k = 0; k < n; ++k) ids[k] = kept[k] ? next++ : kDroppedKeypoint;
+  return ids;
 }
 
 std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
@@ -143,8 +190,9 @@ void WriteCamerasAndImages(SQLite::Database& sql, const std::vector<StoredImage>
 }
 
 // The keypoints table, one image at a time: every pair's keypoints of that image merged
-// within merge_radius_px, so that tracks form across pairs; each pair side's keypoint ids go
-// to the temporary table eto_assign. Returns the number of keypoints written.
+// within merge_radius_px, so that tracks form across pairs, then at most max_keypoints of them
+// kept (SelectKeypoints); each pair side's keypoint ids (kDroppedKeypoint for a keypoint left
+// out) go to the temporary table eto_assign. Returns the number of keypoints written.
 size_t WriteMergedKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
                             const ImageIds& id_of, const ColmapOptions& o) {
   auto& sql = db.sql();
@@ -156,33 +204,54 @@ size_t WriteMergedKeypoints(MatchDatabase& db, const std::vector<StoredImage>& i
   size_t total = 0;
   for (const auto& im : images) {
     KeypointMerger merger(o.merge_radius_px);
+    struct Side {
+      ImagePair pair;
+      int side;
+      std::vector<uint32_t> ids;
+    };
+    std::vector<Side> sides;
+    std::vector<double> score;  // per keypoint: the summed confidence of its matches
     db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
       for (int side = 0; side < 2; ++side) {
         if ((side == 0 ? pair.name0 : pair.name1) != im.name) continue;
         const auto& points = side == 0 ? m.keypoints0 : m.keypoints1;
-        std::vector<uint32_t> ids;
-        ids.reserve(points.size());
-        for (const auto& p : points) ids.push_back(merger.Add(p));
-        assign.bind(1, pair.name0);
-        assign.bind(2, pair.name1);
-        assign.bind(3, side);
-        BindVector(assign, 4, ids);
-        assign.exec();
-        assign.reset();
+        Side s{pair, side, {}};
+        s.ids.reserve(points.size());
+        for (size_t i = 0; i < points.size(); ++i) {
+          const uint32_t id = merger.Add(points[i]);
+          if (id >= score.size()) score.resize(id + 1, 0.0);
+          score[id] += m.confidence[i];
+          s.ids.push_back(id);
+        }
+        sides.push_back(std::move(s));
       }
     });
+    const std::vector<uint32_t> new_id =
+        SelectKeypoints(merger.keypoints(), score, cv::Size(im.width, im.height), o.max_keypoints);
+    for (auto& s : sides) {
+      for (auto& id : s.ids) id = new_id[id];
+      assign.bind(1, s.pair.name0);
+      assign.bind(2, s.pair.name1);
+      assign.bind(3, s.side);
+      BindVector(assign, 4, s.ids);
+      assign.exec();
+      assign.reset();
+    }
     std::vector<float> xy;
     xy.reserve(merger.keypoints().size() * 2);
-    for (const auto& p : merger.keypoints()) {
+    for (size_t k = 0; k < merger.keypoints().size(); ++k) {
+      if (new_id[k] == kDroppedKeypoint) continue;
+      const auto& p = merger.keypoints()[k];
       xy.push_back(static_cast<float>(p.x + kColmapPixelOffset));
       xy.push_back(static_cast<float>(p.y + kColmapPixelOffset));
     }
+    const auto count = static_cast<int64_t>(xy.size() / 2);
     keypoints.bind(1, id_of.at(im.name));
-    keypoints.bind(2, static_cast<int64_t>(merger.keypoints().size()));
+    keypoints.bind(2, count);
     BindVector(keypoints, 3, xy);
     keypoints.exec();
     keypoints.reset();
-    total += merger.keypoints().size();
+    total += static_cast<size_t>(count);
   }
   return total;
 }
@@ -195,8 +264,20 @@ struct OneToOne {
 };
 
 OneToOne OneToOneMatches(const Matches& m, const std::vector<uint32_t> (&ids)[2], bool swap) {
+  // The matches whose keypoints both survived the keypoint budget.
+  std::vector<size_t> kept;
+  std::vector<float> confidence;
+  std::vector<uint32_t> kept_ids[2];
+  for (size_t i = 0; i < m.size(); ++i) {
+    if (ids[0][i] == kDroppedKeypoint || ids[1][i] == kDroppedKeypoint) continue;
+    kept.push_back(i);
+    confidence.push_back(m.confidence[i]);
+    kept_ids[0].push_back(ids[0][i]);
+    kept_ids[1].push_back(ids[1][i]);
+  }
   OneToOne out;
-  for (size_t i : OneToOneIndices(m.confidence, ids[0], ids[1])) {
+  for (size_t j : OneToOneIndices(confidence, kept_ids[0], kept_ids[1])) {
+    const size_t i = kept[j];
     const uint32_t k0 = ids[0][i], k1 = ids[1][i];
     out.rows.push_back(swap ? k1 : k0);
     out.rows.push_back(swap ? k0 : k1);

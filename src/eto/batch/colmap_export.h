@@ -15,6 +15,10 @@ namespace eto::batch {
 struct ColmapOptions {
   // Matches of one image closer than this (original pixels) share one keypoint.
   double merge_radius_px = 2.0;
+  // At most this many keypoints per image (0: all), chosen by SelectKeypoints; the matches
+  // of the others are left out. COLMAP's mapper slows with the keypoints and matches it
+  // holds, and semi-dense matching gives tens of thousands per image.
+  int max_keypoints = 0;
   // One camera for all images (they must share a size) instead of one per image.
   bool single_camera = false;
   // Geometric verification: fundamental-matrix RANSAC threshold (px) and confidence (COLMAP's
@@ -51,6 +55,19 @@ class KeypointMerger {
   std::vector<cv::Point2f> keypoints_;
   std::unordered_map<int64_t, std::vector<uint32_t>> grid_;
 };
+
+// Marks a keypoint SelectKeypoints leaves out.
+inline constexpr uint32_t kDroppedKeypoint = UINT32_MAX;
+
+// At most `max_keypoints` of an image's keypoints, spread over the image and ranked by
+// `score` (a keypoint's summed match confidence over its pairs: one matched confidently in
+// many pairs is a long track): the image is cut into about max_keypoints cells, and rounds
+// take each cell's best keypoint not yet taken, the best first, until the budget is spent.
+// Returns each keypoint's new id (kept keypoints numbered in their old order) or
+// kDroppedKeypoint. max_keypoints 0, or no more keypoints than it: every keypoint, unchanged.
+std::vector<uint32_t> SelectKeypoints(const std::vector<cv::Point2f>& keypoints,
+                                      const std::vector<double>& score, cv::Size image_size,
+                                      int max_keypoints);
 
 // The matches of a pair kept one-to-one on merged keypoints (ids0[i], ids1[i]: match i's
 // keypoint ids): the most confident match of a keypoint wins, ties by order. Returns their

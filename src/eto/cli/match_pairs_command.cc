@@ -37,6 +37,10 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
   cmd->add_option("--merge-radius", f.options.merge_radius_px,
                   "COLMAP keypoints: matches of an image closer than this (px) share one")
       ->capture_default_str();
+  cmd->add_option("--max-keypoints", f.options.max_keypoints,
+                  "COLMAP keypoints: at most this many per image, spread over it and ranked by "
+                  "their matches' summed confidence; the others' matches are left out (0: all)")
+      ->capture_default_str();
   cmd->add_flag("--single-camera", f.options.single_camera,
                 "COLMAP: one camera for all images (they must share one size)");
   cmd->add_option("--verify-px", f.options.ransac_px,

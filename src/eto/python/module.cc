@@ -146,8 +146,12 @@ class PyMatcher {
 };
 
 py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py::object& pairs,
-                    const std::string& out_db, bool force, bool colmap, bool progress) {
+                    const std::string& out_db, bool force, bool colmap, bool progress,
+                    int max_keypoints) {
   batch::CheckBatchOptions(matcher.matcher().options());
+  batch::ColmapOptions export_options;
+  export_options.max_keypoints = max_keypoints;
+  export_options.Check();
   const auto names = ListImages(images_dir);
   std::vector<batch::ImagePair> list;
   if (py::isinstance<py::str>(pairs)) {
@@ -171,7 +175,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
     run.images_dir = images_dir;
     run.progress = progress;
     s = batch::MatchPairs(matcher.matcher(), list, db, run);
-    if (colmap) batch::WriteColmapTables(db, batch::ColmapOptions{});
+    if (colmap) batch::WriteColmapTables(db, export_options);
   }
   py::dict d;
   d["requested"] = s.requested;
