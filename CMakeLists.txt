@@ -268,6 +268,7 @@ if(ETO_BUILD_TESTS)
     src/eto/testing/mutate.cc
     src/eto/util/fs_test.cc
     src/eto/util/profile_test.cc
+    src/eto/util/runtime_test.cc
     src/eto/image/image_test.cc
     src/eto/io/image_io_test.cc
     src/eto/geometry/homography_test.cc

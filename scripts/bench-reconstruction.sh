@@ -12,6 +12,9 @@
 #   RUNS        mapper runs per side [3]
 #   THREADS     threads for every step, both sides [2]
 #   ETO_FLAGS   more flags for `eto match-pairs` (e.g. "--max-keypoints 4000") [""]
+#   KEYPOINT_BUDGETS  e.g. "0 8000 4000": match once, then write COLMAP's tables once per
+#               budget (`eto merge --max-keypoints B`, its time added to the matching time)
+#               and run the mapper RUNS times on each; one side per budget ("eto B") [""]
 #   SINGLE_CAMERA  1: one camera for all images (video), 0: one per image [1]
 #   ETO_BIN     the eto binary [build/eto]
 set -euo pipefail
@@ -21,6 +24,7 @@ images=$(realpath "$1")
 out=$(realpath -m "${2:-runs/bench-reconstruction}")
 pairs=${PAIRS:-sequential 5} runs=${RUNS:-3} threads=${THREADS:-2}
 eto_flags=${ETO_FLAGS:-} single=${SINGLE_CAMERA:-1} eto=${ETO_BIN:-build/eto}
+budgets=${KEYPOINT_BUDGETS:-}
 [[ -d $images ]] || { echo "$images is not a folder of images" >&2; exit 2; }
 [[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
 command -v colmap >/dev/null || { echo "colmap not found: apt-get install colmap" >&2; exit 1; }
@@ -31,7 +35,7 @@ case $mode in
   *) echo "PAIRS must be 'sequential K' or 'exhaustive', got '$pairs'" >&2; exit 2 ;;
 esac
 export QT_QPA_PLATFORM=offscreen
-rm -rf "$out/colmap" "$out/eto"
+rm -rf "$out/colmap" "$out"/eto*
 mkdir -p "$out/colmap" "$out/eto"
 
 now() { date +%s.%N; }
@@ -96,12 +100,31 @@ log "eto: match-pairs"
 db=$out/eto/database.db
 pair_flag=$([[ $mode == sequential ]] && echo "--sequential $overlap" || echo "--exhaustive")
 camera_flag=$([[ $single == 1 ]] && echo "--single-camera" || true)
+no_colmap=$([[ -n $budgets ]] && echo "--no-colmap" || true)
 t0=$(now)
 # shellcheck disable=SC2086  # the flags are lists
 "$eto" --threads "$threads" match-pairs --images "$images" $pair_flag --out "$db" $camera_flag \
-  $eto_flags >"$out/eto/match-pairs.log" 2>&1 || { cat "$out/eto/match-pairs.log" >&2; exit 1; }
+  $eto_flags $no_colmap >"$out/eto/match-pairs.log" 2>&1 || { cat "$out/eto/match-pairs.log" >&2; exit 1; }
 t1=$(now)
-mapper_runs eto "$db" "$(seconds "$t0" "$t1")"
+match_s=$(seconds "$t0" "$t1")
+databases=()
+if [[ -z $budgets ]]; then
+  mapper_runs eto "$db" "$match_s"
+  databases=("eto:$db")
+else
+  for b in $budgets; do
+    mkdir -p "$out/eto-$b"
+    log "eto: COLMAP tables with at most $b keypoints per image"
+    t0=$(now)
+    # shellcheck disable=SC2086
+    "$eto" --threads "$threads" merge --out "$out/eto-$b/database.db" "$db" $camera_flag \
+      --max-keypoints "$b" >"$out/eto-$b/merge.log" 2>&1 || { cat "$out/eto-$b/merge.log" >&2; exit 1; }
+    t1=$(now)
+    mapper_runs "eto-$b" "$out/eto-$b/database.db" \
+      "$(awk -v a="$match_s" -v b="$(seconds "$t0" "$t1")" 'BEGIN { printf "%.1f", a + b }')"
+    databases+=("eto-$b:$out/eto-$b/database.db")
+  done
+fi
 keypoints() {  # DATABASE: mean keypoints per image, matches in all
   python3 - "$1" <<'EOF'
 import sqlite3, sys
@@ -116,7 +139,7 @@ EOF
 {
   echo "images: $images ($n_images), pairs: $pairs, threads: $threads, eto flags: ${eto_flags:-none}"
   echo "colmap database: $(keypoints "$out/colmap/database.db")"
-  echo "eto database: $(keypoints "$out/eto/database.db")"
+  for d in "${databases[@]}"; do echo "${d%%:*} database: $(keypoints "${d#*:}")"; done
   echo
   echo "| pipeline | mapper run | matching s | mapper s | total s | registered | models | points | reprojection px |"
   echo "|---|---|---|---|---|---|---|---|---|"

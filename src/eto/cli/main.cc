@@ -16,6 +16,10 @@ int main(int argc, char** argv) {
                  "CPU threads, at most the cores available (0: one per core); before or after "
                  "the command")
       ->check(CLI::Range(0, 1 << 20));
+  bool fixed_threads = false;
+  app.add_flag("--fixed-threads", fixed_threads,
+               "keep --threads' count while other processes keep cores busy (default: eto uses "
+               "fewer then, re-deciding before each pair)");
   // Options of the program (--threads) may also follow the command's name.
   app.fallthrough();
   app.parse_complete_callback([&] {
@@ -26,6 +30,7 @@ int main(int argc, char** argv) {
       threads = cores;
     }
     eto::InitRuntime(threads);
+    eto::SetThreadAdaptation(!fixed_threads);
   });
 #ifdef ETO_WITH_OPENCV
   eto::cli::AddMatchCommand(app);

@@ -8,6 +8,7 @@
 #include "eto/geometry/homography.h"
 #include "eto/util/check.h"
 #include "eto/util/profile.h"
+#include "eto/util/runtime.h"
 #include "eto/util/timer.h"
 
 namespace eto {
@@ -61,6 +62,7 @@ void MatcherOptions::Check() const {
 Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   ETO_REQUIRE(!image0.empty(), "image 0 is empty");
   ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  AdaptThreadsToLoad();
   PassBudget budget(options_.time_budget_ms);
   if (options_.view_search.HasViews() && Runs(options_.view_search.use))
     return MatchViews(image0, image1, budget);
@@ -164,6 +166,7 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBu
 }
 
 Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1) {
+  AdaptThreadsToLoad();
   PassBudget budget(options_.time_budget_ms);
   budget.Charge(features0.extract_ms + features1.extract_ms);
   return MatchFeaturesWithin(features0, features1, budget, 0.0);

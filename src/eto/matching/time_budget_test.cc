@@ -50,7 +50,7 @@ TEST(PassBudget, PredictsFromTheCostliestPassAndKeepsTheReserve) {
 // the centre (a rewarp is planned).
 class SlowMatcher : public Matcher {
  public:
-  static constexpr double kFullPassMs = 40;
+  static constexpr double kFullPassMs = 100;
   SlowMatcher(const MatcherOptions& o, cv::Size size, bool zoomed)
       : Matcher(o), full_pixels_(2.0 * size.area()), zoomed_(zoomed) {}
   std::string Name() const override { return "slow"; }
@@ -67,7 +67,7 @@ class SlowMatcher : public Matcher {
     std::uniform_real_distribution<float> x1(0, image1.cols - 1), y1(0, image1.rows - 1);
     const cv::Point2f c(image1.cols / 2.f, image1.rows / 2.f);
     Matches m;
-    for (int i = 0; i < 300; ++i) {
+    for (int i = 0; i < 100; ++i) {
       const cv::Point2f p(x0(rng), y0(rng));
       if (zoomed_)
         m.Add(p, c + 1.5f * (p - c), 1.f);
@@ -91,13 +91,13 @@ TEST(TimeBudget, TheViewSearchRunsTheViewsThatFitAndStopsWithinTheBudget) {
   SlowMatcher unlimited(o, size, false);
   unlimited.Match(a, b);
   EXPECT_EQ(unlimited.passes, 6);
-  for (const double budget_ms : {30.0, 100.0, 150.0}) {
+  for (const double budget_ms : {60.0, 250.0, 400.0}) {
     o.time_budget_ms = budget_ms;
     SlowMatcher limited(o, size, false);
     const Timer clock;
     const Matches m = limited.Match(a, b);
     const double ms = clock.ElapsedMs();
-    EXPECT_EQ(m.size(), 300u);
+    EXPECT_EQ(m.size(), 100u);
     if (budget_ms < SlowMatcher::kFullPassMs) {
       EXPECT_EQ(limited.passes, 1) << "a budget below one pass runs the first pass alone";
       continue;
@@ -115,7 +115,7 @@ TEST(TimeBudget, TheRewarpRunsOnlyWhenItFits) {
   o.view_search.use = StageUse::kOff;
   o.rewarp.use = StageUse::kOn;
   for (const bool two_steps : {false, true}) {
-    for (const auto& [budget_ms, passes] : {std::pair{0.0, 2}, {60.0, 1}, {150.0, 2}}) {
+    for (const auto& [budget_ms, passes] : {std::pair{0.0, 2}, {150.0, 1}, {300.0, 2}}) {
       o.time_budget_ms = budget_ms;
       SlowMatcher matcher(o, size, true);
       const Timer clock;

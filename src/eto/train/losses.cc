@@ -29,12 +29,13 @@ torch::Tensor Focal(const torch::Tensor& logits, const torch::Tensor& target, do
 }
 
 // L_r (RefinementLoss): L2 between the refined and the true target inside the window, and a
-// BCE on the fine confidence; gt_unit / unit_valid: the true targets of the refined sources. The
+// BCE on the fine confidence (unless `confidence` is false); gt_unit / unit_valid: the true
+// targets of the refined sources. The
 // middle refinement (no confidence) gets the same position term under its own weight and scale; its
 // logged names start with "mid_".
 void RefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
                     const torch::Tensor& unit_valid, const LossOptions& o, bool middle,
-                    LossTerms& terms, torch::Tensor& total) {
+                    bool confidence, LossTerms& terms, torch::Tensor& total) {
   const double half = (r.offsets.abs().max().item<double>());
   const auto in_window = ((gt_unit - r.centre).abs() <= half).all(-1) & unit_valid;  // [B, N2]
   const auto err = (r.P_t - gt_unit).norm(2, -1);                                    // [B, N2]
@@ -56,7 +57,7 @@ void RefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
     total = total + w_heat * l_heat;
     terms.parts[prefix + "heatmap"] = w_heat * l_heat.item<double>();
   }
-  if (r.conf.defined()) {
+  if (r.conf.defined() && confidence) {
     const auto positive =
         (in_window & (err.detach() < o.fine_positive_px)).to(r.conf.scalar_type());
     const auto l_rconf = MaskedMean(
@@ -96,7 +97,8 @@ LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& 
     terms.metrics["cell_exact"] = MaskedMean(exact.to(torch::kFloat), inside).item<double>();
   }
   if (fine && out.refined.P_t.defined())
-    RefinementLoss(out.refined, gt_pt, valid, o, false, terms, total);
+    RefinementLoss(out.refined, gt_pt, valid, o, false, gt.Complete() || o.sparse_confidence, terms,
+                   total);
   terms.total = total;
   return terms;
 }
@@ -208,7 +210,10 @@ torch::Tensor HypothesisLoss(const model::Hypotheses& hyp, const CellTruth& t, c
   const auto bce = torch::nn::functional::binary_cross_entropy(
       hyp.conf.clamp(1e-6, 1 - 1e-6), t.near.to(hyp.conf.scalar_type()),
       torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone));
-  const auto l_conf = t.complete ? bce.mean() : MaskedMean(bce, t.cell_valid);
+  // With sparse_confidence false, sparse truth trains no confidence at all.
+  const auto l_conf = t.complete            ? bce.mean()
+                      : o.sparse_confidence ? MaskedMean(bce, t.cell_valid)
+                                            : torch::zeros({}, bce.options());
   terms.parts["classify"] = o.w_classify * l_cls.item<double>();
   terms.parts["position"] = o.w_position * l_pos.item<double>();
   terms.parts["confidence"] = o.w_confidence * l_conf.item<double>();
@@ -275,9 +280,11 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
   if (fine && out.segmented.scores.defined())
     total = total + SegmentationLoss(out.segmented, truth, o, terms);
   if (fine && out.mid_refined.P_t.defined())
-    RefinementLoss(out.mid_refined, truth.gt_unit, truth.unit_valid, o, true, terms, total);
+    RefinementLoss(out.mid_refined, truth.gt_unit, truth.unit_valid, o, true,
+                   truth.complete || o.sparse_confidence, terms, total);
   if (fine && out.refined.P_t.defined())
-    RefinementLoss(out.refined, truth.gt_unit, truth.unit_valid, o, false, terms, total);
+    RefinementLoss(out.refined, truth.gt_unit, truth.unit_valid, o, false,
+                   truth.complete || o.sparse_confidence, terms, total);
   terms.total = total;
   return terms;
 }

@@ -51,6 +51,12 @@ struct LossOptions {
   double trim = 0.1;
   double seg_positive_px = 3.0, seg_negative_px = 5.0, focal_gamma = 2.0;
   double fine_positive_px = 1.6;
+  // Under sparse truth (data::GroundTruth::Complete() false: real posed scenes), whether the
+  // confidence terms (the hypothesis confidence c_i, the refinement's confidence) train on its
+  // known cells. Sparse truth knows only where points were triangulated: nothing marks the
+  // cells that have no match (occluded, out of view), so its labels are nearly all positive.
+  // false leaves the confidences to the complete-truth batches.
+  bool sparse_confidence = true;
   void Check() const;
 };
 

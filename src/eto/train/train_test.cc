@@ -160,7 +160,8 @@ class LeftHalfKnown final : public data::GroundTruth {
 };
 
 // Under sparse truth every term is still minimal at the planted truth, and a cell whose truth
-// is unknown is no negative of the hypothesis confidence (dense truth would call it wrong).
+// is unknown is no negative of the hypothesis confidence (dense truth would call it wrong);
+// with sparse_confidence off the confidences do not train on sparse truth at all.
 TEST(Losses, SparseTruthLabelsOnlyTheKnownCells) {
   Fixture f;
   f.net->train();
@@ -182,6 +183,19 @@ TEST(Losses, SparseTruthLabelsOnlyTheKnownCells) {
   EXPECT_GT(terms(unsure, dense).parts.at("confidence"), 1.0);
   unsure.hypotheses.conf = out.hypotheses.conf.masked_fill(~right, 0.0);  // wrong where known
   EXPECT_GT(terms(unsure, sparse).parts.at("confidence"), 1.0);
+  // sparse_confidence off: sparse truth trains no confidence (a wrong one costs nothing there),
+  // complete truth still does.
+  LossOptions no_sparse_confidence;
+  no_sparse_confidence.sparse_confidence = false;
+  const auto without = [&](const data::GroundTruth& gt) {
+    return ComputeLosses(unsure, gt, f.size, f.net->config(), Stage::kEndToEnd,
+                         no_sparse_confidence);
+  };
+  EXPECT_EQ(without(sparse).parts.at("confidence"), 0.0);
+  EXPECT_EQ(without(sparse).parts.count("refine_confidence"), 0u);
+  EXPECT_GT(without(dense).parts.at("confidence"), 1.0);
+  EXPECT_EQ(without(dense).parts.count("refine_confidence"), 1u);
+  EXPECT_LT(without(sparse).parts.at("classify"), 1e-3);
   // Moving the refinement off the truth at known units still costs.
   model::NetworkOutput moved = out;
   moved.refined.P_t = out.refined.P_t + 1.0;

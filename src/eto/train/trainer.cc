@@ -197,7 +197,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE(LossOptions, w_classify, w_position, w_confid
                                    w_segmentation, w_refine_position, w_refine_confidence,
                                    w_mid_position, w_refine_heatmap, w_mid_heatmap, theta1_cells,
                                    position_scale_px, refine_scale_px, mid_scale_px, trim,
-                                   seg_positive_px, seg_negative_px, focal_gamma, fine_positive_px)
+                                   seg_positive_px, seg_negative_px, focal_gamma, fine_positive_px,
+                                   sparse_confidence)
 
 nlohmann::json ToJson(const TrainConfig& c) {
   return {{"preset", c.preset},

@@ -4,7 +4,17 @@
 #include <malloc.h>
 #include <sched.h>
 
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
 #include <atomic>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <string>
 #include <thread>
 
 #ifdef ETO_WITH_OPENCV
@@ -37,8 +47,13 @@ int AvailableCores() {
   return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 }
 
-void SetNumThreads(int threads) {
-  if (threads <= 0) threads = AvailableCores();
+namespace {
+
+std::atomic<int> requested_threads{0};  // SetNumThreads' count
+std::atomic<int> load_cap{1 << 20};     // AdaptThreadsToLoad's last decision
+std::atomic<bool> adapt_to_load{true};
+
+void ApplyThreads(int threads) {
   // torch's OpenMP threads (which OpenBLAS's OpenMP build shares): a count OpenMP keeps per
   // calling thread. Only when it changes: setting it also empties oneDNN's cache of compiled
   // kernels, which every later pass would then rebuild.
@@ -49,6 +64,106 @@ void SetNumThreads(int threads) {
   static std::atomic<int> opencv_threads{-1};
   if (opencv_threads.exchange(threads) != threads) cv::setNumThreads(threads);
 #endif
+}
+
+// Busy ticks of the CPUs in this process's affinity set (/proc/stat: user, nice, system, irq,
+// softirq, steal), or -1.
+double BusyTicks() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof(set), &set) != 0) return -1;
+  std::ifstream stat("/proc/stat");
+  if (!stat) return -1;
+  double busy = 0;
+  bool any = false;
+  for (std::string line; std::getline(stat, line);) {
+    if (line.rfind("cpu", 0) != 0 || line.size() < 4 || !std::isdigit(line[3])) continue;
+    std::istringstream in(line.substr(3));
+    int cpu = -1;
+    double user = 0, nice = 0, system = 0, idle = 0, iowait = 0, irq = 0, softirq = 0, steal = 0;
+    in >> cpu >> user >> nice >> system >> idle >> iowait >> irq >> softirq >> steal;
+    if (!in || cpu < 0 || cpu >= CPU_SETSIZE || !CPU_ISSET(cpu, &set)) continue;
+    busy += user + nice + system + irq + softirq + steal;
+    any = true;
+  }
+  return any ? busy : -1;
+}
+
+// This process's own ticks (/proc/self/stat: utime + stime, all its threads), or -1.
+double SelfTicks() {
+  std::ifstream stat("/proc/self/stat");
+  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  const size_t close = text.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) return -1;
+  std::istringstream in(text.substr(close + 2));
+  std::string field;
+  double utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && in >> field; ++i) {  // fields 3.. after "pid (comm)"
+    if (i == 14) utime = std::atof(field.c_str());
+    if (i == 15) stime = std::atof(field.c_str());
+  }
+  return in ? utime + stime : -1;
+}
+
+double NowSeconds() {
+  using namespace std::chrono;
+  return duration<double>(steady_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+void SetNumThreads(int threads) {
+  if (threads <= 0) threads = AvailableCores();
+  requested_threads = threads;
+  ApplyThreads(adapt_to_load ? std::min(threads, load_cap.load()) : threads);
+}
+
+int ThreadsBesideLoad(int requested, int cores, double others_busy_cores) {
+  requested = std::max(1, requested);
+  if (others_busy_cores < 0) return std::min(requested, std::max(1, cores));
+  const int free = cores - static_cast<int>(std::lround(others_busy_cores));
+  return std::clamp(free, 1, requested);
+}
+
+double OthersBusyCores() {
+  static std::mutex mutex;
+  static double last_wall = -1, last_busy = -1, last_self = -1;
+  const std::lock_guard<std::mutex> lock(mutex);
+  const double wall = NowSeconds(), busy = BusyTicks(), self = SelfTicks();
+  const double tick = static_cast<double>(sysconf(_SC_CLK_TCK));
+  double others = -1;
+  if (last_wall >= 0 && busy >= 0 && self >= 0 && last_busy >= 0 && last_self >= 0 &&
+      wall > last_wall && tick > 0)
+    others = std::max(0.0, ((busy - last_busy) - (self - last_self)) / tick / (wall - last_wall));
+  last_wall = wall;
+  last_busy = busy;
+  last_self = self;
+  return others;
+}
+
+void AdaptThreadsToLoad() {
+  if (!adapt_to_load) return;
+  static std::mutex mutex;
+  static double last_decision = -1;
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    const double now = NowSeconds();
+    if (last_decision >= 0 && now - last_decision < 0.5) return;
+    last_decision = now;
+  }
+  const double others = OthersBusyCores();
+  if (others < 0) return;  // the first reading: the next call decides
+  const int requested = requested_threads > 0 ? requested_threads.load() : AvailableCores();
+  const int threads = ThreadsBesideLoad(requested, AvailableCores(), others);
+  load_cap = threads;
+  ApplyThreads(threads);
+}
+
+void SetThreadAdaptation(bool on) {
+  adapt_to_load = on;
+  if (!on) load_cap = 1 << 20;
+  const int requested = requested_threads > 0 ? requested_threads.load() : AvailableCores();
+  ApplyThreads(requested);
 }
 
 }  // namespace eto

@@ -19,7 +19,26 @@ int NumThreads();
 
 // Sets the thread count of every pool eto's work runs on (<= 0: the number of cores):
 // torch's intra-op OpenMP threads (and so OpenBLAS's, built on OpenMP) and, in the OpenCV
-// build, OpenCV's. Two matchers on two threads with 1 each then use one core each.
+// build, OpenCV's. Two matchers on two threads with 1 each then use one core each. With
+// load adaptation on, this is the most eto uses (see AdaptThreadsToLoad).
 void SetNumThreads(int threads);
+
+// Threads beside other load: the cores this process may use, less those other processes kept
+// busy (rounded), at least 1 and at most `requested`.
+int ThreadsBesideLoad(int requested, int cores, double others_busy_cores);
+
+// Cores other processes kept busy over the interval since the previous call (/proc/stat over
+// this process's CPUs, less this process's own time); negative on the first call or where
+// /proc cannot be read.
+double OthersBusyCores();
+
+// Re-decides the thread count from the load of the last half second or more (cheap: two
+// /proc reads; between decisions nothing is read): SetNumThreads' count, less the cores other
+// processes keep busy. OpenMP threads that wait for a core another process holds stall every
+// parallel region: beside a busy 2-thread process, 2 threads on 2 cores ran 4-10x slower than
+// 1 (docs/PIPELINE.md, threads). The matchers call it before each pair. No-op when off.
+void AdaptThreadsToLoad();
+// Turns the adaptation on (the default) or off (SetNumThreads' count always).
+void SetThreadAdaptation(bool on);
 
 }  // namespace eto

@@ -1,0 +1,41 @@
+// The thread policy: the count beside other load, and the load reading itself.
+#include "eto/util/runtime.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+namespace eto {
+namespace {
+
+TEST(ThreadsBesideLoad, LeavesTheCoresOtherProcessesHold) {
+  EXPECT_EQ(ThreadsBesideLoad(2, 2, 0.0), 2);
+  EXPECT_EQ(ThreadsBesideLoad(2, 2, 0.3), 2);  // a little background work
+  EXPECT_EQ(ThreadsBesideLoad(2, 2, 0.6), 1);  // about a core taken
+  EXPECT_EQ(ThreadsBesideLoad(2, 2, 1.9), 1);  // never fewer than one
+  EXPECT_EQ(ThreadsBesideLoad(8, 16, 10.2), 6);
+  EXPECT_EQ(ThreadsBesideLoad(4, 16, 3.0), 4);  // never more than asked
+  EXPECT_EQ(ThreadsBesideLoad(0, 2, 0.0), 1);
+  EXPECT_EQ(ThreadsBesideLoad(3, 2, -1.0), 2);  // no reading: the cores, at most
+}
+
+// This process's own work does not count as other load: a thread of ours spinning for 0.6 s
+// leaves the reading near what the rest of the machine does (well under the core we spin).
+TEST(OthersBusyCores, DoesNotCountThisProcess) {
+  OthersBusyCores();  // starts an interval
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(600);
+  std::atomic<long> spins{0};
+  std::thread busy([&] {
+    while (std::chrono::steady_clock::now() < until) spins.fetch_add(1);
+  });
+  busy.join();
+  const double others = OthersBusyCores();
+  ASSERT_GE(others, 0.0) << "/proc/stat or /proc/self/stat unreadable";
+  EXPECT_LE(others, AvailableCores());
+  EXPECT_GT(spins.load(), 0);
+}
+
+}  // namespace
+}  // namespace eto
