@@ -152,7 +152,7 @@ def default_model_path():
 
 
 def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=True,
-                progress=False, max_keypoints=0):
+                progress=False, max_keypoints=-1):
     """Matches many pairs of a folder into a database that is also a COLMAP database, as
     `eto match-pairs` does (resumable; per-image work cached).
 
@@ -165,7 +165,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
         force: write into an existing database eto did not make.
         colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end.
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and
-            ranked by their matches' confidence (0: all), as `--max-keypoints`.
+            ranked by their matches' confidence, as `--max-keypoints` (-1: the method's own,
+            2000 for eto and all for keypoint methods; 0: all).
     Returns:
         {"requested", "matched", "skipped", "matches", "seconds"}.
     """

@@ -220,6 +220,8 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   EXPECT_EQ(MinInliers("method=eto resize=max:1600 dtype=f32"), 64);
   EXPECT_EQ(MinInliers("method=sift resize=max:1600"), 15);
   EXPECT_EQ(MinInliers(""), 15);
+  EXPECT_EQ(MaxKeypoints("method=eto resize=max:1600 dtype=f32"), 2000);
+  EXPECT_EQ(MaxKeypoints("method=sift resize=max:1600"), 0);
   const std::string dir = testing::ScratchDir();
   MatchDatabase db(dir + "/m.db");
   db.AddImage({"a.png", 640, 480});
@@ -341,6 +343,13 @@ TEST(ColmapExport, KeypointBudgetBoundsEveryImage) {
       ASSERT_LT(ids[2 * r + 1], static_cast<uint32_t>(count[id2]));
     }
   }
+  EXPECT_EQ(s.max_keypoints, 1000);
+  // The method's own budget (no eto signature here): all keypoints, as with 0.
+  o.max_keypoints = 0;
+  const size_t all = WriteColmapTables(db, o).keypoints;
+  EXPECT_GT(all, 9000u);
+  o.max_keypoints = -1;
+  EXPECT_EQ(WriteColmapTables(db, o).keypoints, all);
   o.max_keypoints = 10;
   EXPECT_THROW(o.Check(), InvalidInput);
 }

@@ -34,8 +34,10 @@ std::vector<uint32_t> ReadIds(const SQLite::Column& c) {
 void ColmapOptions::Check() const {
   ETO_REQUIRE(merge_radius_px >= 0 && merge_radius_px <= 50,
               "merge radius must be in [0, 50] px, got {}", merge_radius_px);
-  ETO_REQUIRE(max_keypoints == 0 || (max_keypoints >= 64 && max_keypoints <= 10000000),
-              "max keypoints must be 0 (all) or in [64, 10000000], got {}", max_keypoints);
+  ETO_REQUIRE(max_keypoints == -1 || max_keypoints == 0 ||
+                  (max_keypoints >= 64 && max_keypoints <= 10000000),
+              "max keypoints must be -1 (the method's own), 0 (all) or in [64, 10000000], got {}",
+              max_keypoints);
   ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
   ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
               "verification confidence must be in (0, 1), got {}", ransac_confidence);
@@ -45,10 +47,18 @@ void ColmapOptions::Check() const {
               "min inlier ratio must be in [0, 1], got {}", min_inlier_ratio);
 }
 
-int MinInliers(const std::string& matcher_signature) {
-  const bool eto =
-      matcher_signature.rfind("method=eto ", 0) == 0 || matcher_signature == "method=eto";
-  return eto ? 64 : 15;
+namespace {
+
+bool IsEto(const std::string& matcher_signature) {
+  return matcher_signature.rfind("method=eto ", 0) == 0 || matcher_signature == "method=eto";
+}
+
+}  // namespace
+
+int MinInliers(const std::string& matcher_signature) { return IsEto(matcher_signature) ? 64 : 15; }
+
+int MaxKeypoints(const std::string& matcher_signature) {
+  return IsEto(matcher_signature) ? 2000 : 0;
 }
 
 KeypointMerger::KeypointMerger(double radius) : radius_(radius) {}
@@ -340,6 +350,9 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   ColmapSummary summary;
   summary.min_inliers = o.min_inliers > 0 ? o.min_inliers : MinInliers(db.Matcher());
   summary.min_inlier_ratio = o.min_inlier_ratio;
+  summary.max_keypoints = o.max_keypoints >= 0 ? o.max_keypoints : MaxKeypoints(db.Matcher());
+  ColmapOptions resolved = o;
+  resolved.max_keypoints = summary.max_keypoints;
   SQLite::Transaction t(sql);
   sql.exec(
       "DELETE FROM two_view_geometries; DELETE FROM matches; DELETE FROM descriptors; "
@@ -347,7 +360,7 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
       "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
   WriteCamerasAndImages(sql, images, o);
   summary.images = images.size();
-  summary.keypoints = WriteMergedKeypoints(db, images, id_of, o);
+  summary.keypoints = WriteMergedKeypoints(db, images, id_of, resolved);
 
   // Matches (one-to-one, the most confident first) and their verification.
   SQLite::Statement ids_of(sql,

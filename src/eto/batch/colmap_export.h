@@ -15,10 +15,11 @@ namespace eto::batch {
 struct ColmapOptions {
   // Matches of one image closer than this (original pixels) share one keypoint.
   double merge_radius_px = 2.0;
-  // At most this many keypoints per image (0: all), chosen by SelectKeypoints; the matches
-  // of the others are left out. COLMAP's mapper slows with the keypoints and matches it
-  // holds, and semi-dense matching gives tens of thousands per image.
-  int max_keypoints = 0;
+  // At most this many keypoints per image, chosen by SelectKeypoints; the matches of the
+  // others are left out. 0: all; -1: the matching method's own (MaxKeypoints). COLMAP's
+  // mapper slows with the keypoints and matches it holds, and semi-dense matching gives
+  // thousands more per image than SIFT.
+  int max_keypoints = -1;
   // One camera for all images (they must share a size) instead of one per image.
   bool single_camera = false;
   // Geometric verification: fundamental-matrix RANSAC threshold (px) and confidence (COLMAP's
@@ -39,6 +40,12 @@ struct ColmapOptions {
 // of the matches: 64, with the 15 % ratio, chosen on the training posed scenes
 // (docs/EXPERIMENTS.md).
 int MinInliers(const std::string& matcher_signature);
+
+// The keypoints per image a matching method's COLMAP tables keep by default (0: all). eto:
+// 2000, the fastest of 8000 / 4000 / 2000 from images to a model on a training scene's 50
+// video frames with as many images registered as COLMAP's own pipeline (docs/EXPERIMENTS.md);
+// keypoint methods: all (their detector already bounds them).
+int MaxKeypoints(const std::string& matcher_signature);
 
 // Assigns points to keypoints: a point within `radius` of an existing keypoint joins the
 // nearest one, otherwise it becomes a new keypoint (at its own position). Deterministic for
@@ -80,6 +87,7 @@ struct ColmapSummary {
   size_t images = 0, keypoints = 0, pairs = 0, verified_pairs = 0;
   int min_inliers = 0;  // what a verified pair needed
   double min_inlier_ratio = 0;
+  int max_keypoints = 0;  // the budget applied (0: none)
 };
 
 // Rewrites COLMAP's tables of `db` from its eto tables, in one transaction (readers see the

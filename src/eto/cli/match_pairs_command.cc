@@ -39,8 +39,8 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
       ->capture_default_str();
   cmd->add_option("--max-keypoints", f.options.max_keypoints,
                   "COLMAP keypoints: at most this many per image, spread over it and ranked by "
-                  "their matches' summed confidence; the others' matches are left out (0: all)")
-      ->capture_default_str();
+                  "their matches' summed confidence; the others' matches are left out (default: "
+                  "2000 for eto, all for keypoint methods; 0: all)");
   cmd->add_flag("--single-camera", f.options.single_camera,
                 "COLMAP: one camera for all images (they must share one size)");
   cmd->add_option("--verify-px", f.options.ransac_px,
@@ -59,9 +59,11 @@ void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
   const ColmapSummary s = WriteColmapTables(db, flags.options);
   fmt::print(
-      "COLMAP tables: {} images, {} keypoints, {} pairs, {} verified (>= {} inliers, >= {:g} % "
-      "of the matches)\n",
-      s.images, s.keypoints, s.pairs, s.verified_pairs, s.min_inliers, 100 * s.min_inlier_ratio);
+      "COLMAP tables: {} images, {} keypoints ({}), {} pairs, {} verified (>= {} inliers, >= "
+      "{:g} % of the matches)\n",
+      s.images, s.keypoints,
+      s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all", s.pairs,
+      s.verified_pairs, s.min_inliers, 100 * s.min_inlier_ratio);
 }
 
 // SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
