@@ -92,17 +92,19 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBu
     int rotation;
     double scale, tilt, direction;
   };
-  std::vector<View> views;  // in search order
-  for (int rotation : s.rotations)
-    for (double scale : s.scales)
-      for (double tilt : s.tilts) {
-        if (tilt == 1.0) {  // no tilt has no direction: one view
-          views.push_back({rotation, scale, tilt, 0.0});
-          continue;
+  std::vector<View> views;  // in search order: the untilted views first (ViewSearchOptions)
+  for (const bool tilted : {false, true})
+    for (int rotation : s.rotations)
+      for (double scale : s.scales)
+        for (double tilt : s.tilts) {
+          if ((tilt != 1.0) != tilted) continue;
+          if (tilt == 1.0) {  // no tilt has no direction: one view
+            views.push_back({rotation, scale, tilt, 0.0});
+            continue;
+          }
+          for (double direction : s.tilt_directions)
+            views.push_back({rotation, scale, tilt, direction});
         }
-        for (double direction : s.tilt_directions)
-          views.push_back({rotation, scale, tilt, direction});
-      }
   // Image 1 is only ever shrunk or narrowed, never turned: one view (and its features) per
   // (scale, narrowing, direction).
   struct Image1View {

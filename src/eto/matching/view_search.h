@@ -40,13 +40,15 @@ struct ViewSearchOptions {
   // them too: a plane seen from the side is foreshortened along whatever direction the camera
   // moved in. Every tilt other than 1 is tried along each of them (tilt 1 once).
   std::vector<double> tilt_directions = {0.0};
-  // Views are tried rotation by rotation, each with every scale, each of those with every
-  // tilt (along every direction), starting from (first rotation, first scale, first tilt). The
-  // search stops at the first view whose matches have at least min_inliers fundamental-matrix
-  // inliers making up at least accept_inlier_ratio of them. 0.3 rather than a half: real 3D
-  // pairs the first view already matches well often keep only 30-50 % of their matches within
-  // 2 px of one F, and went on to try every other view (same accuracy on the held-apart
-  // posed scenes and synthetic wide pairs, 40 % less time; docs/EXPERIMENTS.md).
+  // Views are tried rotation by rotation, each with every scale, starting from (first
+  // rotation, first scale): first the untilted views, then each of those with every other
+  // tilt (along every direction). Untilted views win most pairs, and a time budget
+  // (MatcherOptions::time_budget_ms) spends its passes on them first. The search stops at the first
+  // view whose matches have at least min_inliers fundamental-matrix inliers making up at least
+  // accept_inlier_ratio of them. 0.3 rather than a half: real 3D pairs the first view already
+  // matches well often keep only 30-50 % of their matches within 2 px of one F, and went on to try
+  // every other view (same accuracy on the held-apart posed scenes and synthetic wide pairs, 40 %
+  // less time; docs/EXPERIMENTS.md).
   double accept_inlier_ratio = 0.3;
   int min_inliers = 30;
   // RANSAC threshold of the fundamental matrix, in pixels of image 1 after the resize.
