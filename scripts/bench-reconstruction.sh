@@ -40,23 +40,25 @@ mkdir -p "$out/colmap" "$out/eto"
 
 now() { date +%s.%N; }
 seconds() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
+sum() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", a + b }'; }
 log() { echo "  $*" >&2; }
 
 # The largest model of a mapper's output: registered images, 3D points, mean reprojection
 # error, and how many models the mapper made.
 model_stats() {  # SPARSE_DIR
-  local best="" best_n=-1 n models=0
+  local best="" best_n=-1 n models=0 stats
   for m in "$1"/*/; do
     [[ -f $m/images.bin || -f $m/images.txt ]] || continue
     models=$((models + 1))
-    n=$(colmap model_analyzer --path "$m" 2>&1 | awk -F': ' '/Registered images/ { print $2 }')
-    if [[ ${n:-0} -gt $best_n ]]; then best_n=$n best=$m; fi
+    stats=$(colmap model_analyzer --path "$m" 2>&1 | awk -F': ' '
+      /Registered images/ { r = $2 } /^Points:/ { p = $2 }
+      /Mean reprojection error/ { e = $2; sub(/px/, "", e) }
+      END { printf "%d %d %s", r, p, e }')
+    n=${stats%% *}
+    if [[ ${n:-0} -gt $best_n ]]; then best_n=$n best=$stats; fi
   done
   if [[ -z $best ]]; then echo "0 0 0 -"; return; fi
-  colmap model_analyzer --path "$best" 2>&1 | awk -F': ' -v models="$models" '
-    /Registered images/ { r = $2 } /^Points:/ { p = $2 }
-    /Mean reprojection error/ { e = $2; sub(/px/, "", e) }
-    END { printf "%d %d %s %d\n", r, p, e, models }'
+  echo "$best $models"
 }
 
 rows=()
@@ -71,7 +73,7 @@ mapper_runs() {  # SIDE DATABASE MATCH_SECONDS
     t1=$(now)
     map_s=$(seconds "$t0" "$t1")
     read -r reg pts err models <<<"$(model_stats "$out/$side/sparse$r")"
-    rows+=("| $side | $r | $match_s | $map_s | $(awk -v a="$match_s" -v b="$map_s" 'BEGIN { printf "%.1f", a + b }') | $reg | $models | $pts | $err |")
+    rows+=("| $side | $r | $match_s | $map_s | $(sum "$match_s" "$map_s") | $reg | $models | $pts | $err |")
   done
 }
 
@@ -120,8 +122,7 @@ else
     "$eto" --threads "$threads" merge --out "$out/eto-$b/database.db" "$db" $camera_flag \
       --max-keypoints "$b" >"$out/eto-$b/merge.log" 2>&1 || { cat "$out/eto-$b/merge.log" >&2; exit 1; }
     t1=$(now)
-    mapper_runs "eto-$b" "$out/eto-$b/database.db" \
-      "$(awk -v a="$match_s" -v b="$(seconds "$t0" "$t1")" 'BEGIN { printf "%.1f", a + b }')"
+    mapper_runs "eto-$b" "$out/eto-$b/database.db" "$(sum "$match_s" "$(seconds "$t0" "$t1")")"
     databases+=("eto-$b:$out/eto-$b/database.db")
   done
 fi

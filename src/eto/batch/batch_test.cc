@@ -352,6 +352,10 @@ TEST(ColmapExport, KeypointBudgetBoundsEveryImage) {
   EXPECT_EQ(WriteColmapTables(db, o).keypoints, all);
   o.max_keypoints = 10;
   EXPECT_THROW(o.Check(), InvalidInput);
+  // A match on a dropped keypoint is never kept one-to-one.
+  EXPECT_EQ(OneToOneIndices({0.9f, 0.5f, 0.7f, 0.3f}, {0, kDroppedKeypoint, 1, 2},
+                            {2, 3, kDroppedKeypoint, 4}),
+            (std::vector<size_t>{0, 3}));
 }
 
 TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {

@@ -149,12 +149,18 @@ std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
   ETO_REQUIRE(ids0.size() == confidence.size() && ids1.size() == confidence.size(),
               "one-to-one: {} confidences for {} and {} keypoint ids", confidence.size(),
               ids0.size(), ids1.size());
-  std::vector<size_t> order(confidence.size());
-  std::iota(order.begin(), order.end(), size_t{0});
+  std::vector<size_t> order;
+  order.reserve(confidence.size());
+  for (size_t i = 0; i < confidence.size(); ++i)
+    if (ids0[i] != kDroppedKeypoint && ids1[i] != kDroppedKeypoint) order.push_back(i);
   std::stable_sort(order.begin(), order.end(),
                    [&](size_t a, size_t b) { return confidence[a] > confidence[b]; });
-  std::vector<bool> used0(ids0.empty() ? 0 : *std::max_element(ids0.begin(), ids0.end()) + 1);
-  std::vector<bool> used1(ids1.empty() ? 0 : *std::max_element(ids1.begin(), ids1.end()) + 1);
+  uint32_t n0 = 0, n1 = 0;
+  for (size_t i : order) {
+    n0 = std::max(n0, ids0[i] + 1);
+    n1 = std::max(n1, ids1[i] + 1);
+  }
+  std::vector<bool> used0(n0), used1(n1);
   std::vector<size_t> kept;
   for (size_t i : order) {
     if (used0[ids0[i]] || used1[ids1[i]]) continue;
@@ -274,20 +280,8 @@ struct OneToOne {
 };
 
 OneToOne OneToOneMatches(const Matches& m, const std::vector<uint32_t> (&ids)[2], bool swap) {
-  // The matches whose keypoints both survived the keypoint budget.
-  std::vector<size_t> kept;
-  std::vector<float> confidence;
-  std::vector<uint32_t> kept_ids[2];
-  for (size_t i = 0; i < m.size(); ++i) {
-    if (ids[0][i] == kDroppedKeypoint || ids[1][i] == kDroppedKeypoint) continue;
-    kept.push_back(i);
-    confidence.push_back(m.confidence[i]);
-    kept_ids[0].push_back(ids[0][i]);
-    kept_ids[1].push_back(ids[1][i]);
-  }
   OneToOne out;
-  for (size_t j : OneToOneIndices(confidence, kept_ids[0], kept_ids[1])) {
-    const size_t i = kept[j];
+  for (size_t i : OneToOneIndices(m.confidence, ids[0], ids[1])) {
     const uint32_t k0 = ids[0][i], k1 = ids[1][i];
     out.rows.push_back(swap ? k1 : k0);
     out.rows.push_back(swap ? k0 : k1);

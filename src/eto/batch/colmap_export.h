@@ -77,8 +77,9 @@ std::vector<uint32_t> SelectKeypoints(const std::vector<cv::Point2f>& keypoints,
                                       int max_keypoints);
 
 // The matches of a pair kept one-to-one on merged keypoints (ids0[i], ids1[i]: match i's
-// keypoint ids): the most confident match of a keypoint wins, ties by order. Returns their
-// indices, the most confident first. COLMAP's and hloc's exports keep matches so.
+// keypoint ids): the most confident match of a keypoint wins, ties by order; a match on a
+// kDroppedKeypoint is never kept. Returns their indices, the most confident first. COLMAP's and
+// hloc's exports keep matches so.
 std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
                                     const std::vector<uint32_t>& ids0,
                                     const std::vector<uint32_t>& ids1);

@@ -67,7 +67,7 @@ Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   if (options_.view_search.HasViews() && Runs(options_.view_search.use))
     return MatchViews(image0, image1, budget);
   const auto features0 = Extract(image0), features1 = Extract(image1);
-  return MatchFeaturesWithin(*features0, *features1, budget, 0.0);
+  return MatchFeaturesWithin(*features0, *features1, budget);
 }
 
 std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
@@ -171,15 +171,15 @@ Matches Matcher::MatchFeatures(const ImageFeatures& features0, const ImageFeatur
   AdaptThreadsToLoad();
   PassBudget budget(options_.time_budget_ms);
   budget.Charge(features0.extract_ms + features1.extract_ms);
-  return MatchFeaturesWithin(features0, features1, budget, 0.0);
+  return MatchFeaturesWithin(features0, features1, budget);
 }
 
 Matches Matcher::MatchFeaturesWithin(const ImageFeatures& features0, const ImageFeatures& features1,
-                                     PassBudget& budget, double first_pass_started_ms) {
+                                     PassBudget& budget) {
   Matches m = MatchExtracted(features0, features1);
   const double pixels =
       static_cast<double>(features0.resized.Valid().total() + features1.resized.Valid().total());
-  budget.Record(pixels, budget.ElapsedMs() - first_pass_started_ms);
+  budget.Record(pixels, budget.ElapsedMs());
   if (Runs(options_.rewarp.use))
     m = Rewarped(features0.resized.Valid(), features1.resized.Valid(), std::move(m), &features1,
                  budget);

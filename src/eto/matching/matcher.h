@@ -129,9 +129,9 @@ class Matcher {
   std::shared_ptr<ImageFeatures> ExtractAsIs(const cv::Mat& image);
   // Match() with the view search on; the budget started at the call.
   Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBudget& budget);
-  // MatchFeatures() under a budget that has not yet recorded the first pass.
+  // MatchFeatures() under a budget whose clock started with the first pass (which it records).
   Matches MatchFeaturesWithin(const ImageFeatures& features0, const ImageFeatures& features1,
-                              PassBudget& budget, double first_pass_started_ms);
+                              PassBudget& budget);
   // The rewarp's second pass on two images (the valid parts of resized ones) given the first
   // pass's matches in their pixels: returns the pass it keeps. features1, when given, is
   // image 1's extract (image 1 is not warped).

@@ -1,21 +1,15 @@
 #include "eto/matching/time_budget.h"
 
 #include <algorithm>
-#include <chrono>
+
+#include "eto/util/timer.h"
 
 namespace eto {
 
-namespace {
-
-double SteadyMs() {
-  using namespace std::chrono;
-  return duration<double, std::milli>(steady_clock::now().time_since_epoch()).count();
-}
-
-}  // namespace
-
 PassBudget::PassBudget(double budget_ms, std::function<double()> clock)
-    : budget_ms_(budget_ms), clock_(clock ? std::move(clock) : SteadyMs), start_ms_(clock_()) {}
+    : budget_ms_(budget_ms),
+      clock_(clock ? std::move(clock) : [timer = Timer()] { return timer.ElapsedMs(); }),
+      start_ms_(clock_()) {}
 
 double PassBudget::ElapsedMs() const { return clock_() - start_ms_ + charged_ms_; }
 

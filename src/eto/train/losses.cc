@@ -28,11 +28,15 @@ torch::Tensor Focal(const torch::Tensor& logits, const torch::Tensor& target, do
   return -(target * (1 - p).pow(gamma) * logp + (1 - target) * p.pow(gamma) * log1mp);
 }
 
+// Whether the confidence terms train on this truth (LossOptions::sparse_confidence).
+bool TrainsConfidence(bool complete, const LossOptions& o) {
+  return complete || o.sparse_confidence;
+}
+
 // L_r (RefinementLoss): L2 between the refined and the true target inside the window, and a
 // BCE on the fine confidence (unless `confidence` is false); gt_unit / unit_valid: the true
-// targets of the refined sources. The
-// middle refinement (no confidence) gets the same position term under its own weight and scale; its
-// logged names start with "mid_".
+// targets of the refined sources. The middle refinement (no confidence) gets the same position
+// term under its own weight and scale; its logged names start with "mid_".
 void RefinementLoss(const model::Refined& r, const torch::Tensor& gt_unit,
                     const torch::Tensor& unit_valid, const LossOptions& o, bool middle,
                     bool confidence, LossTerms& terms, torch::Tensor& total) {
@@ -97,7 +101,7 @@ LossTerms Base8Losses(const model::NetworkOutput& out, const data::GroundTruth& 
     terms.metrics["cell_exact"] = MaskedMean(exact.to(torch::kFloat), inside).item<double>();
   }
   if (fine && out.refined.P_t.defined())
-    RefinementLoss(out.refined, gt_pt, valid, o, false, gt.Complete() || o.sparse_confidence, terms,
+    RefinementLoss(out.refined, gt_pt, valid, o, false, TrainsConfidence(gt.Complete(), o), terms,
                    total);
   terms.total = total;
   return terms;
@@ -211,9 +215,9 @@ torch::Tensor HypothesisLoss(const model::Hypotheses& hyp, const CellTruth& t, c
       hyp.conf.clamp(1e-6, 1 - 1e-6), t.near.to(hyp.conf.scalar_type()),
       torch::nn::functional::BinaryCrossEntropyFuncOptions().reduction(torch::kNone));
   // With sparse_confidence false, sparse truth trains no confidence at all.
-  const auto l_conf = t.complete            ? bce.mean()
-                      : o.sparse_confidence ? MaskedMean(bce, t.cell_valid)
-                                            : torch::zeros({}, bce.options());
+  const auto l_conf = !TrainsConfidence(t.complete, o) ? torch::zeros({}, bce.options())
+                      : t.complete                     ? bce.mean()
+                                                       : MaskedMean(bce, t.cell_valid);
   terms.parts["classify"] = o.w_classify * l_cls.item<double>();
   terms.parts["position"] = o.w_position * l_pos.item<double>();
   terms.parts["confidence"] = o.w_confidence * l_conf.item<double>();
@@ -281,10 +285,10 @@ LossTerms ComputeLosses(const model::NetworkOutput& out, const data::GroundTruth
     total = total + SegmentationLoss(out.segmented, truth, o, terms);
   if (fine && out.mid_refined.P_t.defined())
     RefinementLoss(out.mid_refined, truth.gt_unit, truth.unit_valid, o, true,
-                   truth.complete || o.sparse_confidence, terms, total);
+                   TrainsConfidence(truth.complete, o), terms, total);
   if (fine && out.refined.P_t.defined())
     RefinementLoss(out.refined, truth.gt_unit, truth.unit_valid, o, false,
-                   truth.complete || o.sparse_confidence, terms, total);
+                   TrainsConfidence(truth.complete, o), terms, total);
   terms.total = total;
   return terms;
 }

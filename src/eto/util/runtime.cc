@@ -9,13 +9,14 @@
 #include <algorithm>
 #include <cctype>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
+
+#include "eto/util/timer.h"
 
 #ifdef ETO_WITH_OPENCV
 #include <opencv2/core/utility.hpp>
@@ -106,8 +107,12 @@ double SelfTicks() {
 }
 
 double NowSeconds() {
-  using namespace std::chrono;
-  return duration<double>(steady_clock::now().time_since_epoch()).count();
+  static const Timer since_start;
+  return since_start.ElapsedMs() / 1000.0;
+}
+
+int RequestedThreads() {
+  return requested_threads > 0 ? requested_threads.load() : AvailableCores();
 }
 
 }  // namespace
@@ -153,8 +158,7 @@ void AdaptThreadsToLoad() {
   }
   const double others = OthersBusyCores();
   if (others < 0) return;  // the first reading: the next call decides
-  const int requested = requested_threads > 0 ? requested_threads.load() : AvailableCores();
-  const int threads = ThreadsBesideLoad(requested, AvailableCores(), others);
+  const int threads = ThreadsBesideLoad(RequestedThreads(), AvailableCores(), others);
   load_cap = threads;
   ApplyThreads(threads);
 }
@@ -162,8 +166,7 @@ void AdaptThreadsToLoad() {
 void SetThreadAdaptation(bool on) {
   adapt_to_load = on;
   if (!on) load_cap = 1 << 20;
-  const int requested = requested_threads > 0 ? requested_threads.load() : AvailableCores();
-  ApplyThreads(requested);
+  ApplyThreads(RequestedThreads());
 }
 
 }  // namespace eto

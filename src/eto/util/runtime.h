@@ -35,8 +35,8 @@ double OthersBusyCores();
 // Re-decides the thread count from the load of the last half second or more (cheap: two
 // /proc reads; between decisions nothing is read): SetNumThreads' count, less the cores other
 // processes keep busy. OpenMP threads that wait for a core another process holds stall every
-// parallel region: beside a busy 2-thread process, 2 threads on 2 cores ran 4-10x slower than
-// 1 (docs/PIPELINE.md, threads). The matchers call it before each pair. No-op when off.
+// parallel region: beside a busy 2-thread process, 2 fixed threads on 2 cores ran 8-12x slower
+// than 1 (docs/PIPELINE.md, threads). The matchers call it before each pair. No-op when off.
 void AdaptThreadsToLoad();
 // Turns the adaptation on (the default) or off (SetNumThreads' count always).
 void SetThreadAdaptation(bool on);
