@@ -12,9 +12,10 @@
 #   RUNS        mapper runs per side [3]
 #   THREADS     threads for every step, both sides [2]
 #   ETO_FLAGS   more flags for `eto match-pairs` (e.g. "--max-keypoints 4000") [""]
-#   KEYPOINT_BUDGETS  e.g. "0 8000 4000": match once, then write COLMAP's tables once per
-#               budget (`eto merge --max-keypoints B`, its time added to the matching time)
-#               and run the mapper RUNS times on each; one side per budget ("eto B") [""]
+#   TABLES      ';'-separated flag sets of `eto merge`, e.g. "--max-keypoints 4000;
+#               --merge-radius 1": match once, then write COLMAP's tables once per set (its
+#               time added to the matching time) and run the mapper RUNS times on each; one
+#               side per set, named by its flags [""]
 #   SINGLE_CAMERA  1: one camera for all images (video), 0: one per image [1]
 #   ETO_BIN     the eto binary [build/eto]
 set -euo pipefail
@@ -24,7 +25,7 @@ images=$(realpath "$1")
 out=$(realpath -m "${2:-runs/bench-reconstruction}")
 pairs=${PAIRS:-sequential 5} runs=${RUNS:-3} threads=${THREADS:-2}
 eto_flags=${ETO_FLAGS:-} single=${SINGLE_CAMERA:-1} eto=${ETO_BIN:-build/eto}
-budgets=${KEYPOINT_BUDGETS:-}
+tables=${TABLES:-}
 [[ -d $images ]] || { echo "$images is not a folder of images" >&2; exit 2; }
 [[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
 command -v colmap >/dev/null || { echo "colmap not found: apt-get install colmap" >&2; exit 1; }
@@ -68,8 +69,9 @@ mapper_runs() {  # SIDE DATABASE MATCH_SECONDS
     mkdir -p "$out/$side/sparse$r"
     log "$side: mapper run $r"
     t0=$(now)
+    # A mapper that finds no initial pair exits non-zero: a row with nothing registered.
     colmap mapper --database_path "$db" --image_path "$images" --output_path "$out/$side/sparse$r" \
-      --Mapper.num_threads "$threads" >"$out/$side/mapper$r.log" 2>&1
+      --Mapper.num_threads "$threads" >"$out/$side/mapper$r.log" 2>&1 || true
     t1=$(now)
     map_s=$(seconds "$t0" "$t1")
     read -r reg pts err models <<<"$(model_stats "$out/$side/sparse$r")"
@@ -102,7 +104,7 @@ log "eto: match-pairs"
 db=$out/eto/database.db
 pair_flag=$([[ $mode == sequential ]] && echo "--sequential $overlap" || echo "--exhaustive")
 camera_flag=$([[ $single == 1 ]] && echo "--single-camera" || true)
-no_colmap=$([[ -n $budgets ]] && echo "--no-colmap" || true)
+no_colmap=$([[ -n $tables ]] && echo "--no-colmap" || true)
 t0=$(now)
 # shellcheck disable=SC2086  # the flags are lists
 "$eto" --threads "$threads" match-pairs --images "$images" $pair_flag --out "$db" $camera_flag \
@@ -110,20 +112,24 @@ t0=$(now)
 t1=$(now)
 match_s=$(seconds "$t0" "$t1")
 databases=()
-if [[ -z $budgets ]]; then
+if [[ -z $tables ]]; then
   mapper_runs eto "$db" "$match_s"
   databases=("eto:$db")
 else
-  for b in $budgets; do
-    mkdir -p "$out/eto-$b"
-    log "eto: COLMAP tables with at most $b keypoints per image"
+  IFS=';' read -ra table_sets <<<"$tables"
+  for flags in "${table_sets[@]}"; do
+    read -ra flag_words <<<"$flags"
+    side=eto$(sed 's/ --/ /g; s/[^A-Za-z0-9.]\+/-/g; s/-$//' <<<" $flags")
+    [[ $side != eto ]] || side=eto-defaults
+    mkdir -p "$out/$side"
+    log "eto: COLMAP tables with ${flags:-the defaults}"
     t0=$(now)
-    # shellcheck disable=SC2086
-    "$eto" --threads "$threads" merge --out "$out/eto-$b/database.db" "$db" $camera_flag \
-      --max-keypoints "$b" >"$out/eto-$b/merge.log" 2>&1 || { cat "$out/eto-$b/merge.log" >&2; exit 1; }
+    # shellcheck disable=SC2086  # camera_flag is empty or one flag
+    "$eto" --threads "$threads" merge --out "$out/$side/database.db" "$db" $camera_flag \
+      "${flag_words[@]}" >"$out/$side/merge.log" 2>&1 || { cat "$out/$side/merge.log" >&2; exit 1; }
     t1=$(now)
-    mapper_runs "eto-$b" "$out/eto-$b/database.db" "$(sum "$match_s" "$(seconds "$t0" "$t1")")"
-    databases+=("eto-$b:$out/eto-$b/database.db")
+    mapper_runs "$side" "$out/$side/database.db" "$(sum "$match_s" "$(seconds "$t0" "$t1")")"
+    databases+=("$side:$out/$side/database.db")
   done
 fi
 keypoints() {  # DATABASE: mean keypoints per image, matches in all

@@ -113,7 +113,7 @@ void CheckBatchOptions(const MatcherOptions& options) {
   ETO_REQUIRE(views.use != StageUse::kOn || !views.HasViews(),
               "match-pairs reuses each image's features across its pairs, which the view search "
               "cannot (it matches new views of image 0): drop --set view_search=on (the pairs "
-              "then match in one view, rewarped), or match the hard pairs one by one with "
+              "then match in one view), or match the hard pairs one by one with "
               "`eto match`");
 }
 

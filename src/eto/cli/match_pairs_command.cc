@@ -224,6 +224,9 @@ void AddMatchPairsCommand(CLI::App& app) {
   cmd->add_option("--cache-mb", args->cache_mb, "memory for per-image features kept between pairs")
       ->capture_default_str();
   args->matcher.resize = MatcherOptions{}.resize.ToString();
+  // One pass a pair: for video and SfM the rewarp's second pass costs more time than the
+  // mapper gains from it (docs/EXPERIMENTS.md).
+  args->matcher.preset = "fast";
   AddMatcherFlags(cmd, args->matcher, "matching method");
   AddResizeFlag(cmd, args->matcher);
   AddColmapFlags(cmd, args->colmap);
