@@ -20,6 +20,34 @@ torch::Tensor Conv1x1(torch::nn::Conv2d& conv, const torch::Tensor& x) {
   return y;
 }
 
+// The 3x3 conv of an Up2 map at 1/2 cells (4r + 1 + i, 4c + 1 + j), i, j in 0..2, as a 3x3
+// conv of the map itself at its cells (2r + a, 2c + b): bilinear upsampling by 2 (source row
+// (o + 0.5) / 2 - 0.5) reads row 4r + 1 as 0.75 x[2r] + 0.25 x[2r + 1], row 4r + 2 as
+// 0.25 x[2r] + 0.75 x[2r + 1] and row 4r + 3 as 0.75 x[2r + 1] + 0.25 x[2r + 2], so each
+// folded tap is a fixed blend of the original taps: W'[a, b] = sum_ij M[a, i] M[b, j] W[i, j].
+torch::Tensor KernelThroughUp2(const torch::Tensor& w) {
+  const auto M = torch::tensor({0.75, 0.25, 0.0, 0.25, 0.75, 0.75, 0.0, 0.0, 0.25}, w.options())
+                     .view({3, 3});
+  return torch::einsum("ai,bj,ocij->ocab", {M, M, w}).contiguous();
+}
+
+// up2 (fused) at the unit anchors of the map cat(Up2(x4), f2) without building it: the
+// upsampled channels as one stride-2 conv of x4 (its last row and column repeated, as the
+// upsampling's clamp at the far edge reads them), f2's as a stride-4 conv of f2.
+torch::Tensor AnchorConvThroughUp2(const ConvBnImpl& conv, const torch::Tensor& x4,
+                                   const torch::Tensor& f2) {
+  const auto& w = conv.fused_weight();
+  const int64_t up = x4.size(1);
+  const auto w_up = KernelThroughUp2(w.narrow(1, 0, up));
+  const auto w_f2 = w.narrow(1, up, w.size(1) - up).contiguous();
+  const auto padded = torch::nn::functional::pad(
+      x4, torch::nn::functional::PadFuncOptions({0, 1, 0, 1}).mode(torch::kReplicate));
+  const auto from_f2 = f2.narrow(2, 1, f2.size(2) - 1).narrow(3, 1, f2.size(3) - 1);
+  auto y = torch::conv2d(padded, w_up, conv.fused_bias(), 2) + torch::conv2d(from_f2, w_f2, {}, 4);
+  FlopCount::Add(2.0 * y.numel() * w.size(1) * 9);
+  return conv.relu() ? torch::relu(y) : y;
+}
+
 }  // namespace
 
 DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride) : start_stride_(start_stride) {
@@ -48,6 +76,10 @@ DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const Backbone
   d.m2 = Conv1x1(out2_, x);
   if (mode == M3Mode::kNone) return d;
   x = up4_(torch::cat({Up2(x), s.f4}, 1));
+  if (mode == M3Mode::kAnchors && up2_->fused()) {
+    d.m3 = Conv1x1(out3_, AnchorConvThroughUp2(*up2_, x, s.f2));
+    return d;
+  }
   x = torch::cat({Up2(x), s.f2}, 1);
   if (mode == M3Mode::kFull) {
     x = up2_(x);

@@ -31,6 +31,11 @@ class ConvBnImpl : public torch::nn::Module {
   torch::Tensor Apply(const torch::Tensor& x, int64_t stride, int64_t padding);
   void Fuse();
   void Unfuse() { fused_ = false; }
+  // After Fuse(): the layer is relu?(conv2d(x, fused_weight(), fused_bias(), stride, padding)).
+  bool fused() const { return fused_; }
+  const torch::Tensor& fused_weight() const { return fused_weight_; }
+  const torch::Tensor& fused_bias() const { return fused_bias_; }
+  bool relu() const { return relu_; }
 
  private:
   torch::nn::Conv2d conv_{nullptr};

@@ -180,6 +180,33 @@ TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {
   EXPECT_DOUBLE_EQ(UnitAnchor(0), CellCentre(2, kFineStride));
 }
 
+TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
+  // Inference folds the BatchNorms, and the anchors' M3 then skips the upsampled 1/2 map.
+  torch::manual_seed(3);
+  const EtoConfig c = Tiny("full");
+  Decoder decoder(c, 32);
+  Backbone backbone(c);
+  torch::NoGradGuard ng;
+  for (auto& b : decoder->named_buffers())
+    if (b.key().find("running_var") != std::string::npos) b.value().uniform_(0.5, 2.0);
+    else if (b.key().find("running_mean") != std::string::npos) b.value().normal_(0, 0.3);
+  decoder->eval();
+  backbone->eval();
+  FuseBatchNorms(*decoder);
+  for (const auto& [h, w] : {std::pair{64, 96}, std::pair{96, 64}}) {
+    const auto f = backbone(torch::randn({1, 3, h, w}));
+    const auto coarse = torch::randn({1, c.d_model, h / 32, w / 32});
+    const auto full = decoder(coarse, f, M3Mode::kFull).m3;
+    const auto anchors = decoder(coarse, f, M3Mode::kAnchors).m3;
+    ASSERT_EQ(anchors.sizes(), (torch::IntArrayRef{1, c.m3_dim, h / 8, w / 8}));
+    using torch::indexing::None;
+    using torch::indexing::Slice;
+    const auto picked = full.index({Slice(), Slice(), Slice(2, None, 4), Slice(2, None, 4)});
+    EXPECT_TRUE(torch::allclose(anchors, picked, 1e-4, 1e-4))
+        << (anchors - picked).abs().max().item<float>();
+  }
+}
+
 // Target features k(x, y) = [x, y, x^2 + y^2, 1] per head at every lattice point; a query
 // [a, b, -1/2, 0] / s^2 (times sqrt(4) for the attention's scaling) gives logits
 // -|p - (a, b)|^2 / (2 s^2) + const: a Gaussian around the true target, whose soft-argmax is
