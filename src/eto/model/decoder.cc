@@ -26,8 +26,8 @@ torch::Tensor Conv1x1(torch::nn::Conv2d& conv, const torch::Tensor& x) {
 // 0.25 x[2r] + 0.75 x[2r + 1] and row 4r + 3 as 0.75 x[2r + 1] + 0.25 x[2r + 2], so each
 // folded tap is a fixed blend of the original taps: W'[a, b] = sum_ij M[a, i] M[b, j] W[i, j].
 torch::Tensor KernelThroughUp2(const torch::Tensor& w) {
-  const auto M = torch::tensor({0.75, 0.25, 0.0, 0.25, 0.75, 0.75, 0.0, 0.0, 0.25}, w.options())
-                     .view({3, 3});
+  const auto M =
+      torch::tensor({0.75, 0.25, 0.0, 0.25, 0.75, 0.75, 0.0, 0.0, 0.25}, w.options()).view({3, 3});
   return torch::einsum("ai,bj,ocij->ocab", {M, M, w}).contiguous();
 }
 

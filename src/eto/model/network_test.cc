@@ -188,8 +188,10 @@ TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
   Backbone backbone(c);
   torch::NoGradGuard ng;
   for (auto& b : decoder->named_buffers())
-    if (b.key().find("running_var") != std::string::npos) b.value().uniform_(0.5, 2.0);
-    else if (b.key().find("running_mean") != std::string::npos) b.value().normal_(0, 0.3);
+    if (b.key().find("running_var") != std::string::npos)
+      b.value().uniform_(0.5, 2.0);
+    else if (b.key().find("running_mean") != std::string::npos)
+      b.value().normal_(0, 0.3);
   decoder->eval();
   backbone->eval();
   FuseBatchNorms(*decoder);
