@@ -90,6 +90,9 @@ find_package(fmt REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(SQLiteCpp REQUIRED)
+# at::parallel_for is inline: a translation unit compiled without OpenMP runs it on one
+# thread. Debian's libtorch runs on libgomp, and so does everything of eto's.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 # ---------------------------------------------------------------------------------------
 # The libraries, one per layer a program may need (docs/ARCHITECTURE.md):
@@ -142,7 +145,8 @@ set(ETO_TRAIN_SOURCES
 set_source_files_properties(src/eto/matching/factory.cc PROPERTIES
   COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_MODEL_NAME=\"${ETO_MODEL_NAME}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\";ETO_INSTALLED_MODEL=\"${CMAKE_INSTALL_FULL_DATADIR}/eto/${ETO_MODEL_NAME}\"")
 
-set(ETO_PUBLIC_DEPS ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json)
+set(ETO_PUBLIC_DEPS ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  OpenMP::OpenMP_CXX)
 # Torch translation units: object libraries sharing one precompiled header.
 add_library(eto_match_torch_objects OBJECT ${ETO_MATCH_TORCH_SOURCES})
 add_library(eto_train_torch_objects OBJECT ${ETO_TRAIN_TORCH_SOURCES})

@@ -1,6 +1,5 @@
 #include "eto/matching/patch_alignment.h"
 
-#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -8,6 +7,7 @@
 #include <optional>
 
 #include "eto/util/check.h"
+#include "eto/util/runtime.h"
 
 namespace eto {
 
@@ -242,8 +242,8 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
   const int n = static_cast<int>(matches.size());
   std::vector<float> shift(n, -1.f);  // -1: kept
   std::vector<char> drop(n, 0);
-  cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
-    for (int i = range.start; i < range.end; ++i) {
+  ParallelChunks(n, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
       const cv::Matx22f J =
           jacobians.empty() || !options.affine ? cv::Matx22f::eye() : jacobians[i];
       const cv::Point2f p1 = matches.keypoints1[i];

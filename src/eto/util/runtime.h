@@ -1,6 +1,9 @@
 // Process-wide runtime set-up for fast CPU inference and training.
 #pragma once
 
+#include <cstdint>
+#include <functional>
+
 namespace eto {
 
 // Call once at program start (the CLI and the tests do):
@@ -40,5 +43,11 @@ double OthersBusyCores();
 void AdaptThreadsToLoad();
 // Turns the adaptation on (the default) or off (SetNumThreads' count always).
 void SetThreadAdaptation(bool on);
+
+// Runs fn(begin, end) over [0, n) in chunks of `chunk` that torch's threads take in turn, so
+// that uneven work (matches whose iterations stop early) spreads over the threads. For CPU work
+// right after the network: on torch's own pool, no second pool's threads share the cores with
+// torch's threads still spinning after their last operation. The first exception is rethrown.
+void ParallelChunks(int64_t n, int64_t chunk, const std::function<void(int64_t, int64_t)>& fn);
 
 }  // namespace eto

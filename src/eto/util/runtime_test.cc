@@ -4,6 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <vector>
 #include <chrono>
 #include <thread>
 
@@ -38,4 +42,30 @@ TEST(OthersBusyCores, DoesNotCountThisProcess) {
 }
 
 }  // namespace
+
+TEST(ParallelChunks, CoversTheRangeOnceOnEveryThread) {
+  const int before = NumThreads();
+  SetThreadAdaptation(false);
+  SetNumThreads(2);
+  std::vector<std::atomic<int>> seen(1000);
+  std::mutex m;
+  std::set<std::thread::id> threads;
+  ParallelChunks(1000, 7, [&](int64_t begin, int64_t end) {
+    ASSERT_LE(end - begin, 7);
+    for (int64_t i = begin; i < end; ++i) ++seen[i];
+    {
+      std::lock_guard<std::mutex> lock(m);
+      threads.insert(std::this_thread::get_id());
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  });
+  for (const auto& s : seen) EXPECT_EQ(s.load(), 1);
+  if (AvailableCores() >= 2) EXPECT_EQ(threads.size(), 2u);
+  EXPECT_THROW(ParallelChunks(10, 1, [](int64_t, int64_t) { throw std::runtime_error("x"); }),
+               std::runtime_error);
+  ParallelChunks(0, 4, [](int64_t, int64_t) { FAIL() << "no chunk of an empty range"; });
+  SetNumThreads(before);
+  SetThreadAdaptation(true);
+}
+
 }  // namespace eto
