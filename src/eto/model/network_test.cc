@@ -157,6 +157,13 @@ TEST(Segmentation, VerifiedScoresPickTheHypothesisThatLandsOnALookAlike) {
   EXPECT_TRUE(torch::allclose(v.scores.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
                               ref.masked_select(v.cand_valid.unsqueeze(0).expand({2, 144, 9})),
                               1e-4, 1e-4));
+  // Inference reads the scores in one fused pass; with autograd on, the tensor path: the same.
+  torch::Tensor with_grad;
+  {
+    torch::AutoGradMode on(true);
+    with_grad = seg(f0, m1.expand({2, 9, 32}), grid, any, f1).scores.detach();
+  }
+  EXPECT_TRUE(torch::allclose(v.scores, with_grad, 1e-5, 1e-5));
 }
 
 TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {

@@ -1,11 +1,58 @@
 #include "eto/model/segmentation.h"
 
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
 #include "eto/model/grid.h"
+#include "eto/util/runtime.h"
 
 namespace eto::model {
 
 namespace {
 constexpr int kUnitsPerCell = kCoarseStride / kMiddleStride;  // 4 units of 1/8 per 1/32 side
+// VerifiedScores without autograd (inference on the CPU, fp32): each candidate's bilinear
+// read, its norm and its dot product with the unit's normalised feature in one pass over the
+// four rows it reads, instead of four [B, N2, 9, C] gathers and products. The same arithmetic.
+//   a [B * N2, C]: image 0's normalised M2 per unit; rows [B * h * w, C]: image 1's M2;
+//   f [B * N2, 9, 2]: the targets in image 1's M2 cells (clamped, finite).
+torch::Tensor FusedVerifiedScores(const torch::Tensor& a, const torch::Tensor& rows,
+                                  const torch::Tensor& f, int64_t N2, int64_t h, int64_t w,
+                                  float scale) {
+  const int64_t M = a.size(0), C = a.size(1), K = f.size(1);
+  auto out = torch::empty({M, K}, a.options());
+  const float *ap = a.data_ptr<float>(), *rp = rows.data_ptr<float>(), *fp = f.data_ptr<float>();
+  float* op = out.data_ptr<float>();
+  ParallelChunks(M, 64, [&](int64_t begin, int64_t end) {
+    std::vector<float> sampled(C);
+    for (int64_t m = begin; m < end; ++m) {
+      const float* am = ap + m * C;
+      const int64_t base = m / N2 * h * w;
+      for (int64_t k = 0; k < K; ++k) {
+        const float fx = fp[(m * K + k) * 2], fy = fp[(m * K + k) * 2 + 1];
+        const float x0 = std::floor(fx), y0 = std::floor(fy);
+        const float wx = fx - x0, wy = fy - y0;
+        std::fill(sampled.begin(), sampled.end(), 0.f);
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) {
+            const int64_t xi = static_cast<int64_t>(x0) + dx, yi = static_cast<int64_t>(y0) + dy;
+            if (xi < 0 || xi >= w || yi < 0 || yi >= h) continue;  // zeros outside
+            const float weight = (dx ? wx : 1 - wx) * (dy ? wy : 1 - wy);
+            const float* r = rp + (base + yi * w + xi) * C;
+            for (int64_t c = 0; c < C; ++c) sampled[c] += r[c] * weight;
+          }
+        float dot = 0, norm2 = 0;
+        for (int64_t c = 0; c < C; ++c) {
+          dot += am[c] * sampled[c];
+          norm2 += sampled[c] * sampled[c];
+        }
+        op[m * K + k] = dot / std::max(std::sqrt(norm2), 1e-12f) * scale;
+      }
+    }
+  });
+  return out;
+}
+
 }  // namespace
 
 SegmentationImpl::SegmentationImpl(const EtoConfig& c)
@@ -43,6 +90,14 @@ torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0, const 
   const auto f =
       ((targets.nan_to_num(-1e6, -1e6, -1e6) - (kMiddleStride / 2.0 - 0.5)) / kMiddleStride)
           .clamp(-2, std::max(h, w) + 1);
+  const auto norm = F::NormalizeFuncOptions().dim(-1);
+  const auto a = F::normalize(m2_0.flatten(2).transpose(1, 2), norm);  // [B, N2, C]
+  if (!torch::GradMode::is_enabled() && rows.device().is_cpu() &&
+      rows.scalar_type() == torch::kFloat && f.scalar_type() == torch::kFloat)
+    return FusedVerifiedScores(a.reshape({B * N2, C}).contiguous(), rows.contiguous(),
+                               f.reshape({B * N2, kCandidates, 2}).contiguous(), N2, h, w,
+                               log_scale_.exp().item<float>())
+        .view({B, N2, kCandidates});
   const auto fx = f.select(-1, 0), fy = f.select(-1, 1);  // [B, N2, 9]
   const auto x0 = fx.floor(), y0 = fy.floor();
   const auto wx = fx - x0, wy = fy - y0;
@@ -59,10 +114,8 @@ torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0, const 
       sampled = sampled.defined() ? sampled + term : term;
     }
   }
-  const auto norm = F::NormalizeFuncOptions().dim(-1);
-  const auto a = F::normalize(m2_0.flatten(2).transpose(1, 2), norm).unsqueeze(2);  // [B,N2,1,C]
-  const auto b = F::normalize(sampled, norm);                                       // [B,N2,9,C]
-  return (a * b).sum(-1) * log_scale_.exp();                                        // [B,N2,9]
+  const auto b = F::normalize(sampled, norm);              // [B, N2, 9, C]
+  return (a.unsqueeze(2) * b).sum(-1) * log_scale_.exp();  // [B, N2, 9]
 }
 
 Segmented SegmentationImpl::forward(const torch::Tensor& m2_0, const torch::Tensor& m1_0,
