@@ -334,7 +334,8 @@ if(ETO_BUILD_TESTS)
   if(TARGET eto_python)
     add_test(NAME Python.pytest COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
       ${CMAKE_CURRENT_SOURCE_DIR}/python/tests)
-    set_tests_properties(Python.pytest PROPERTIES LABELS integration
+    # RUN_SERIAL: one of its tests times two threads against one (`ctest -j` would load it).
+    set_tests_properties(Python.pytest PROPERTIES LABELS integration RUN_SERIAL TRUE
       ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;ETO_CLI=$<TARGET_FILE:eto>;ETO_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}")
     add_dependencies(eto_tests eto_python)
     target_compile_definitions(eto_tests PRIVATE ETO_WITH_PYTHON ETO_PYTHON="${Python_EXECUTABLE}")

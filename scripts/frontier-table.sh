@@ -7,12 +7,13 @@
 # recipes/eval-synthetic-wide.json (zoom 0.33-3, +-90 deg; generated first when missing).
 # Each row: pooled AUC@5/10/20 and median / p90 ms per pair on the posed scenes, corner
 # accuracy at 3 px and median / p90 ms on the wide pairs. CONFIGS: ';'-separated NAME=FLAGS
-# (default below). Run it alone on a quiet machine: the times are part of the table.
+# (default below). Run it alone on a quiet machine: the times are part of the table. A
+# configuration whose two reports are in OUT already is not run again (delete them to rerun).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/eval-args.sh
 eval_args " [CONFIGS]" "$@"
-configs=${4:-"fast=--preset fast;search, no rewarp=--set rewarp=off;rewarp, no search=--set view_search=off;default=--preset default;accurate=--preset accurate;pose=--preset pose;SIFT=--method sift"}
+configs=${4:-"fast=--preset fast;search, no rewarp=--set rewarp=off;rewarp, no search=--set view_search=off;default=--preset default;accurate, 1500 ms budget=--preset accurate --time-budget-ms 1500;SIFT=--method sift"}
 
 [[ -f $sets/wide/pairs.txt ]] || $eto sample-pairs --config recipes/eval-synthetic-wide.json \
   --out "$sets/wide" --count 200 --validation --eval-list
@@ -25,6 +26,7 @@ for row in "${rows[@]}"; do
   read -ra flag_words <<<"$flags"
   file=$(tr -c 'A-Za-z0-9\n' '-' <<<"$name")
   names+=("$name=$file")
+  [[ -f $out/$file-posed.json && -f $out/$file-wide.json ]] && continue
   echo "== $name ($flags)" >&2
   method=(--method eto --model "$model")
   [[ " $flags " == *" --method "* ]] && method=()
