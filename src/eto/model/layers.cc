@@ -121,6 +121,13 @@ torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
   return torch::matmul(Q, KV) * Z;
 }
 
+bool FusedCpuPathApplies(std::initializer_list<torch::Tensor> inputs) {
+  if (torch::GradMode::is_enabled()) return false;
+  for (const auto& t : inputs)
+    if (!t.device().is_cpu() || t.scalar_type() != torch::kFloat) return false;
+  return true;
+}
+
 torch::Tensor SampleAtPixels(const torch::Tensor& f, const torch::Tensor& xy, int stride) {
   // Level cell i covers pixels [stride*i, stride*(i+1)-1]; with align_corners = false,
   // grid_sample's -1 and +1 are the outer edges of the level, i.e. pixel -0.5 and

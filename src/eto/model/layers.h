@@ -3,6 +3,7 @@
 
 #include <torch/torch.h>
 
+#include <initializer_list>
 #include <vector>
 
 namespace eto::model {
@@ -88,6 +89,10 @@ torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
 // [B, N, H*D] <-> [B, H, N, D]
 torch::Tensor SplitHeads(const torch::Tensor& x, int heads);
 torch::Tensor MergeHeads(const torch::Tensor& x);
+
+// Whether a hand-written CPU loop may stand in for a tensor expression: inference (no
+// autograd) on fp32 CPU tensors (the fused window attention, segmentation's verified scores).
+bool FusedCpuPathApplies(std::initializer_list<torch::Tensor> inputs);
 
 // Samples feature maps f [B, C, h, w] of a level with `stride` at pixel positions
 // xy [B, N, 2] (pixel centres at integers, eto/image/image.h), bilinearly, zeros outside:

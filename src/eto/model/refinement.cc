@@ -51,11 +51,6 @@ struct Attended {
   torch::Tensor weights, message;
 };
 
-bool FusedAttentionApplies(const torch::Tensor& target, const torch::Tensor& query) {
-  return !torch::GradMode::is_enabled() && target.device().is_cpu() &&
-         target.scalar_type() == torch::kFloat && query.scalar_type() == torch::kFloat;
-}
-
 class WindowRowReader {
  public:
   WindowRowReader(const torch::Tensor& map, const torch::Tensor& cells, int window, int64_t N)
@@ -197,7 +192,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;  // [K, C]
   const auto q = CountedLinear(q_, query).view({B * N, H, D});
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
-  if (FusedAttentionApplies(target, q)) {
+  if (FusedCpuPathApplies({target, q})) {
     const auto map = torch::matmul(target.permute({0, 2, 3, 1}), kv_->weight.t()).contiguous();
     const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
                                             q.view({B * N, C}), e, H, bool(conf_));

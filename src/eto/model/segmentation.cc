@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "eto/model/grid.h"
+#include "eto/model/layers.h"
 #include "eto/util/runtime.h"
 
 namespace eto::model {
@@ -92,8 +93,7 @@ torch::Tensor SegmentationImpl::VerifiedScores(const torch::Tensor& m2_0, const 
           .clamp(-2, std::max(h, w) + 1);
   const auto norm = F::NormalizeFuncOptions().dim(-1);
   const auto a = F::normalize(m2_0.flatten(2).transpose(1, 2), norm);  // [B, N2, C]
-  if (!torch::GradMode::is_enabled() && rows.device().is_cpu() &&
-      rows.scalar_type() == torch::kFloat && f.scalar_type() == torch::kFloat)
+  if (FusedCpuPathApplies({rows, f}))
     return FusedVerifiedScores(a.reshape({B * N2, C}).contiguous(), rows.contiguous(),
                                f.reshape({B * N2, kCandidates, 2}).contiguous(), N2, h, w,
                                log_scale_.exp().item<float>())
