@@ -62,14 +62,23 @@ class EtoMatcher final : public Matcher {
 
   std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized) override {
     StageTimer timer("backbone");
-    auto f = std::make_shared<NetworkFeatures>();
-    f->padded = PadForNetwork(resized.image);
+    auto f = Padded(std::move(resized));
     torch::InferenceMode guard;
     network_->SetBf16(bf16_);
-    f->features =
-        network_->features(ImageToTensor(f->padded.image, network_->config().in_channels, device_));
-    f->resized = std::move(resized);
+    f->features = network_->features(Tensor(*f));
     return f;
+  }
+
+  std::array<std::shared_ptr<ImageFeatures>, 2> ExtractResizedPair(ResizedImage resized0,
+                                                                   ResizedImage resized1) override {
+    StageTimer timer("backbone");
+    auto f0 = Padded(std::move(resized0)), f1 = Padded(std::move(resized1));
+    torch::InferenceMode guard;
+    network_->SetBf16(bf16_);
+    auto both = network_->features_pair(Tensor(*f0), Tensor(*f1));
+    f0->features = std::move(both[0]);
+    f1->features = std::move(both[1]);
+    return {f0, f1};
   }
 
   Matches MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1) override {
@@ -83,6 +92,17 @@ class EtoMatcher final : public Matcher {
   }
 
  private:
+  static std::shared_ptr<NetworkFeatures> Padded(ResizedImage resized) {
+    auto f = std::make_shared<NetworkFeatures>();
+    f->padded = PadForNetwork(resized.image);
+    f->resized = std::move(resized);
+    return f;
+  }
+
+  torch::Tensor Tensor(const NetworkFeatures& f) const {
+    return ImageToTensor(f.padded.image, network_->config().in_channels, device_);
+  }
+
   const PatchAlignmentOptions* Alignment() const {
     return options().align_patches ? &options().alignment : nullptr;
   }

@@ -15,6 +15,9 @@ namespace eto {
 
 namespace {
 
+// An image already as the matcher should see it (a view, a warp).
+ResizedImage AsIs(const cv::Mat& image) { return {image, image.size(), ImageTransform{}}; }
+
 void MapToOriginal(std::vector<cv::Point2f>& points, const ImageTransform& t) {
   if (t.IsIdentity()) return;
   for (auto& p : points) {
@@ -66,28 +69,41 @@ Matches Matcher::Match(const cv::Mat& image0, const cv::Mat& image1) {
   PassBudget budget(options_.time_budget_ms);
   if (options_.view_search.HasViews() && Runs(options_.view_search.use))
     return MatchViews(image0, image1, budget);
-  const auto features0 = Extract(image0), features1 = Extract(image1);
-  return MatchFeaturesWithin(*features0, *features1, budget);
+  const auto features = ExtractPair(image0, image1);
+  return MatchFeaturesWithin(*features[0], *features[1], budget);
+}
+
+ResizedImage Matcher::Resized(const cv::Mat& image) const {
+  StageTimer resize("resize");
+  return ResizeImage(ToUint8(image), options_.resize);
 }
 
 std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
   ETO_REQUIRE(!image.empty(), "the image is empty");
   const Timer clock;
-  StageTimer resize("resize");
-  ResizedImage resized = ResizeImage(ToUint8(image), options_.resize);
-  resize.Stop();
-  auto features = ExtractResized(std::move(resized));
+  auto features = ExtractResized(Resized(image));
   features->original_size = image.size();
   features->extract_ms = clock.ElapsedMs();
   return features;
 }
 
+std::array<std::shared_ptr<const ImageFeatures>, 2> Matcher::ExtractPair(const cv::Mat& image0,
+                                                                         const cv::Mat& image1) {
+  ETO_REQUIRE(!image0.empty(), "image 0 is empty");
+  ETO_REQUIRE(!image1.empty(), "image 1 is empty");
+  const Timer clock;
+  auto features = ExtractResizedPair(Resized(image0), Resized(image1));
+  // The pair's time, shared: a time budget charges the sum.
+  const double half_ms = clock.ElapsedMs() / 2;
+  features[0]->original_size = image0.size();
+  features[1]->original_size = image1.size();
+  features[0]->extract_ms = features[1]->extract_ms = half_ms;
+  return {features[0], features[1]};
+}
+
 Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBudget& budget) {
   const ViewSearchOptions& s = options_.view_search;
-  StageTimer resize("resize");
-  const ResizedImage r0 = ResizeImage(ToUint8(image0), options_.resize);
-  const ResizedImage r1 = ResizeImage(ToUint8(image1), options_.resize);
-  resize.Stop();
+  const ResizedImage r0 = Resized(image0), r1 = Resized(image1);
   struct View {
     int rotation;
     double scale, tilt, direction;
@@ -138,8 +154,15 @@ Matches Matcher::MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBu
     }
     search.Stop();
     CountEvent("views");
-    if (!i1.features) i1.features = ExtractAsIs(v1.image);
-    Matches m = MatchExtracted(*ExtractAsIs(v0.image), *i1.features);
+    std::shared_ptr<ImageFeatures> features0;
+    if (i1.features) {
+      features0 = ExtractAsIs(v0.image);
+    } else {  // as a pair, so that the first view is the plain pass
+      auto both = ExtractResizedPair(AsIs(v0.image), AsIs(v1.image));
+      features0 = std::move(both[0]);
+      i1.features = std::move(both[1]);
+    }
+    Matches m = MatchExtracted(*features0, *i1.features);
     StageTimer check("view search");
     MapFromView(m.keypoints0, v0);  // into the resized images' pixels
     MapFromView(m.keypoints1, v1);
@@ -231,13 +254,18 @@ Matches Matcher::Rewarped(const cv::Mat& image0, const cv::Mat& image1, Matches 
 }
 
 std::shared_ptr<ImageFeatures> Matcher::ExtractAsIs(const cv::Mat& image) {
-  return ExtractResized(ResizedImage{image, image.size(), ImageTransform{}});
+  return ExtractResized(AsIs(image));
 }
 
 std::shared_ptr<ImageFeatures> Matcher::ExtractResized(ResizedImage resized) {
   auto features = std::make_shared<ImageFeatures>();
   features->resized = std::move(resized);
   return features;
+}
+
+std::array<std::shared_ptr<ImageFeatures>, 2> Matcher::ExtractResizedPair(ResizedImage resized0,
+                                                                          ResizedImage resized1) {
+  return {ExtractResized(std::move(resized0)), ExtractResized(std::move(resized1))};
 }
 
 Matches Matcher::MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1) {

@@ -5,6 +5,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <array>
 #include <memory>
 #include <string>
 
@@ -101,8 +102,13 @@ class Matcher {
   Matches Match(const cv::Mat& image0, const cv::Mat& image1);
 
   // The same in two steps, for callers that match one image against many:
-  // MatchFeatures(*Extract(a), *Extract(b)) equals Match(a, b).
+  // MatchFeatures(*Extract(a), *Extract(b)) equals Match(a, b) up to float rounding: Match
+  // extracts both images as one pair, which eto's network runs as one batch (ExtractPair).
   std::shared_ptr<const ImageFeatures> Extract(const cv::Mat& image);
+  // Both images' extracts as Match() makes them: MatchFeatures(*p[0], *p[1]) equals
+  // Match(a, b) for p = ExtractPair(a, b).
+  std::array<std::shared_ptr<const ImageFeatures>, 2> ExtractPair(const cv::Mat& image0,
+                                                                  const cv::Mat& image1);
   Matches MatchFeatures(const ImageFeatures& features0, const ImageFeatures& features1);
 
   virtual std::string Name() const = 0;
@@ -116,6 +122,10 @@ class Matcher {
   virtual Matches MatchResized(const cv::Mat& image0, const cv::Mat& image1) = 0;
   // Per-image work on the resized image. The default keeps just the image.
   virtual std::shared_ptr<ImageFeatures> ExtractResized(ResizedImage resized);
+  // The same for two images at once (a pair's, or a view's and image 1's). The default
+  // extracts each alone.
+  virtual std::array<std::shared_ptr<ImageFeatures>, 2> ExtractResizedPair(ResizedImage resized0,
+                                                                           ResizedImage resized1);
   // Matches two extracts of this matcher; keypoints in the resized images' pixels. The
   // default runs MatchResized on the two images.
   virtual Matches MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1);
@@ -127,6 +137,8 @@ class Matcher {
   bool Runs(StageUse use) const;
   // ExtractResized of an image already as the matcher should see it (a view, a warp).
   std::shared_ptr<ImageFeatures> ExtractAsIs(const cv::Mat& image);
+  // Resized per the options (the resize timed as its own stage).
+  ResizedImage Resized(const cv::Mat& image) const;
   // Match() with the view search on; the budget started at the call.
   Matches MatchViews(const cv::Mat& image0, const cv::Mat& image1, PassBudget& budget);
   // MatchFeatures() under a budget whose clock started with the first pass (which it records).

@@ -4,6 +4,7 @@
 // alone).
 #include "eto/matching/rewarp.h"
 
+#include <map>
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>
@@ -166,12 +167,25 @@ TEST(Rewarp, MakesAStronglyDeformedPairPrecise) {
   ASSERT_GE(twice.corner_error, 0);
   EXPECT_LT(twice.corner_error, 1.0);
 
-  const Matches two_step = matcher->MatchFeatures(*matcher->Extract(a), *matcher->Extract(b));
-  ASSERT_EQ(two_step.size(), m.size());
-  for (size_t i = 0; i < m.size(); ++i) {
-    EXPECT_NEAR(two_step.keypoints0[i].x, m.keypoints0[i].x, 1e-3);
-    EXPECT_NEAR(two_step.keypoints1[i].y, m.keypoints1[i].y, 1e-3);
-  }
+  // In two steps: the pair's extracts give Match() exactly; each image extracted alone, the
+  // same up to float rounding (the network batches a pair).
+  const auto pair = matcher->ExtractPair(a, b);
+  const Matches two_step = matcher->MatchFeatures(*pair[0], *pair[1]);
+  EXPECT_EQ(two_step.keypoints0, m.keypoints0);
+  EXPECT_EQ(two_step.keypoints1, m.keypoints1);
+  const Matches alone = matcher->MatchFeatures(*matcher->Extract(a), *matcher->Extract(b));
+  size_t shared = 0;  // matches of `m` from the same point of image 0 (to 0.01 px)
+  double worst_px = 0;
+  for (size_t i = 0; i < alone.size(); ++i)
+    for (size_t j = 0; j < m.size(); ++j) {
+      if (cv::norm(alone.keypoints0[i] - m.keypoints0[j]) > 0.01) continue;
+      ++shared;
+      worst_px = std::max(worst_px, cv::norm(alone.keypoints1[i] - m.keypoints1[j]));
+      break;
+    }
+  EXPECT_GE(shared, 0.99 * static_cast<double>(m.size()));
+  EXPECT_LE(alone.size(), m.size() + m.size() / 100);
+  EXPECT_LT(worst_px, 0.01);
 
   // The classical baselines match once under auto, twice only when asked.
   MatcherOptions sift = o;

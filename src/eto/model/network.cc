@@ -111,22 +111,23 @@ BackboneFeatures EtoNetworkImpl::features(const torch::Tensor& images) {
   return bf16 ? ToFloat(f) : f;
 }
 
+std::array<BackboneFeatures, 2> EtoNetworkImpl::features_pair(const torch::Tensor& image0,
+                                                              const torch::Tensor& image1) {
+  if (image0.sizes() != image1.sizes()) return {features(image0), features(image1)};
+  const int64_t B = image0.size(0);
+  const auto f = features(torch::cat({image0, image1}, 0));
+  const auto split = [&f, B](int i) {
+    const auto part = [B, i](const torch::Tensor& t) { return t.narrow(0, i * B, B); };
+    return BackboneFeatures{part(f.f2), part(f.f4), part(f.f8), part(f.f16), part(f.f32)};
+  };
+  return {split(0), split(1)};
+}
+
 NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::Tensor& image1,
                                       std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
                                       StageTimes* times) {
   StageClock clock(times, image0.device());
-  // Backbone: one batch when both images have the same size.
-  BackboneFeatures f0, f1;
-  if (image0.sizes() == image1.sizes()) {
-    const int64_t B = image0.size(0);
-    const auto f = features(torch::cat({image0, image1}, 0));
-    const auto split = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
-    f0 = {split(f.f2, 0), split(f.f4, 0), split(f.f8, 0), split(f.f16, 0), split(f.f32, 0)};
-    f1 = {split(f.f2, 1), split(f.f4, 1), split(f.f8, 1), split(f.f16, 1), split(f.f32, 1)};
-  } else {
-    f0 = features(image0);
-    f1 = features(image1);
-  }
+  const auto [f0, f1] = features_pair(image0, image1);
   clock.Mark("backbone");
   return Match(f0, f1, valid0, valid1, clock);
 }

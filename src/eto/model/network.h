@@ -57,9 +57,15 @@ class EtoNetworkImpl : public torch::nn::Module {
                         std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
                         StageTimes* times = nullptr);
   // The same in two steps, so that one image's backbone features serve many pairs:
-  // forward_features(features(image0), features(image1), ...) equals forward(image0, ...).
-  // features() runs in bf16 when SetBf16 is on and returns f32 either way.
+  // forward_features(features_pair(image0, image1), ...) equals forward(image0, image1, ...).
+  // features() of each image alone gives the same features up to float rounding (oneDNN's
+  // batched convolutions round differently). Both run in bf16 when SetBf16 is on and return
+  // f32 either way.
   BackboneFeatures features(const torch::Tensor& images);
+  // Both images' features, as one batch when their sizes agree (faster on the CPU: each
+  // thread takes an image instead of both splitting every layer).
+  std::array<BackboneFeatures, 2> features_pair(const torch::Tensor& image0,
+                                                const torch::Tensor& image1);
   NetworkOutput forward_features(const BackboneFeatures& f0, const BackboneFeatures& f1,
                                  std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
                                  StageTimes* times = nullptr);
