@@ -13,6 +13,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <random>
 #include <set>
@@ -356,6 +357,119 @@ TEST(ColmapExport, KeypointBudgetBoundsEveryImage) {
   EXPECT_EQ(OneToOneIndices({0.9f, 0.5f, 0.7f, 0.3f}, {0, kDroppedKeypoint, 1, 2},
                             {2, 3, kDroppedKeypoint, 4}),
             (std::vector<size_t>{0, 3}));
+}
+
+// Anchored tracks on eto-like matches: image 0's points are grid points shared by its pairs,
+// image 1's land anywhere (here near other grid points too).
+TEST(ColmapExport, AnchoredTracksKeepWholeTracksWithinTheBudget) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  for (const char* name : {"a.png", "b.png", "c.png"}) db.AddImage({name, 640, 480});
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> noise(-0.2f, 0.2f), c(0.2f, 1.f);
+  const auto from_grid = [&](cv::Point2f shift) {
+    Matches m;
+    for (int r = 0; r < 60; ++r)
+      for (int col = 0; col < 80; ++col) {
+        const cv::Point2f p(8.f * col + 4, 8.f * r + 4);
+        m.Add(p, p + shift + cv::Point2f(noise(rng), noise(rng)), c(rng));
+      }
+    return m;
+  };
+  db.AddPair({"a.png", "b.png"}, from_grid({3.3f, -2.7f}));
+  db.AddPair({"a.png", "c.png"}, from_grid({6.1f, 1.9f}));
+  db.AddPair({"b.png", "c.png"}, from_grid({2.8f, 4.6f}));
+  SQLite::Database sql(dir + "/m.db");
+  const auto keypoints = [&] {
+    std::map<int64_t, int> count;
+    SQLite::Statement kp(sql, "SELECT image_id, rows FROM keypoints");
+    while (kp.executeStep()) count[kp.getColumn(0).getInt64()] = kp.getColumn(1).getInt();
+    return count;
+  };
+  const auto image0_ids = [&](int64_t pair_id) {  // image a's keypoints in a pair's matches
+    SQLite::Statement mt(sql, "SELECT rows, data FROM matches WHERE pair_id = ?");
+    mt.bind(1, pair_id);
+    std::set<uint32_t> ids;
+    if (!mt.executeStep()) return ids;
+    const auto* rows = static_cast<const uint32_t*>(mt.getColumn(1).getBlob());
+    for (int r = 0; r < mt.getColumn(0).getInt(); ++r) ids.insert(rows[2 * r]);
+    return ids;
+  };
+  const int64_t ab = ColmapPairId(1, 2), ac = ColmapPairId(1, 3);
+
+  ColmapOptions o;
+  o.tracks = Tracks::kAnchored;
+  o.merge_radius_px = 0;  // no links between anchors' tracks
+  o.max_keypoints = 0;
+  WriteColmapTables(db, o);
+  // Nothing merged but the shared anchors: b holds its 4800 anchors and a's 4800 matches.
+  EXPECT_EQ(keypoints(), (std::map<int64_t, int>{{1, 4800}, {2, 9600}, {3, 9600}}));
+
+  o.max_keypoints = 1000;
+  const ColmapSummary s = WriteColmapTables(db, o);
+  EXPECT_EQ(s.verified_pairs, 3u);
+  for (const auto& [id, n] : keypoints()) EXPECT_LE(n, 1000) << "image " << id;
+  // a's anchors are matched in two pairs: a third of the budget. Each track stays whole: the
+  // anchors a's pair with b keeps are the ones its pair with c keeps.
+  const auto in_ab = image0_ids(ab), in_ac = image0_ids(ac);
+  EXPECT_GT(in_ab.size(), 300u);
+  EXPECT_LE(in_ab.size(), 334u);
+  EXPECT_EQ(in_ab, in_ac);
+
+  // Merged within 2 px under the same budget, each image picks its own keypoints: a's anchors
+  // survive in one pair and not the other.
+  o.tracks = Tracks::kMerged;
+  o.merge_radius_px = 2;
+  WriteColmapTables(db, o);
+  EXPECT_NE(image0_ids(ab), image0_ids(ac));
+}
+
+// Anchored tracks link: a match landing within the radius of one of its image's own anchors
+// joins it, so that a track runs on through that anchor's pairs.
+TEST(ColmapExport, AnchoredTracksLinkThroughAnAnchorWithinTheRadius) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  for (const char* name : {"a.png", "b.png", "c.png"}) db.AddImage({name, 640, 480});
+  const auto from_grid = [](cv::Point2f shift) {
+    Matches m;
+    for (int r = 0; r < 60; ++r)
+      for (int col = 0; col < 80; ++col) {
+        const cv::Point2f p(8.f * col + 4, 8.f * r + 4);
+        m.Add(p, p + shift, 0.5f);
+      }
+    return m;
+  };
+  db.AddPair({"a.png", "b.png"}, from_grid({8.5f, 0.3f}));  // 0.58 px from b's next anchor
+  db.AddPair({"b.png", "c.png"}, from_grid({2.8f, 4.6f}));
+  ColmapOptions o;
+  o.tracks = Tracks::kAnchored;
+  o.max_keypoints = 0;
+  SQLite::Database sql(dir + "/m.db");
+  const auto b_keypoints = [&] {
+    SQLite::Statement kp(sql, "SELECT rows FROM keypoints WHERE image_id = 2");
+    return kp.executeStep() ? kp.getColumn(0).getInt() : -1;
+  };
+  const auto ids = [&](int64_t pair_id, int column) {
+    SQLite::Statement mt(sql, "SELECT rows, data FROM matches WHERE pair_id = ?");
+    mt.bind(1, pair_id);
+    std::set<uint32_t> out;
+    if (!mt.executeStep()) return out;
+    const auto* rows = static_cast<const uint32_t*>(mt.getColumn(1).getBlob());
+    for (int r = 0; r < mt.getColumn(0).getInt(); ++r) out.insert(rows[2 * r + column]);
+    return out;
+  };
+  o.merge_radius_px = 1;
+  WriteColmapTables(db, o);
+  // b: its 4800 anchors; a's matches join them, but for the 60 past b's last column.
+  EXPECT_EQ(b_keypoints(), 4800 + 60);
+  const auto b_in_ab = ids(ColmapPairId(1, 2), 1), b_in_bc = ids(ColmapPairId(2, 3), 0);
+  std::vector<uint32_t> through;
+  std::set_intersection(b_in_ab.begin(), b_in_ab.end(), b_in_bc.begin(), b_in_bc.end(),
+                        std::back_inserter(through));
+  EXPECT_EQ(through.size(), 4800u - 60u);  // tracks a -> b -> c
+  o.merge_radius_px = 0.5;                 // 0.58 px: no links
+  WriteColmapTables(db, o);
+  EXPECT_EQ(b_keypoints(), 9600);
 }
 
 TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {

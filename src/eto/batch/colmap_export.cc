@@ -8,6 +8,7 @@
 #include <cstring>
 #include <map>
 #include <optional>
+#include <unordered_set>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
 
@@ -205,46 +206,223 @@ void WriteCamerasAndImages(SQLite::Database& sql, const std::vector<StoredImage>
   }
 }
 
-// The keypoints table, one image at a time: every pair's keypoints of that image merged
-// within merge_radius_px, so that tracks form across pairs, then at most max_keypoints of them
-// kept (SelectKeypoints); each pair side's keypoint ids (kDroppedKeypoint for a keypoint left
-// out) go to the temporary table eto_assign. Returns the number of keypoints written.
-size_t WriteMergedKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
-                            const ImageIds& id_of, const ColmapOptions& o) {
+// A point's exact position as one key (anchors are the same floats in every pair).
+uint64_t PositionKey(const cv::Point2f& p) {
+  uint32_t x, y;
+  std::memcpy(&x, &p.x, sizeof x);
+  std::memcpy(&y, &p.y, sizeof y);
+  return (static_cast<uint64_t>(x) << 32) | y;
+}
+
+using KeptAnchors = std::map<std::string, std::unordered_set<uint64_t>>;
+
+// Tracks::kAnchored, first pass: per image, the anchors (its points as image 0) the budget
+// keeps. An image whose anchors are matched in m pairs on average gets max_keypoints / (1 + m)
+// of them, so that its anchors and the matches other images' anchors bring it come to about
+// max_keypoints.
+KeptAnchors SelectAnchors(MatchDatabase& db, const std::vector<StoredImage>& images,
+                          int max_keypoints) {
+  KeptAnchors kept;
+  for (const auto& im : images) {
+    KeypointMerger anchors(0.0);
+    std::vector<double> score;
+    size_t points = 0;
+    db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
+      if (pair.name0 != im.name) return;
+      for (size_t i = 0; i < m.size(); ++i) {
+        const uint32_t id = anchors.Add(m.keypoints0[i]);
+        if (id >= score.size()) score.resize(id + 1, 0.0);
+        score[id] += m.confidence[i];
+      }
+      points += m.size();
+    });
+    const size_t n = anchors.keypoints().size();
+    int budget = 0;  // all
+    if (max_keypoints > 0 && n > 0) {
+      const double mean_matches = static_cast<double>(points) / static_cast<double>(n);
+      budget = std::max(1, static_cast<int>(max_keypoints / (1.0 + mean_matches)));
+    }
+    const std::vector<uint32_t> ids =
+        SelectKeypoints(anchors.keypoints(), score, cv::Size(im.width, im.height), budget);
+    auto& set = kept[im.name];
+    for (size_t k = 0; k < n; ++k)
+      if (ids[k] != kDroppedKeypoint) set.insert(PositionKey(anchors.keypoints()[k]));
+  }
+  return kept;
+}
+
+// One image's points over its pairs as keypoints: each pair side's keypoint ids, and per
+// keypoint its summed match confidence and, for anchored tracks, whether it is a kept anchor
+// of this image or the match of a kept anchor of another.
+struct ImageKeypoints {
+  struct Side {
+    ImagePair pair;
+    int side;
+    std::vector<uint32_t> ids;
+  };
+  std::vector<Side> sides;
+  std::vector<cv::Point2f> points;
+  std::vector<double> score;
+  std::vector<char> kept_anchor, kept_match;
+};
+
+// Tracks::kMerged: every point joins the nearest keypoint within the merge radius.
+ImageKeypoints MergedKeypoints(MatchDatabase& db, const std::string& name, double radius) {
+  ImageKeypoints k;
+  KeypointMerger merger(radius);
+  db.ForEachPairOf(name, [&](const ImagePair& pair, const Matches& m) {
+    for (int side = 0; side < 2; ++side) {
+      if ((side == 0 ? pair.name0 : pair.name1) != name) continue;
+      const auto& points = side == 0 ? m.keypoints0 : m.keypoints1;
+      ImageKeypoints::Side s{pair, side, {}};
+      s.ids.reserve(points.size());
+      for (size_t i = 0; i < points.size(); ++i) {
+        const uint32_t id = merger.Add(points[i]);
+        if (id >= k.score.size()) k.score.resize(id + 1, 0.0);
+        k.score[id] += m.confidence[i];
+        s.ids.push_back(id);
+      }
+      k.sides.push_back(std::move(s));
+    }
+  });
+  k.points = merger.keypoints();
+  return k;
+}
+
+// Tracks::kAnchored: the image's anchors (its points as image 0) first, one keypoint per
+// position; then each of its points as image 1 joins the nearest anchor within `link_radius`
+// (joining two anchors' tracks) or stays a keypoint of its own.
+ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, double link_radius,
+                                 const KeptAnchors& kept_anchors) {
+  ImageKeypoints k;
+  KeypointMerger merger(0.0);
+  const auto grow = [&k](uint32_t id) {
+    if (id < k.score.size()) return;
+    k.score.resize(id + 1, 0.0);
+    k.kept_anchor.resize(id + 1, 0);
+    k.kept_match.resize(id + 1, 0);
+  };
+  struct Pending {  // a point as image 1, placed once every anchor is known
+    size_t side, index;
+    cv::Point2f point;
+    float confidence;
+    bool source_kept;
+  };
+  std::vector<Pending> pending;
+  const auto& own = kept_anchors.at(name);
+  db.ForEachPairOf(name, [&](const ImagePair& pair, const Matches& m) {
+    const auto& source = kept_anchors.at(pair.name0);
+    for (int side = 0; side < 2; ++side) {
+      if ((side == 0 ? pair.name0 : pair.name1) != name) continue;
+      ImageKeypoints::Side s{pair, side, std::vector<uint32_t>(m.size(), kDroppedKeypoint)};
+      for (size_t i = 0; i < m.size(); ++i) {
+        if (side == 1) {
+          pending.push_back({k.sides.size(), i, m.keypoints1[i], m.confidence[i],
+                             source.count(PositionKey(m.keypoints0[i])) > 0});
+          continue;
+        }
+        const uint32_t id = merger.Add(m.keypoints0[i]);
+        grow(id);
+        k.score[id] += m.confidence[i];
+        if (own.count(PositionKey(m.keypoints0[i]))) k.kept_anchor[id] = 1;
+        s.ids[i] = id;
+      }
+      k.sides.push_back(std::move(s));
+    }
+  });
+  const uint32_t anchors = static_cast<uint32_t>(merger.keypoints().size());
+  // The anchors in cells of the link radius, for the nearest-anchor search.
+  const double cell = std::max(link_radius, 1e-3);
+  const auto cell_of = [cell](double v) { return static_cast<int64_t>(std::floor(v / cell)); };
+  const auto key = [](int64_t cx, int64_t cy) { return cx * 1000003 + cy; };
+  std::unordered_map<int64_t, std::vector<uint32_t>> grid;
+  if (link_radius > 0)
+    for (uint32_t a = 0; a < anchors; ++a)
+      grid[key(cell_of(merger.keypoints()[a].x), cell_of(merger.keypoints()[a].y))].push_back(a);
+  for (const Pending& p : pending) {
+    int64_t nearest = -1;
+    double best = link_radius * link_radius;
+    if (link_radius > 0) {
+      const int64_t cx = cell_of(p.point.x), cy = cell_of(p.point.y);
+      for (int64_t dx = -1; dx <= 1; ++dx)
+        for (int64_t dy = -1; dy <= 1; ++dy) {
+          const auto it = grid.find(key(cx + dx, cy + dy));
+          if (it == grid.end()) continue;
+          for (uint32_t a : it->second) {
+            const double ex = merger.keypoints()[a].x - p.point.x;
+            const double ey = merger.keypoints()[a].y - p.point.y;
+            const double d = ex * ex + ey * ey;
+            if (d <= best && (nearest < 0 || d < best || a < nearest)) {
+              best = d;
+              nearest = a;
+            }
+          }
+        }
+    }
+    const uint32_t id = nearest >= 0 ? static_cast<uint32_t>(nearest) : merger.Add(p.point);
+    grow(id);
+    k.score[id] += p.confidence;
+    if (id >= anchors && p.source_kept) k.kept_match[id] = 1;
+    k.sides[p.side].ids[p.index] = id;
+  }
+  k.points = merger.keypoints();
+  return k;
+}
+
+// Anchored tracks' budget on one image: every kept anchor, then the kept anchors' matches
+// within what the budget leaves, spread over the image (SelectKeypoints).
+std::vector<uint32_t> SelectAnchored(const ImageKeypoints& k, cv::Size size, int max_keypoints) {
+  std::vector<uint32_t> matched;
+  size_t anchors = 0;
+  for (uint32_t id = 0; id < k.points.size(); ++id) {
+    if (k.kept_anchor[id])
+      ++anchors;
+    else if (k.kept_match[id])
+      matched.push_back(id);
+  }
+  std::vector<cv::Point2f> points;
+  std::vector<double> score;
+  for (uint32_t id : matched) {
+    points.push_back(k.points[id]);
+    score.push_back(k.score[id]);
+  }
+  const int room = max_keypoints > 0 ? std::max(1, max_keypoints - static_cast<int>(anchors)) : 0;
+  const std::vector<uint32_t> chosen = SelectKeypoints(points, score, size, room);
+  std::vector<char> keep(k.kept_anchor.begin(), k.kept_anchor.end());
+  for (size_t i = 0; i < matched.size(); ++i)
+    if (chosen[i] != kDroppedKeypoint) keep[matched[i]] = 1;
+  std::vector<uint32_t> new_id(k.points.size(), kDroppedKeypoint);
+  uint32_t next = 0;
+  for (size_t id = 0; id < k.points.size(); ++id)
+    if (keep[id]) new_id[id] = next++;
+  return new_id;
+}
+
+// The keypoints table, one image at a time: every pair's points of that image become its
+// keypoints (MergedKeypoints or AnchoredKeypoints), at most max_keypoints of them kept
+// (SelectKeypoints or SelectAnchored); each pair side's keypoint ids (kDroppedKeypoint for a
+// keypoint left out) go to the temporary table eto_assign. Returns the number of keypoints
+// written.
+size_t WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
+                      const ImageIds& id_of, const ColmapOptions& o) {
   auto& sql = db.sql();
   sql.exec(
       "CREATE TEMP TABLE IF NOT EXISTS eto_assign (name0 TEXT, name1 TEXT, side INTEGER, "
       "ids BLOB, PRIMARY KEY (name0, name1, side)); DELETE FROM temp.eto_assign;");
   SQLite::Statement assign(sql, "INSERT INTO temp.eto_assign VALUES (?, ?, ?, ?)");
   SQLite::Statement keypoints(sql, "INSERT INTO keypoints VALUES (?, ?, 2, ?)");
+  const bool anchored = o.tracks == Tracks::kAnchored;
+  const KeptAnchors kept_anchors =
+      anchored ? SelectAnchors(db, images, o.max_keypoints) : KeptAnchors{};
   size_t total = 0;
   for (const auto& im : images) {
-    KeypointMerger merger(o.merge_radius_px);
-    struct Side {
-      ImagePair pair;
-      int side;
-      std::vector<uint32_t> ids;
-    };
-    std::vector<Side> sides;
-    std::vector<double> score;  // per keypoint: the summed confidence of its matches
-    db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
-      for (int side = 0; side < 2; ++side) {
-        if ((side == 0 ? pair.name0 : pair.name1) != im.name) continue;
-        const auto& points = side == 0 ? m.keypoints0 : m.keypoints1;
-        Side s{pair, side, {}};
-        s.ids.reserve(points.size());
-        for (size_t i = 0; i < points.size(); ++i) {
-          const uint32_t id = merger.Add(points[i]);
-          if (id >= score.size()) score.resize(id + 1, 0.0);
-          score[id] += m.confidence[i];
-          s.ids.push_back(id);
-        }
-        sides.push_back(std::move(s));
-      }
-    });
+    const cv::Size size(im.width, im.height);
+    ImageKeypoints k = anchored ? AnchoredKeypoints(db, im.name, o.merge_radius_px, kept_anchors)
+                                : MergedKeypoints(db, im.name, o.merge_radius_px);
     const std::vector<uint32_t> new_id =
-        SelectKeypoints(merger.keypoints(), score, cv::Size(im.width, im.height), o.max_keypoints);
-    for (auto& s : sides) {
+        anchored ? SelectAnchored(k, size, o.max_keypoints)
+                 : SelectKeypoints(k.points, k.score, size, o.max_keypoints);
+    for (auto& s : k.sides) {
       for (auto& id : s.ids) id = new_id[id];
       assign.bind(1, s.pair.name0);
       assign.bind(2, s.pair.name1);
@@ -254,12 +432,11 @@ size_t WriteMergedKeypoints(MatchDatabase& db, const std::vector<StoredImage>& i
       assign.reset();
     }
     std::vector<float> xy;
-    xy.reserve(merger.keypoints().size() * 2);
-    for (size_t k = 0; k < merger.keypoints().size(); ++k) {
-      if (new_id[k] == kDroppedKeypoint) continue;
-      const auto& p = merger.keypoints()[k];
-      xy.push_back(static_cast<float>(p.x + kColmapPixelOffset));
-      xy.push_back(static_cast<float>(p.y + kColmapPixelOffset));
+    xy.reserve(k.points.size() * 2);
+    for (size_t id = 0; id < k.points.size(); ++id) {
+      if (new_id[id] == kDroppedKeypoint) continue;
+      xy.push_back(static_cast<float>(k.points[id].x + kColmapPixelOffset));
+      xy.push_back(static_cast<float>(k.points[id].y + kColmapPixelOffset));
     }
     const auto count = static_cast<int64_t>(xy.size() / 2);
     keypoints.bind(1, id_of.at(im.name));
@@ -354,7 +531,7 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
       "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
   WriteCamerasAndImages(sql, images, o);
   summary.images = images.size();
-  summary.keypoints = WriteMergedKeypoints(db, images, id_of, resolved);
+  summary.keypoints = WriteKeypoints(db, images, id_of, resolved);
 
   // Matches (one-to-one, the most confident first) and their verification.
   SQLite::Statement ids_of(sql,

@@ -12,8 +12,28 @@
 
 namespace eto::batch {
 
+// How an image's points across its pairs become COLMAP keypoints, and so how tracks form.
+enum class Tracks {
+  // Points closer than merge_radius_px share one keypoint: a detector's keypoints (identical
+  // in every pair) and any matches that land near each other.
+  kMerged,
+  // eto's semi-dense matches are anchored: image 0's points are the same grid points in every
+  // pair, image 1's land anywhere. Anchors shared across pairs are one keypoint; a point as
+  // image 1 joins the nearest of its image's own anchors within merge_radius_px (so that a
+  // track runs on through that anchor's pairs) or stays its own keypoint: two matches of
+  // different anchors that land near each other never share one. The keypoint budget keeps
+  // whole tracks: it picks each image's anchors (about max_keypoints / (1 + its anchors' mean
+  // matches), spread and ranked as SelectKeypoints does), then their matches in the other
+  // images.
+  kAnchored,
+};
+
 struct ColmapOptions {
-  // Matches of one image closer than this (original pixels) share one keypoint.
+  // Merged by default: anchored tracks registered as many of 50 phone-video frames at 0.47 px
+  // against 0.83, but 46 of a held-apart scene's 64 frames against 61 (docs/EXPERIMENTS.md).
+  Tracks tracks = Tracks::kMerged;
+  // kMerged: points of one image closer than this (original pixels) share one keypoint;
+  // kAnchored: how near one of its image's anchors a match joins it.
   double merge_radius_px = 2.0;
   // At most this many keypoints per image, chosen by SelectKeypoints; the matches of the
   // others are left out. 0: all; -1: the matching method's own (MaxKeypoints). COLMAP's

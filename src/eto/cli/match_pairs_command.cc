@@ -30,12 +30,21 @@ using namespace eto::batch;
 
 struct ColmapFlags {
   ColmapOptions options;
+  std::string tracks = "merged";
   bool skip = false;
 };
 
 void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
+  cmd->add_option("--tracks", f.tracks,
+                  "COLMAP keypoints: merged (an image's points within --merge-radius share one "
+                  "keypoint) or anchored (for one-pass eto matches: image 0's grid points are "
+                  "the keypoints tracks run through; a match joins one within --merge-radius, "
+                  "never another match; sharper models, but shorter tracks: see "
+                  "docs/MATCH_PAIRS.md)")
+      ->check(CLI::IsMember({"merged", "anchored"}))
+      ->capture_default_str();
   cmd->add_option("--merge-radius", f.options.merge_radius_px,
-                  "COLMAP keypoints: matches of an image closer than this (px) share one")
+                  "COLMAP keypoints: see --tracks, in px")
       ->capture_default_str();
   cmd->add_option("--max-keypoints", f.options.max_keypoints,
                   "COLMAP keypoints: at most this many per image, spread over it and ranked by "
@@ -57,13 +66,16 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
 
 void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
-  const ColmapSummary s = WriteColmapTables(db, flags.options);
+  ColmapOptions options = flags.options;
+  options.tracks = flags.tracks == "anchored" ? Tracks::kAnchored : Tracks::kMerged;
+  const ColmapSummary s = WriteColmapTables(db, options);
   fmt::print(
-      "COLMAP tables: {} images, {} keypoints ({}), {} pairs, {} verified (>= {} inliers, >= "
-      "{:g} % of the matches)\n",
+      "COLMAP tables: {} images, {} keypoints ({}; {} tracks, {:g} px), {} pairs, {} verified "
+      "(>= {} inliers, >= {:g} % of the matches)\n",
       s.images, s.keypoints,
-      s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all", s.pairs,
-      s.verified_pairs, s.min_inliers, 100 * s.min_inlier_ratio);
+      s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all",
+      flags.tracks, options.merge_radius_px, s.pairs, s.verified_pairs, s.min_inliers,
+      100 * s.min_inlier_ratio);
 }
 
 // SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
