@@ -152,7 +152,7 @@ def default_model_path():
 
 
 def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=True,
-                progress=False, max_keypoints=-1):
+                progress=False, max_keypoints=-1, tracks="merged"):
     """Matches many pairs of a folder into a database that is also a COLMAP database, as
     `eto match-pairs` does (resumable; per-image work cached).
 
@@ -168,6 +168,9 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and
             ranked by their matches' confidence, as `--max-keypoints` (-1: the method's own,
             2000 for eto and all for keypoint methods; 0: all).
+        tracks: "merged" (an image's points within 2 px share one keypoint) or "anchored"
+            (for one-pass eto matches: image 0's grid points are the keypoints tracks run
+            through; a match joins one within 1 px), as `--tracks` (docs/MATCH_PAIRS.md).
     Returns:
         {"requested", "matched", "skipped", "matches", "seconds"}.
     """
@@ -177,7 +180,7 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
     elif isinstance(pairs, os.PathLike):
         pairs = os.fspath(pairs)
     return dict(_eto.match_pairs(matcher._m, os.fspath(images_dir), pairs, os.fspath(out_db),
-                                 force, colmap, progress, int(max_keypoints)))
+                                 force, colmap, progress, int(max_keypoints), str(tracks)))
 
 
 def read_database(path):

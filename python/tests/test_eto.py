@@ -220,6 +220,11 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     con.close()
     with pytest.raises(ValueError, match="max keypoints"):
         eto.match_pairs(images, "exhaustive", tmp_path / "bad.db", matcher=sift, max_keypoints=5)
+    with pytest.raises(ValueError, match="tracks"):
+        eto.match_pairs(images, "exhaustive", tmp_path / "bad.db", matcher=sift, tracks="chains")
+    anchored = eto.match_pairs(images, "exhaustive", tmp_path / "anchored.db", matcher=sift,
+                               tracks="anchored")
+    assert anchored["matched"] == 3
     with pytest.raises(ValueError, match="not made by eto"):
         import sqlite3
         con = sqlite3.connect(tmp_path / "other.db")

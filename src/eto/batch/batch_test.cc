@@ -458,8 +458,7 @@ TEST(ColmapExport, AnchoredTracksLinkThroughAnAnchorWithinTheRadius) {
     for (int r = 0; r < mt.getColumn(0).getInt(); ++r) out.insert(rows[2 * r + column]);
     return out;
   };
-  o.merge_radius_px = 1;
-  WriteColmapTables(db, o);
+  WriteColmapTables(db, o);  // anchored tracks' own radius: 1 px
   // b: its 4800 anchors; a's matches join them, but for the 60 past b's last column.
   EXPECT_EQ(b_keypoints(), 4800 + 60);
   const auto b_in_ab = ids(ColmapPairId(1, 2), 1), b_in_bc = ids(ColmapPairId(2, 3), 0);

@@ -33,8 +33,9 @@ std::vector<uint32_t> ReadIds(const SQLite::Column& c) {
 }  // namespace
 
 void ColmapOptions::Check() const {
-  ETO_REQUIRE(merge_radius_px >= 0 && merge_radius_px <= 50,
-              "merge radius must be in [0, 50] px, got {}", merge_radius_px);
+  ETO_REQUIRE(merge_radius_px == -1 || (merge_radius_px >= 0 && merge_radius_px <= 50),
+              "merge radius must be -1 (the tracks' own) or in [0, 50] px, got {}",
+              merge_radius_px);
   ETO_REQUIRE(max_keypoints == -1 || max_keypoints == 0 ||
                   (max_keypoints >= 64 && max_keypoints <= 10000000),
               "max keypoints must be -1 (the method's own), 0 (all) or in [64, 10000000], got {}",
@@ -46,6 +47,11 @@ void ColmapOptions::Check() const {
               min_inliers);
   ETO_REQUIRE(min_inlier_ratio >= 0 && min_inlier_ratio <= 1,
               "min inlier ratio must be in [0, 1], got {}", min_inlier_ratio);
+}
+
+double ColmapOptions::MergeRadius() const {
+  if (merge_radius_px >= 0) return merge_radius_px;
+  return tracks == Tracks::kAnchored ? 1.0 : 2.0;
 }
 
 namespace {
@@ -417,8 +423,8 @@ size_t WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
   size_t total = 0;
   for (const auto& im : images) {
     const cv::Size size(im.width, im.height);
-    ImageKeypoints k = anchored ? AnchoredKeypoints(db, im.name, o.merge_radius_px, kept_anchors)
-                                : MergedKeypoints(db, im.name, o.merge_radius_px);
+    ImageKeypoints k = anchored ? AnchoredKeypoints(db, im.name, o.MergeRadius(), kept_anchors)
+                                : MergedKeypoints(db, im.name, o.MergeRadius());
     const std::vector<uint32_t> new_id =
         anchored ? SelectAnchored(k, size, o.max_keypoints)
                  : SelectKeypoints(k.points, k.score, size, o.max_keypoints);

@@ -33,8 +33,12 @@ struct ColmapOptions {
   // against 0.83, but 46 of a held-apart scene's 64 frames against 61 (docs/EXPERIMENTS.md).
   Tracks tracks = Tracks::kMerged;
   // kMerged: points of one image closer than this (original pixels) share one keypoint;
-  // kAnchored: how near one of its image's anchors a match joins it.
-  double merge_radius_px = 2.0;
+  // kAnchored: how near one of its image's anchors a match joins it. -1: the tracks' own
+  // (MergeRadius).
+  double merge_radius_px = -1;
+  // merge_radius_px, or the tracks' own: merged 2 px; anchored 1 px (on 50 phone-video frames
+  // 0.47 px of reprojection error against 2 px's 0.55, docs/EXPERIMENTS.md).
+  double MergeRadius() const;
   // At most this many keypoints per image, chosen by SelectKeypoints; the matches of the
   // others are left out. 0: all; -1: the matching method's own (MaxKeypoints). COLMAP's
   // mapper slows with the keypoints and matches it holds, and semi-dense matching gives

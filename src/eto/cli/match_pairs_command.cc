@@ -44,8 +44,7 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
       ->check(CLI::IsMember({"merged", "anchored"}))
       ->capture_default_str();
   cmd->add_option("--merge-radius", f.options.merge_radius_px,
-                  "COLMAP keypoints: see --tracks, in px")
-      ->capture_default_str();
+                  "COLMAP keypoints: see --tracks, in px (default: 2 merged, 1 anchored)");
   cmd->add_option("--max-keypoints", f.options.max_keypoints,
                   "COLMAP keypoints: at most this many per image, spread over it and ranked by "
                   "their matches' summed confidence; the others' matches are left out (default: "
@@ -74,7 +73,7 @@ void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
       "(>= {} inliers, >= {:g} % of the matches)\n",
       s.images, s.keypoints,
       s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all",
-      flags.tracks, options.merge_radius_px, s.pairs, s.verified_pairs, s.min_inliers,
+      flags.tracks, options.MergeRadius(), s.pairs, s.verified_pairs, s.min_inliers,
       100 * s.min_inlier_ratio);
 }
 

@@ -147,10 +147,13 @@ class PyMatcher {
 
 py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py::object& pairs,
                     const std::string& out_db, bool force, bool colmap, bool progress,
-                    int max_keypoints) {
+                    int max_keypoints, const std::string& tracks) {
   batch::CheckBatchOptions(matcher.matcher().options());
   batch::ColmapOptions export_options;
   export_options.max_keypoints = max_keypoints;
+  ETO_REQUIRE(tracks == "merged" || tracks == "anchored",
+              "tracks must be \"merged\" or \"anchored\", got \"{}\"", tracks);
+  if (tracks == "anchored") export_options.tracks = batch::Tracks::kAnchored;
   export_options.Check();
   const auto names = ListImages(images_dir);
   std::vector<batch::ImagePair> list;
