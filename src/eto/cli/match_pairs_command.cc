@@ -35,12 +35,13 @@ struct ColmapFlags {
 };
 
 void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
-  cmd->add_option("--tracks", f.tracks,
-                  "COLMAP keypoints: merged (an image's points within --merge-radius share one "
-                  "keypoint) or anchored (for one-pass eto matches: image 0's grid points are "
-                  "the keypoints tracks run through; a match joins one within --merge-radius, "
-                  "never another match; sharper models, but shorter tracks: see "
-                  "docs/MATCH_PAIRS.md)")
+  cmd->add_option(
+         "--tracks", f.tracks,
+         "COLMAP keypoints: merged (an image's points within --merge-radius share one "
+         "keypoint) or anchored (for one-pass eto matches: image 0's grid points are "
+         "the keypoints tracks run through; a match joins one within --merge-radius, "
+         "never another match; sharper models, but fewer images registered on a held-apart "
+         "scene: see docs/MATCH_PAIRS.md)")
       ->check(CLI::IsMember({"merged", "anchored"}))
       ->capture_default_str();
   cmd->add_option("--merge-radius", f.options.merge_radius_px,
