@@ -222,52 +222,6 @@ uint64_t PositionKey(const cv::Point2f& p) {
 
 using KeptAnchors = std::map<std::string, std::unordered_set<uint64_t>>;
 
-// One candidate point of a pair: its id among an image's points and its match's confidence.
-struct Candidate {
-  uint32_t id;
-  double score;
-};
-
-// A budget shared by pairs: each pair's (group's) best `quota` candidates, spread over the
-// image and ranked as SelectKeypoints does, for the largest quota whose union fits `budget`
-// (0: all). A weak pair keeps all of its few matches; a strong one its share.
-std::vector<char> PairFairSelection(const std::vector<cv::Point2f>& points,
-                                    const std::vector<std::vector<Candidate>>& groups,
-                                    cv::Size size, int budget) {
-  std::vector<char> kept(points.size(), 0);
-  size_t largest = 0;
-  for (const auto& g : groups) largest = std::max(largest, g.size());
-  const auto take = [&](size_t quota) {
-    std::fill(kept.begin(), kept.end(), 0);
-    size_t n = 0;
-    for (const auto& g : groups) {
-      std::vector<cv::Point2f> p;
-      std::vector<double> score;
-      for (const Candidate& c : g) {
-        p.push_back(points[c.id]);
-        score.push_back(c.score);
-      }
-      const std::vector<uint32_t> ids =
-          SelectKeypoints(p, score, size, static_cast<int>(std::min(quota, g.size())));
-      for (size_t i = 0; i < g.size(); ++i)
-        if (ids[i] != kDroppedKeypoint && !kept[g[i].id]) {
-          kept[g[i].id] = 1;
-          ++n;
-        }
-    }
-    return n;
-  };
-  if (take(largest) <= static_cast<size_t>(budget) || budget <= 0) return kept;  // all of every group
-  size_t lo = 0, hi = largest;  // take(lo) fits, take(hi) does not
-  while (hi - lo > 1) {
-    const size_t mid = (lo + hi) / 2;
-    (take(mid) <= static_cast<size_t>(budget) ? lo : hi) = mid;
-  }
-  if (lo == 0) std::fill(kept.begin(), kept.end(), 0);
-  else take(lo);
-  return kept;
-}
-
 // Tracks::kAnchored, first pass: per image, the anchors (its points as image 0) the budget
 // keeps. An image whose anchors are matched in m pairs on average gets max_keypoints / (1 + m)
 // of them, so that its anchors and the matches other images' anchors bring it come to about
@@ -277,12 +231,15 @@ KeptAnchors SelectAnchors(MatchDatabase& db, const std::vector<StoredImage>& ima
   KeptAnchors kept;
   for (const auto& im : images) {
     KeypointMerger anchors(0.0);
-    std::vector<std::vector<Candidate>> pairs;  // per pair of this image as image 0
+    std::vector<double> score;
     size_t points = 0;
     db.ForEachPairOf(im.name, [&](const ImagePair& pair, const Matches& m) {
       if (pair.name0 != im.name) return;
-      auto& g = pairs.emplace_back();
-      for (size_t i = 0; i < m.size(); ++i) g.push_back({anchors.Add(m.keypoints0[i]), m.confidence[i]});
+      for (size_t i = 0; i < m.size(); ++i) {
+        const uint32_t id = anchors.Add(m.keypoints0[i]);
+        if (id >= score.size()) score.resize(id + 1, 0.0);
+        score[id] += m.confidence[i];
+      }
       points += m.size();
     });
     const size_t n = anchors.keypoints().size();
@@ -291,11 +248,11 @@ KeptAnchors SelectAnchors(MatchDatabase& db, const std::vector<StoredImage>& ima
       const double mean_matches = static_cast<double>(points) / static_cast<double>(n);
       budget = std::max(1, static_cast<int>(max_keypoints / (1.0 + mean_matches)));
     }
-    const std::vector<char> keep =
-        PairFairSelection(anchors.keypoints(), pairs, cv::Size(im.width, im.height), budget);
+    const std::vector<uint32_t> ids =
+        SelectKeypoints(anchors.keypoints(), score, cv::Size(im.width, im.height), budget);
     auto& set = kept[im.name];
     for (size_t k = 0; k < n; ++k)
-      if (keep[k]) set.insert(PositionKey(anchors.keypoints()[k]));
+      if (ids[k] != kDroppedKeypoint) set.insert(PositionKey(anchors.keypoints()[k]));
   }
   return kept;
 }
@@ -313,7 +270,6 @@ struct ImageKeypoints {
   std::vector<cv::Point2f> points;
   std::vector<double> score;
   std::vector<char> kept_anchor, kept_match;
-  std::vector<int> pair_of;  // kAnchored: a kept anchor's match: the side it came from
 };
 
 // Tracks::kMerged: every point joins the nearest keypoint within the merge radius.
@@ -351,7 +307,6 @@ ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, dou
     k.score.resize(id + 1, 0.0);
     k.kept_anchor.resize(id + 1, 0);
     k.kept_match.resize(id + 1, 0);
-    k.pair_of.resize(id + 1, -1);
   };
   struct Pending {  // a point as image 1, placed once every anchor is known
     size_t side, index;
@@ -413,10 +368,7 @@ ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, dou
     const uint32_t id = nearest >= 0 ? static_cast<uint32_t>(nearest) : merger.Add(p.point);
     grow(id);
     k.score[id] += p.confidence;
-    if (id >= anchors && p.source_kept) {
-      k.kept_match[id] = 1;
-      k.pair_of[id] = static_cast<int>(p.side);
-    }
+    if (id >= anchors && p.source_kept) k.kept_match[id] = 1;
     k.sides[p.side].ids[p.index] = id;
   }
   k.points = merger.keypoints();
@@ -424,21 +376,31 @@ ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, dou
 }
 
 // Anchored tracks' budget on one image: every kept anchor, then the kept anchors' matches
-// within what the budget leaves, shared by their pairs (PairFairSelection).
+// within what the budget leaves, spread over the image (SelectKeypoints).
 std::vector<uint32_t> SelectAnchored(const ImageKeypoints& k, cv::Size size, int max_keypoints) {
-  std::vector<std::vector<Candidate>> pairs(k.sides.size());
+  std::vector<uint32_t> matched;
   size_t anchors = 0;
   for (uint32_t id = 0; id < k.points.size(); ++id) {
-    if (k.kept_anchor[id]) ++anchors;
-    else if (k.kept_match[id]) pairs[k.pair_of[id]].push_back({id, k.score[id]});
+    if (k.kept_anchor[id])
+      ++anchors;
+    else if (k.kept_match[id])
+      matched.push_back(id);
   }
-  const int room =
-      max_keypoints > 0 ? std::max(1, max_keypoints - static_cast<int>(anchors)) : 0;
-  std::vector<char> keep = PairFairSelection(k.points, pairs, size, room);
+  std::vector<cv::Point2f> points;
+  std::vector<double> score;
+  for (uint32_t id : matched) {
+    points.push_back(k.points[id]);
+    score.push_back(k.score[id]);
+  }
+  const int room = max_keypoints > 0 ? std::max(1, max_keypoints - static_cast<int>(anchors)) : 0;
+  const std::vector<uint32_t> chosen = SelectKeypoints(points, score, size, room);
+  std::vector<char> keep(k.kept_anchor.begin(), k.kept_anchor.end());
+  for (size_t i = 0; i < matched.size(); ++i)
+    if (chosen[i] != kDroppedKeypoint) keep[matched[i]] = 1;
   std::vector<uint32_t> new_id(k.points.size(), kDroppedKeypoint);
   uint32_t next = 0;
   for (size_t id = 0; id < k.points.size(); ++id)
-    if (keep[id] || k.kept_anchor[id]) new_id[id] = next++;
+    if (keep[id]) new_id[id] = next++;
   return new_id;
 }
 
