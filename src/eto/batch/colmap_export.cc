@@ -49,6 +49,12 @@ void ColmapOptions::Check() const {
               "min inlier ratio must be in [0, 1], got {}", min_inlier_ratio);
 }
 
+Tracks ParseTracks(const std::string& name) {
+  if (name == "merged") return Tracks::kMerged;
+  if (name == "anchored") return Tracks::kAnchored;
+  throw InvalidInput(fmt::format("tracks must be merged or anchored, got '{}'", name));
+}
+
 double ColmapOptions::MergeRadius() const {
   if (merge_radius_px >= 0) return merge_radius_px;
   return tracks == Tracks::kAnchored ? 1.0 : 2.0;
@@ -70,38 +76,51 @@ int MaxKeypoints(const std::string& matcher_signature) {
 
 KeypointMerger::KeypointMerger(double radius) : radius_(radius) {}
 
-uint32_t KeypointMerger::Add(const cv::Point2f& p) {
-  const double cell = std::max(radius_, 1e-3);
-  const int64_t cx = static_cast<int64_t>(std::floor(p.x / cell));
-  const int64_t cy = static_cast<int64_t>(std::floor(p.y / cell));
-  if (radius_ > 0) {
-    double best = radius_ * radius_;
-    int64_t found = -1;
-    for (int64_t dx = -1; dx <= 1; ++dx) {
-      for (int64_t dy = -1; dy <= 1; ++dy) {
-        const auto it = grid_.find(CellKey(cx + dx, cy + dy));
-        if (it == grid_.end()) continue;
-        for (uint32_t k : it->second) {
-          const double ex = keypoints_[k].x - p.x, ey = keypoints_[k].y - p.y;
-          const double d = ex * ex + ey * ey;
-          if (d <= best && (found < 0 || d < best || k < found)) {
-            best = d;
-            found = k;
-          }
+int64_t KeypointMerger::Cell(float v) const {
+  return static_cast<int64_t>(std::floor(v / std::max(radius_, 1e-3)));
+}
+
+int64_t KeypointMerger::Nearest(const cv::Point2f& p, uint32_t among) const {
+  if (radius_ <= 0) return -1;
+  const int64_t cx = Cell(p.x), cy = Cell(p.y);
+  double best = radius_ * radius_;
+  int64_t found = -1;
+  for (int64_t dx = -1; dx <= 1; ++dx) {
+    for (int64_t dy = -1; dy <= 1; ++dy) {
+      const auto it = grid_.find(CellKey(cx + dx, cy + dy));
+      if (it == grid_.end()) continue;
+      for (uint32_t k : it->second) {
+        if (k >= among) continue;
+        const double ex = keypoints_[k].x - p.x, ey = keypoints_[k].y - p.y;
+        const double d = ex * ex + ey * ey;
+        if (d <= best && (found < 0 || d < best || k < found)) {
+          best = d;
+          found = k;
         }
       }
     }
-    if (found >= 0) return static_cast<uint32_t>(found);
-  } else {
-    // Radius 0: only identical positions merge.
-    const auto it = grid_.find(CellKey(cx, cy));
-    if (it != grid_.end())
-      for (uint32_t k : it->second)
-        if (keypoints_[k] == p) return k;
   }
+  return found;
+}
+
+uint32_t KeypointMerger::AddExact(const cv::Point2f& p) {
+  const auto it = grid_.find(CellKey(Cell(p.x), Cell(p.y)));
+  if (it != grid_.end())
+    for (uint32_t k : it->second)
+      if (keypoints_[k] == p) return k;
+  return Insert(p);
+}
+
+uint32_t KeypointMerger::Add(const cv::Point2f& p) {
+  if (radius_ <= 0) return AddExact(p);  // only identical positions merge
+  const int64_t found = Nearest(p);
+  return found >= 0 ? static_cast<uint32_t>(found) : Insert(p);
+}
+
+uint32_t KeypointMerger::Insert(const cv::Point2f& p) {
   const auto id = static_cast<uint32_t>(keypoints_.size());
   keypoints_.push_back(p);
-  grid_[CellKey(cx, cy)].push_back(id);
+  grid_[CellKey(Cell(p.x), Cell(p.y))].push_back(id);
   return id;
 }
 
@@ -301,7 +320,7 @@ ImageKeypoints MergedKeypoints(MatchDatabase& db, const std::string& name, doubl
 ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, double link_radius,
                                  const KeptAnchors& kept_anchors) {
   ImageKeypoints k;
-  KeypointMerger merger(0.0);
+  KeypointMerger merger(link_radius);
   const auto grow = [&k](uint32_t id) {
     if (id < k.score.size()) return;
     k.score.resize(id + 1, 0.0);
@@ -327,7 +346,7 @@ ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, dou
                              source.count(PositionKey(m.keypoints0[i])) > 0});
           continue;
         }
-        const uint32_t id = merger.Add(m.keypoints0[i]);
+        const uint32_t id = merger.AddExact(m.keypoints0[i]);
         grow(id);
         k.score[id] += m.confidence[i];
         if (own.count(PositionKey(m.keypoints0[i]))) k.kept_anchor[id] = 1;
@@ -336,36 +355,11 @@ ImageKeypoints AnchoredKeypoints(MatchDatabase& db, const std::string& name, dou
       k.sides.push_back(std::move(s));
     }
   });
-  const uint32_t anchors = static_cast<uint32_t>(merger.keypoints().size());
-  // The anchors in cells of the link radius, for the nearest-anchor search.
-  const double cell = std::max(link_radius, 1e-3);
-  const auto cell_of = [cell](double v) { return static_cast<int64_t>(std::floor(v / cell)); };
-  const auto key = [](int64_t cx, int64_t cy) { return cx * 1000003 + cy; };
-  std::unordered_map<int64_t, std::vector<uint32_t>> grid;
-  if (link_radius > 0)
-    for (uint32_t a = 0; a < anchors; ++a)
-      grid[key(cell_of(merger.keypoints()[a].x), cell_of(merger.keypoints()[a].y))].push_back(a);
+  // Keypoints 0 .. anchors - 1 are the anchors: a point as image 1 links to the nearest.
+  const auto anchors = static_cast<uint32_t>(merger.keypoints().size());
   for (const Pending& p : pending) {
-    int64_t nearest = -1;
-    double best = link_radius * link_radius;
-    if (link_radius > 0) {
-      const int64_t cx = cell_of(p.point.x), cy = cell_of(p.point.y);
-      for (int64_t dx = -1; dx <= 1; ++dx)
-        for (int64_t dy = -1; dy <= 1; ++dy) {
-          const auto it = grid.find(key(cx + dx, cy + dy));
-          if (it == grid.end()) continue;
-          for (uint32_t a : it->second) {
-            const double ex = merger.keypoints()[a].x - p.point.x;
-            const double ey = merger.keypoints()[a].y - p.point.y;
-            const double d = ex * ex + ey * ey;
-            if (d <= best && (nearest < 0 || d < best || a < nearest)) {
-              best = d;
-              nearest = a;
-            }
-          }
-        }
-    }
-    const uint32_t id = nearest >= 0 ? static_cast<uint32_t>(nearest) : merger.Add(p.point);
+    const int64_t nearest = merger.Nearest(p.point, anchors);
+    const uint32_t id = nearest >= 0 ? static_cast<uint32_t>(nearest) : merger.AddExact(p.point);
     grow(id);
     k.score[id] += p.confidence;
     if (id >= anchors && p.source_kept) k.kept_match[id] = 1;

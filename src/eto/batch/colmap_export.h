@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <opencv2/core.hpp>
 #include <unordered_map>
 #include <vector>
@@ -27,6 +28,9 @@ enum class Tracks {
   // images.
   kAnchored,
 };
+
+// "merged" or "anchored" (the CLI's and Python's names); throws InvalidInput otherwise.
+Tracks ParseTracks(const std::string& name);
 
 struct ColmapOptions {
   // Merged by default: anchored tracks registered as many of 50 phone-video frames at 0.47 px
@@ -78,10 +82,16 @@ class KeypointMerger {
  public:
   explicit KeypointMerger(double radius);
   uint32_t Add(const cv::Point2f& p);
+  // The keypoint at exactly p, or a new one there (whatever the radius).
+  uint32_t AddExact(const cv::Point2f& p);
+  // The nearest of keypoints 0 .. among - 1 within the radius (ties: the lower id), or -1.
+  int64_t Nearest(const cv::Point2f& p, uint32_t among = UINT32_MAX) const;
   const std::vector<cv::Point2f>& keypoints() const { return keypoints_; }
 
  private:
   int64_t CellKey(int64_t cx, int64_t cy) const { return cx * 1000003 + cy; }
+  int64_t Cell(float v) const;
+  uint32_t Insert(const cv::Point2f& p);
   double radius_;
   std::vector<cv::Point2f> keypoints_;
   std::unordered_map<int64_t, std::vector<uint32_t>> grid_;

@@ -67,7 +67,7 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
 void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
   ColmapOptions options = flags.options;
-  options.tracks = flags.tracks == "anchored" ? Tracks::kAnchored : Tracks::kMerged;
+  options.tracks = ParseTracks(flags.tracks);
   const ColmapSummary s = WriteColmapTables(db, options);
   fmt::print(
       "COLMAP tables: {} images, {} keypoints ({}; {} tracks, {:g} px), {} pairs, {} verified "

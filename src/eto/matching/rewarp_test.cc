@@ -4,7 +4,6 @@
 // alone).
 #include "eto/matching/rewarp.h"
 
-#include <map>
 #include <gtest/gtest.h>
 
 #include <opencv2/imgproc.hpp>

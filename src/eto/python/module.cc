@@ -151,9 +151,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
   batch::CheckBatchOptions(matcher.matcher().options());
   batch::ColmapOptions export_options;
   export_options.max_keypoints = max_keypoints;
-  ETO_REQUIRE(tracks == "merged" || tracks == "anchored",
-              "tracks must be \"merged\" or \"anchored\", got \"{}\"", tracks);
-  if (tracks == "anchored") export_options.tracks = batch::Tracks::kAnchored;
+  export_options.tracks = batch::ParseTracks(tracks);
   export_options.Check();
   const auto names = ListImages(images_dir);
   std::vector<batch::ImagePair> list;
