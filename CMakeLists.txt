@@ -48,6 +48,7 @@ set(ETO_NETWORK_SOURCES
   src/eto/geometry/homography_tensor.cc
   src/eto/model/config.cc
   src/eto/model/layers.cc
+  src/eto/model/dnnl_conv.cc
   src/eto/model/hypothesis_geometry.cc
   src/eto/model/backbone.cc
   src/eto/model/transformer.cc
@@ -93,6 +94,10 @@ find_package(SQLiteCpp REQUIRED)
 # at::parallel_for is inline: a translation unit compiled without OpenMP runs it on one
 # thread. Debian's libtorch runs on libgomp, and so does everything of eto's.
 find_package(OpenMP REQUIRED COMPONENTS CXX)
+# oneDNN's own API for the CPU inference convolutions (src/eto/model/dnnl_conv.h). Debian's
+# libtorch already runs on this library; libdnnl-dev brings its headers and CMake config.
+find_package(dnnl CONFIG REQUIRED)
+set_source_files_properties(src/eto/model/dnnl_conv.cc PROPERTIES COMPILE_DEFINITIONS ETO_WITH_DNNL)
 
 # ---------------------------------------------------------------------------------------
 # The libraries, one per layer a program may need (docs/ARCHITECTURE.md):
@@ -146,7 +151,7 @@ set_source_files_properties(src/eto/matching/factory.cc PROPERTIES
   COMPILE_DEFINITIONS "ETO_DEFAULT_MODEL=\"${ETO_DEFAULT_MODEL}\";ETO_MODEL_NAME=\"${ETO_MODEL_NAME}\";ETO_INSTALL_DATADIR=\"${CMAKE_INSTALL_DATADIR}\";ETO_INSTALLED_MODEL=\"${CMAKE_INSTALL_FULL_DATADIR}/eto/${ETO_MODEL_NAME}\"")
 
 set(ETO_PUBLIC_DEPS ${TORCH_LIBRARIES} ${OpenCV_LIBS} Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
-  OpenMP::OpenMP_CXX)
+  OpenMP::OpenMP_CXX DNNL::dnnl)
 # Torch translation units: object libraries sharing one precompiled header.
 add_library(eto_match_torch_objects OBJECT ${ETO_MATCH_TORCH_SOURCES})
 add_library(eto_train_torch_objects OBJECT ${ETO_TRAIN_TORCH_SOURCES})

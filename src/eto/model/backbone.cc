@@ -13,8 +13,7 @@ BasicBlockImpl::BasicBlockImpl(int in, int out, int stride) {
 }
 
 torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
-  const auto y = conv2_(conv1_(x));
-  return torch::relu(y + (shortcut_ ? shortcut_(x) : x));
+  return conv2_->AddRelu(conv1_(x), shortcut_ ? shortcut_(x) : x);
 }
 
 BackboneImpl::BackboneImpl(const EtoConfig& c) {
@@ -46,7 +45,6 @@ BackboneFeatures BackboneImpl::forward(const torch::Tensor& images) {
   f.f8 = layers_[1]->forward(f.f4);
   f.f16 = layers_[2]->forward(f.f8);
   f.f32 = layers_[3]->forward(f.f16);
-  for (auto* t : {&f.f2, &f.f4, &f.f8, &f.f16, &f.f32}) *t = t->contiguous();
   return f;
 }
 

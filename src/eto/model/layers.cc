@@ -27,6 +27,14 @@ torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) { return Apply(x, stri
 
 torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t padding) {
   torch::Tensor y;
+  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x})) {
+    y = dnnl_->Run(x, stride, padding, relu_);
+    if (g_flops) {
+      const auto& w = conv_->weight;
+      FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
+    }
+    return y;
+  }
   if (fused_) {
     y = torch::conv2d(x, fused_weight_, fused_bias_, stride, padding);
   } else {
@@ -39,12 +47,30 @@ torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t 
   return relu_ ? torch::relu(y) : y;
 }
 
+torch::Tensor ConvBnImpl::AddRelu(const torch::Tensor& x, const torch::Tensor& residual) {
+  ETO_CHECK(!relu_, "AddRelu: the layer has a ReLU of its own");
+  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x, residual})) {
+    const auto y = dnnl_->Run(x, stride_, padding_, /*relu=*/true, residual);
+    if (g_flops) {
+      const auto& w = conv_->weight;
+      FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
+    }
+    return y;
+  }
+  const auto y = Apply(x, stride_, padding_);
+  return torch::relu(y + residual);
+}
+
 void ConvBnImpl::Fuse() {
   torch::NoGradGuard no_grad;
   const auto scale = bn_->weight / torch::sqrt(bn_->running_var + bn_->options.eps());
   fused_weight_ = (conv_->weight * scale.view({-1, 1, 1, 1})).contiguous();
   fused_bias_ = (bn_->bias - bn_->running_mean * scale).contiguous();
   fused_ = true;
+  dnnl_.reset();
+  if (DnnlConvAvailable() && fused_weight_.device().is_cpu() &&
+      fused_weight_.scalar_type() == torch::kFloat)
+    dnnl_ = std::make_shared<DnnlConv>(fused_weight_, fused_bias_);
 }
 
 void FuseBatchNorms(torch::nn::Module& module) {
@@ -57,9 +83,23 @@ void UnfuseBatchNorms(torch::nn::Module& module) {
     if (auto* c = m->as<ConvBnImpl>()) c->Unfuse();
 }
 
+torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight,
+                     const torch::Tensor& bias) {
+  const int64_t k = x.size(-1), m = weight.size(0);
+  const int64_t rows = k > 0 ? x.numel() / k : 0;
+  if (rows < 16 || !FusedCpuPathApplies({x, weight})) return torch::linear(x, weight, bias);
+  // Rows as the width of a [1, k, 1, rows] map whose memory is the rows themselves
+  // (channels-last); the output [1, m, 1, rows] comes back channels-last, i.e. as rows of m.
+  const auto map = x.reshape({1, 1, rows, k}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(map, weight.reshape({m, k, 1, 1}), bias);
+  auto sizes = x.sizes().vec();
+  sizes.back() = m;
+  return y.permute({0, 2, 3, 1}).reshape(sizes);
+}
+
 torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
   if (g_flops) FlopCount::Add(2.0 * (x.numel() / x.size(-1)) * layer->weight.numel());
-  return layer(x);
+  return Linear(x, layer->weight, layer->bias);
 }
 
 MlpImpl::MlpImpl(const std::vector<int>& sizes) {
@@ -95,8 +135,47 @@ torch::Tensor SplitHeads(const torch::Tensor& x, int heads) {
 
 torch::Tensor MergeHeads(const torch::Tensor& x) { return x.transpose(1, 2).flatten(-2); }
 
+namespace {
+
+// Per group g of x [N, G, k] (rows n, groups side by side) the product with w[g] [m, k]^T:
+// -> [N, G, m], as one grouped 1x1 convolution of the rows laid out channels-last (as Linear).
+torch::Tensor GroupedRowProduct(const torch::Tensor& x, const torch::Tensor& w) {
+  const int64_t N = x.size(0), G = x.size(1), k = x.size(2), m = w.size(1);
+  const auto map = x.reshape({1, 1, N, G * k}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(map, w.reshape({G * m, k, 1, 1}), torch::Tensor(),
+                               at::IntArrayRef{1}, at::IntArrayRef{0}, at::IntArrayRef{1}, G);
+  return y.permute({0, 2, 3, 1}).reshape({N, G, m});
+}
+
+// SoftmaxAttention in fp32 CPU inference: the two products as grouped convolutions (oneDNN),
+// 2x faster than the batched BLAS products at the transformer's sizes; the logits in the
+// layout [Nq, B * H, Nk] they come in.
+torch::Tensor SoftmaxAttentionRows(const torch::Tensor& q, const torch::Tensor& k,
+                                   const torch::Tensor& v, const torch::Tensor& key_valid) {
+  const int64_t B = q.size(0), H = q.size(1), Nq = q.size(2), D = q.size(3), Nk = k.size(2);
+  const int64_t G = B * H;
+  const auto rows = [G](const torch::Tensor& t) {  // [B, H, N, D] -> [N, G, D]
+    return t.reshape({G, t.size(2), t.size(3)}).transpose(0, 1);
+  };
+  const auto scaled_q = rows(q) * (1.0 / std::sqrt(static_cast<double>(D)));
+  auto logits = GroupedRowProduct(scaled_q, k.reshape({G, Nk, D}));  // [Nq, G, Nk]
+  if (key_valid.defined())
+    logits = logits.masked_fill(~key_valid.repeat_interleave(H, 0).view({1, G, Nk}),
+                                -std::numeric_limits<float>::infinity());
+  const auto attn = torch::softmax(logits, -1);
+  const auto out = GroupedRowProduct(attn, v.reshape({G, Nk, v.size(3)}).transpose(1, 2));
+  return out.transpose(0, 1).view({B, H, Nq, v.size(3)});  // [Nq, G, D] -> [B, H, Nq, D]
+}
+
+}  // namespace
+
 torch::Tensor SoftmaxAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, const torch::Tensor& key_valid) {
+  if (q.size(0) * q.size(1) > 0 && q.size(2) >= 16 && k.size(2) >= 16 &&
+      FusedCpuPathApplies({q, k, v})) {
+    FlopCount::Add(4.0 * q.numel() * k.size(-2));
+    return SoftmaxAttentionRows(q, k, v, key_valid);
+  }
   auto logits = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(q.size(-1)));
   if (key_valid.defined())
     logits = logits.masked_fill(~key_valid.view({key_valid.size(0), 1, 1, -1}),

@@ -4,7 +4,10 @@
 #include <torch/torch.h>
 
 #include <initializer_list>
+#include <memory>
 #include <vector>
+
+#include "eto/model/dnnl_conv.h"
 
 namespace eto::model {
 
@@ -30,8 +33,14 @@ class ConvBnImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   // The same layer evaluated with another stride and padding (e.g. only at every 4th pixel).
   torch::Tensor Apply(const torch::Tensor& x, int64_t stride, int64_t padding);
+  // relu(layer(x) + residual) for a layer without a ReLU of its own (a residual block's last
+  // conv).
+  torch::Tensor AddRelu(const torch::Tensor& x, const torch::Tensor& residual);
   void Fuse();
-  void Unfuse() { fused_ = false; }
+  void Unfuse() {
+    fused_ = false;
+    dnnl_.reset();
+  }
   // After Fuse(): the layer is relu?(conv2d(x, fused_weight(), fused_bias(), stride, padding)).
   bool fused() const { return fused_; }
   const torch::Tensor& fused_weight() const { return fused_weight_; }
@@ -45,6 +54,8 @@ class ConvBnImpl : public torch::nn::Module {
   int64_t stride_, padding_;
   bool fused_ = false;
   torch::Tensor fused_weight_, fused_bias_;
+  // After Fuse(), where the build has oneDNN: fp32 CPU inference runs through it.
+  std::shared_ptr<DnnlConv> dnnl_;
 };
 TORCH_MODULE(ConvBn);
 
@@ -52,7 +63,14 @@ TORCH_MODULE(ConvBn);
 void FuseBatchNorms(torch::nn::Module& module);
 void UnfuseBatchNorms(torch::nn::Module& module);
 
-// A linear layer that counts its FLOPs.
+// x W^T + b over the last dimension of x [..., k] (W [m, k], b [m] or undefined). In fp32 CPU
+// inference it runs as a 1x1 convolution of the rows laid out channels-last, which oneDNN
+// computes 2-3x faster than the BLAS matrix product at the network's sizes (a few hundred to a
+// few thousand rows of 32-256 channels); the same arithmetic up to float rounding.
+torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight,
+                     const torch::Tensor& bias = {});
+
+// A linear layer (through Linear) that counts its FLOPs.
 torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x);
 
 // Linear layers with ReLU in between (none after the last).

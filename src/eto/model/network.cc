@@ -60,10 +60,13 @@ BackboneFeatures ToFloat(const BackboneFeatures& f) {
           f.f16.to(torch::kFloat), f.f32.to(torch::kFloat)};
 }
 
-// Tokens [B, h*w, d] of a feature map [B, d, h, w].
+// Tokens [B, h*w, d] of a feature map [B, d, h, w], and the map [B, d, h, w] of tokens, laid
+// out channels-last (the tokens' own memory when they are contiguous), as the decoder runs.
 torch::Tensor Tokens(const torch::Tensor& map) { return map.flatten(2).transpose(1, 2); }
 torch::Tensor Map(const torch::Tensor& tokens, std::array<int64_t, 2> grid) {
-  return tokens.transpose(1, 2).unflatten(2, {grid[0], grid[1]});
+  return tokens.unflatten(1, {grid[0], grid[1]})
+      .permute({0, 3, 1, 2})
+      .contiguous(torch::MemoryFormat::ChannelsLast);
 }
 
 // Cells of a level that cover at least one real (non-padding) pixel: [1, h * w] bool.
@@ -161,7 +164,14 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
     FlopCount::Add(2.0 * y.numel() * x.size(1));
     return Tokens(y);
   };
-  auto [m1_0, m1_1] = transformer_(project(c0), project(c1), grid0, grid1, tv0, tv1);
+  // The transformer masks padding keys only where there are any (a mask of all-true keys
+  // changes nothing but costs a pass over every attention matrix).
+  const auto padded = [stride](std::array<int64_t, 2> grid, std::array<int64_t, 2> valid) {
+    return (grid[0] - 1) * stride >= valid[0] || (grid[1] - 1) * stride >= valid[1];
+  };
+  auto [m1_0, m1_1] = transformer_(project(c0), project(c1), grid0, grid1,
+                                   padded(grid0, valid0) ? tv0 : torch::Tensor(),
+                                   padded(grid1, valid1) ? tv1 : torch::Tensor());
   clock.Mark("transformer");
 
   torch::Tensor m3_0, m3_1, m2_0, m2_1;

@@ -11,6 +11,8 @@
 #include "eto/matching/eto_matcher.h"
 #include "eto/model/grid.h"
 #include "eto/model/image_tensor.h"
+#include "eto/model/layers.h"
+#include "eto/model/transformer.h"
 #include "eto/model/weights.h"
 #include "eto/testing/mutate.h"
 #include "eto/testing/scratch.h"
@@ -644,6 +646,107 @@ TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
   EXPECT_TRUE(torch::equal(one.keep, two.keep));
   EXPECT_TRUE(torch::allclose(one.P_t, two.P_t, 1e-4, 1e-4));
   EXPECT_TRUE(torch::allclose(one.coarse_conf, two.coarse_conf, 1e-5, 1e-5));
+}
+
+// Inference's fast paths (oneDNN convolutions in place of BLAS products) compute what the
+// training path's torch expressions do.
+TEST(Layers, InferencePathsEqualTheTorchExpressions) {
+  torch::manual_seed(3);
+  const auto w = torch::randn({48, 32}), b = torch::randn({48});
+  const auto x = torch::randn({2, 40, 64}).narrow(2, 10, 32);  // not contiguous
+  torch::Tensor fast, fast_nobias;
+  {
+    torch::NoGradGuard ng;
+    fast = Linear(x, w, b);
+    fast_nobias = Linear(x, w);
+  }
+  EXPECT_EQ(fast.sizes(), (torch::IntArrayRef{2, 40, 48}));
+  EXPECT_TRUE(torch::allclose(fast, torch::linear(x, w, b), 1e-4, 1e-4));
+  EXPECT_TRUE(torch::allclose(fast_nobias, torch::linear(x, w), 1e-4, 1e-4));
+
+  // Attention with padded keys in one of the two pairs; queries and keys of different counts.
+  const auto q = torch::randn({2, 4, 30, 16}), k = torch::randn({2, 4, 20, 16}),
+             v = torch::randn({2, 4, 20, 16});
+  auto valid = torch::ones({2, 20}, torch::kBool);
+  valid[1].narrow(0, 12, 8).fill_(false);
+  const auto reference = SoftmaxAttention(q, k, v, valid);  // grad mode on: the torch path
+  torch::Tensor attended, unmasked;
+  {
+    torch::NoGradGuard ng;
+    attended = SoftmaxAttention(q, k, v, valid);
+    unmasked = SoftmaxAttention(q, k, v);
+  }
+  EXPECT_EQ(attended.sizes(), reference.sizes());
+  EXPECT_TRUE(torch::allclose(attended, reference, 1e-4, 1e-5));
+  EXPECT_TRUE(torch::allclose(unmasked, SoftmaxAttention(q, k, v), 1e-4, 1e-5));
+  // The padded keys carry no weight: changing them changes nothing.
+  auto v_changed = v.clone();
+  v_changed[1].narrow(1, 12, 8).fill_(100.f);
+  torch::NoGradGuard ng;
+  EXPECT_TRUE(torch::allclose(SoftmaxAttention(q, k, v_changed, valid), attended, 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(SoftmaxAttention(q, k, v_changed), unmasked, 1e-3, 1e-3));
+}
+
+// The oneDNN convolution (fp32 CPU inference) computes torch's convolution, with the bias,
+// the residual sum and the ReLU fused, for any input layout, stride and padding.
+TEST(Layers, DnnlConvEqualsTorchConvolution) {
+  if (!DnnlConvAvailable()) GTEST_SKIP() << "this build has no oneDNN";
+  torch::manual_seed(5);
+  torch::NoGradGuard ng;
+  for (const int64_t k : {1, 3, 7}) {
+    const auto w = torch::randn({24, 16, k, k}) * 0.1, b = torch::randn({24});
+    const DnnlConv conv(w, b);
+    for (const int64_t stride : {1, 2, 4}) {
+      const auto x = torch::randn({2, 16, 37, 30});
+      for (const auto& input : {x, x.contiguous(torch::MemoryFormat::ChannelsLast)}) {
+        const auto y = conv.Run(input, stride, k / 2, /*relu=*/false);
+        const auto expected = torch::conv2d(x, w, b, stride, k / 2);
+        ASSERT_EQ(y.sizes(), expected.sizes()) << k << " " << stride;
+        EXPECT_TRUE(y.is_contiguous(torch::MemoryFormat::ChannelsLast));
+        EXPECT_TRUE(torch::allclose(y, expected, 1e-4, 1e-4)) << k << " " << stride;
+        EXPECT_TRUE(torch::allclose(conv.Run(input, stride, 0, true),
+                                    torch::relu(torch::conv2d(x, w, b, stride, at::IntArrayRef{0})),
+                                    1e-4, 1e-4));
+        const auto residual = torch::randn_like(expected);
+        EXPECT_TRUE(torch::allclose(conv.Run(input, stride, k / 2, true, residual),
+                                    torch::relu(expected + residual), 1e-4, 1e-4));
+      }
+    }
+  }
+  // A fused ConvBn runs through it and equals the unfused layer; so does a residual block's
+  // last conv with the sum and the ReLU.
+  ConvBn layer(16, 24, 3, 1, true), last(16, 24, 3, 1, false);
+  layer->eval();
+  last->eval();
+  const auto x = torch::randn({1, 16, 20, 24});
+  const auto residual = torch::randn({1, 24, 20, 24});
+  const auto unfused = layer(x), unfused_sum = last->AddRelu(x, residual);
+  layer->Fuse();
+  last->Fuse();
+  EXPECT_TRUE(torch::allclose(layer(x), unfused, 1e-4, 1e-5));
+  EXPECT_TRUE(torch::allclose(last->AddRelu(x, residual), unfused_sum, 1e-4, 1e-5));
+}
+
+// Masks that hide nothing are left out, and one image's padding is still masked when the
+// other has none.
+TEST(CoarseTransformer, AnUndefinedMaskIsEveryKeyValid) {
+  torch::manual_seed(4);
+  CoarseTransformer t(32, 2, 2, false);
+  t->eval();
+  torch::NoGradGuard ng;
+  const auto x0 = torch::randn({1, 12, 32}), x1 = torch::randn({1, 12, 32});
+  const auto all = torch::ones({1, 12}, torch::kBool);
+  auto some = all.clone();
+  some.narrow(1, 8, 4).fill_(false);
+  const std::array<int64_t, 2> grid{3, 4};
+  const torch::Tensor none;
+  const auto [a0, a1] = t->forward(x0, x1, grid, grid, all, all);
+  const auto [b0, b1] = t->forward(x0, x1, grid, grid, none, none);
+  EXPECT_TRUE(torch::allclose(a0, b0, 1e-5, 1e-6) && torch::allclose(a1, b1, 1e-5, 1e-6));
+  const auto [c0, c1] = t->forward(x0, x1, grid, grid, some, all);
+  const auto [d0, d1] = t->forward(x0, x1, grid, grid, some, none);
+  EXPECT_TRUE(torch::allclose(c0, d0, 1e-5, 1e-6) && torch::allclose(c1, d1, 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(c1, b1, 1e-3, 1e-3));  // image 0's padding was hidden
 }
 
 }  // namespace

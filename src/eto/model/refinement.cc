@@ -193,7 +193,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   const auto q = CountedLinear(q_, query).view({B * N, H, D});
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
   if (FusedCpuPathApplies({target, q})) {
-    const auto map = torch::matmul(target.permute({0, 2, 3, 1}), kv_->weight.t()).contiguous();
+    const auto map = Linear(target.permute({0, 2, 3, 1}), kv_->weight).contiguous();
     const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
                                             q.view({B * N, C}), e, H, bool(conf_));
     r.weights = a.weights.view({B, N, K});

@@ -48,9 +48,16 @@ std::pair<torch::Tensor, torch::Tensor> CoarseTransformerImpl::forward(
     };
     auto x = torch::cat({x0, x1}, 0);
     torch::Tensor valid, valid_swapped;
-    if (valid0.defined() && valid1.defined()) {
-      valid = torch::cat({valid0, valid1}, 0);
-      valid_swapped = torch::cat({valid1, valid0}, 0);
+    if (valid0.defined() || valid1.defined()) {
+      // An undefined mask is all keys valid.
+      const auto keys = [](const torch::Tensor& v, const torch::Tensor& tokens) {
+        return v.defined() ? v
+                           : torch::ones({tokens.size(0), tokens.size(1)},
+                                         tokens.options().dtype(torch::kBool));
+      };
+      const auto v0 = keys(valid0, x0), v1 = keys(valid1, x1);
+      valid = torch::cat({v0, v1}, 0);
+      valid_swapped = torch::cat({v1, v0}, 0);
     }
     for (size_t i = 0; i < self_.size(); ++i) {
       x = self_[i](x, x, pe0, pe0, valid);

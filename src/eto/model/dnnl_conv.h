@@ -1,0 +1,44 @@
+// Convolutions of fp32 CPU inference through oneDNN's own API.
+//
+// libtorch 1.13 runs a convolution through oneDNN too, but reorders the weights on every
+// call and leaves the bias-free ReLU and the residual sum to separate passes over the
+// output. DnnlConv keeps a compiled primitive and the reordered weights per input shape and
+// fuses the bias, the residual sum and the ReLU into the convolution (oneDNN post-ops): the
+// same arithmetic up to float rounding (the direct algorithm). oneDNN's Winograd algorithm
+// needs its own blocked layout: with the reorders in and out it saved 2-5 ms of 99 on the
+// shipped network (`eto bench`) at a larger rounding error, and is not used.
+//
+// Builds without oneDNN's headers (the GPU machine's torch-only build) have no DnnlConv:
+// DnnlConvAvailable() is false and the layers run torch's convolution.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <memory>
+
+namespace eto::model {
+
+// Whether this build calls oneDNN directly (ETO_WITH_DNNL).
+bool DnnlConvAvailable();
+
+// One convolution layer: y = [relu](conv(x, W) + b [+ residual]) for fp32 CPU tensors
+// x [N, C, H, W] (any layout; channels-last is read in place). y is channels-last.
+// Thread-safe: the per-shape plans are shared under a lock, each call has its own scratch.
+class DnnlConv {
+ public:
+  // weight [O, C, k, k], bias [O] (both fp32 CPU; copied).
+  DnnlConv(const torch::Tensor& weight, const torch::Tensor& bias);
+  ~DnnlConv();
+  DnnlConv(const DnnlConv&) = delete;
+  DnnlConv& operator=(const DnnlConv&) = delete;
+
+  // residual: a tensor of the output's shape added before the ReLU (optional).
+  torch::Tensor Run(const torch::Tensor& x, int64_t stride, int64_t padding, bool relu,
+                    const torch::Tensor& residual = {}) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace eto::model
