@@ -22,6 +22,10 @@ namespace {
 using dnnl::memory;
 using Tag = memory::format_tag;
 
+// Plans kept per layer (each holds the layer's weights in the primitive's layout): the
+// shapes of one matcher's passes, not every size a long run meets.
+constexpr size_t kPlansPerLayer = 8;
+
 dnnl::engine& CpuEngine() {
   static dnnl::engine engine(dnnl::engine::kind::cpu, 0);
   return engine;
@@ -42,7 +46,13 @@ struct DnnlConv::Impl {
   torch::Tensor weight, bias;  // OIHW, [O]: the user's copies
   mutable std::mutex mutex;
   using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, bool, bool>;
-  mutable std::map<Key, std::shared_ptr<const Plan>> plans;
+  // Plans by shape, with the call count that orders their eviction.
+  struct Entry {
+    std::shared_ptr<const Plan> plan;
+    uint64_t used = 0;
+  };
+  mutable std::map<Key, Entry> plans;
+  mutable uint64_t calls = 0;
 
   std::shared_ptr<const Plan> Get(const torch::Tensor& x, int64_t stride, int64_t padding,
                                   bool relu, bool residual) const;
@@ -52,7 +62,17 @@ std::shared_ptr<const Plan> DnnlConv::Impl::Get(const torch::Tensor& x, int64_t 
                                                 int64_t padding, bool relu, bool residual) const {
   const Key key{x.size(0), x.size(1), x.size(2), x.size(3), stride, padding, relu, residual};
   std::lock_guard<std::mutex> lock(mutex);
-  if (auto it = plans.find(key); it != plans.end()) return it->second;
+  ++calls;
+  if (auto it = plans.find(key); it != plans.end()) {
+    it->second.used = calls;
+    return it->second.plan;
+  }
+  if (plans.size() >= kPlansPerLayer) {
+    auto oldest = plans.begin();
+    for (auto it = plans.begin(); it != plans.end(); ++it)
+      if (it->second.used < oldest->second.used) oldest = it;
+    plans.erase(oldest);
+  }
 
   const int64_t O = weight.size(0), k = weight.size(2);
   const memory::dims src_dims{x.size(0), x.size(1), x.size(2), x.size(3)};
@@ -89,7 +109,7 @@ std::shared_ptr<const Plan> DnnlConv::Impl::Get(const torch::Tensor& x, int64_t 
   std::memcpy(plan->bias.get_data_handle(), bias.data_ptr(), O * sizeof(float));
   stream.wait();
   plan->out_sizes = {dst_dims.begin(), dst_dims.end()};
-  plans.emplace(key, plan);
+  plans[key] = Entry{plan, calls};
   return plan;
 }
 

@@ -32,7 +32,9 @@ class DnnlConv {
   DnnlConv(const DnnlConv&) = delete;
   DnnlConv& operator=(const DnnlConv&) = delete;
 
-  // residual: a tensor of the output's shape added before the ReLU (optional).
+  // residual: a tensor of the output's shape added before the ReLU (optional). A new input
+  // shape compiles its primitive (a few ms a layer); the 8 most recently used shapes keep
+  // theirs.
   torch::Tensor Run(const torch::Tensor& x, int64_t stride, int64_t padding, bool relu,
                     const torch::Tensor& residual = {}) const;
 

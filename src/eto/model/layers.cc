@@ -27,8 +27,9 @@ torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) { return Apply(x, stri
 
 torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t padding) {
   torch::Tensor y;
-  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x})) {
+  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x}))
     y = dnnl_->Run(x, stride, padding, relu_);
+  if (y.defined()) {
     if (g_flops) {
       const auto& w = conv_->weight;
       FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
@@ -49,8 +50,11 @@ torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t 
 
 torch::Tensor ConvBnImpl::AddRelu(const torch::Tensor& x, const torch::Tensor& residual) {
   ETO_CHECK(!relu_, "AddRelu: the layer has a ReLU of its own");
-  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x, residual})) {
-    const auto y = dnnl_->Run(x, stride_, padding_, /*relu=*/true, residual);
+  torch::Tensor fused;
+  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x, residual}))
+    fused = dnnl_->Run(x, stride_, padding_, /*relu=*/true, residual);
+  if (fused.defined()) {
+    const auto& y = fused;
     if (g_flops) {
       const auto& w = conv_->weight;
       FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));

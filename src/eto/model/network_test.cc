@@ -696,22 +696,38 @@ TEST(Layers, DnnlConvEqualsTorchConvolution) {
   for (const int64_t k : {1, 3, 7}) {
     const auto w = torch::randn({24, 16, k, k}) * 0.1, b = torch::randn({24});
     const DnnlConv conv(w, b);
+    // Twice per shape: the first call compiles the shape's primitive, the second reuses it.
+    const auto run = [&conv](const torch::Tensor& x, int64_t stride, int64_t padding, bool relu,
+                             const torch::Tensor& residual = {}) {
+      const auto first = conv.Run(x, stride, padding, relu, residual);
+      const auto second = conv.Run(x, stride, padding, relu, residual);
+      EXPECT_TRUE(torch::equal(first, second));
+      return second;
+    };
     for (const int64_t stride : {1, 2, 4}) {
       const auto x = torch::randn({2, 16, 37, 30});
       for (const auto& input : {x, x.contiguous(torch::MemoryFormat::ChannelsLast)}) {
-        const auto y = conv.Run(input, stride, k / 2, /*relu=*/false);
+        const auto y = run(input, stride, k / 2, /*relu=*/false);
         const auto expected = torch::conv2d(x, w, b, stride, k / 2);
         ASSERT_EQ(y.sizes(), expected.sizes()) << k << " " << stride;
         EXPECT_TRUE(y.is_contiguous(torch::MemoryFormat::ChannelsLast));
         EXPECT_TRUE(torch::allclose(y, expected, 1e-4, 1e-4)) << k << " " << stride;
-        EXPECT_TRUE(torch::allclose(conv.Run(input, stride, 0, true),
+        EXPECT_TRUE(torch::allclose(run(input, stride, 0, true),
                                     torch::relu(torch::conv2d(x, w, b, stride, at::IntArrayRef{0})),
                                     1e-4, 1e-4));
         const auto residual = torch::randn_like(expected);
-        EXPECT_TRUE(torch::allclose(conv.Run(input, stride, k / 2, true, residual),
+        EXPECT_TRUE(torch::allclose(run(input, stride, k / 2, true, residual),
                                     torch::relu(expected + residual), 1e-4, 1e-4));
       }
     }
+  }
+  // More shapes than a layer keeps plans for: the oldest are evicted, every result stays right.
+  const auto w = torch::randn({8, 16, 3, 3}) * 0.1, b = torch::randn({8});
+  const DnnlConv conv(w, b);
+  for (int64_t side = 8; side < 20; ++side) {
+    const auto x = torch::randn({1, 16, side, 9});
+    EXPECT_TRUE(torch::allclose(conv.Run(x, 1, 1, false), torch::conv2d(x, w, b, 1, 1), 1e-4, 1e-4))
+        << side;
   }
   // A fused ConvBn runs through it and equals the unfused layer; so does a residual block's
   // last conv with the sum and the ReLU.
@@ -723,8 +739,10 @@ TEST(Layers, DnnlConvEqualsTorchConvolution) {
   const auto unfused = layer(x), unfused_sum = last->AddRelu(x, residual);
   layer->Fuse();
   last->Fuse();
-  EXPECT_TRUE(torch::allclose(layer(x), unfused, 1e-4, 1e-5));
-  EXPECT_TRUE(torch::allclose(last->AddRelu(x, residual), unfused_sum, 1e-4, 1e-5));
+  for (int call = 0; call < 2; ++call) {
+    EXPECT_TRUE(torch::allclose(layer(x), unfused, 1e-4, 1e-5));
+    EXPECT_TRUE(torch::allclose(last->AddRelu(x, residual), unfused_sum, 1e-4, 1e-5));
+  }
 }
 
 // Masks that hide nothing are left out, and one image's padding is still masked when the
