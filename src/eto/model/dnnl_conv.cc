@@ -1,5 +1,7 @@
 #include "eto/model/dnnl_conv.h"
 
+#include <ATen/Parallel.h>
+
 #include <cstring>
 #include <map>
 #include <mutex>
@@ -45,7 +47,10 @@ struct Plan {
 struct DnnlConv::Impl {
   torch::Tensor weight, bias;  // OIHW, [O]: the user's copies
   mutable std::mutex mutex;
-  using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, bool, bool>;
+  // Input shape, stride, padding, ReLU, residual, and the thread count: oneDNN splits a
+  // primitive's work for the threads there are when it is created, so a primitive made for two
+  // would keep running on two after the matcher drops to one beside a busy process.
+  using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, int64_t, bool, bool, int>;
   // Plans by shape, with the call count that orders their eviction.
   struct Entry {
     std::shared_ptr<const Plan> plan;
@@ -60,7 +65,9 @@ struct DnnlConv::Impl {
 
 std::shared_ptr<const Plan> DnnlConv::Impl::Get(const torch::Tensor& x, int64_t stride,
                                                 int64_t padding, bool relu, bool residual) const {
-  const Key key{x.size(0), x.size(1), x.size(2), x.size(3), stride, padding, relu, residual};
+  const Key key{x.size(0), x.size(1), x.size(2),
+                x.size(3), stride,    padding,
+                relu,      residual,  at::get_num_threads()};
   std::lock_guard<std::mutex> lock(mutex);
   ++calls;
   if (auto it = plans.find(key); it != plans.end()) {

@@ -3,6 +3,7 @@
 // and keeps the pixel convention for sizes that are not multiples of 32.
 #include "eto/model/network.h"
 
+#include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -728,6 +729,18 @@ TEST(Layers, DnnlConvEqualsTorchConvolution) {
     const auto x = torch::randn({1, 16, side, 9});
     EXPECT_TRUE(torch::allclose(conv.Run(x, 1, 1, false), torch::conv2d(x, w, b, 1, 1), 1e-4, 1e-4))
         << side;
+  }
+  // A plan per thread count (oneDNN fixes a primitive's threads when it is made): the same
+  // layer at one and at two threads gives the same result.
+  {
+    const int threads = at::get_num_threads();
+    const auto x = torch::randn({1, 16, 21, 17});
+    at::set_num_threads(1);
+    const auto one = conv.Run(x, 1, 1, true);
+    at::set_num_threads(2);
+    const auto two = conv.Run(x, 1, 1, true);
+    at::set_num_threads(threads);
+    EXPECT_TRUE(torch::allclose(one, two, 1e-5, 1e-6));
   }
   // A fused ConvBn runs through it and equals the unfused layer; so does a residual block's
   // last conv with the sum and the ReLU.
