@@ -136,9 +136,15 @@ void TrainConfig::Check() const {
       log_every >= 1 && validate_every >= 1 && checkpoint_every >= 1 && validation_pairs >= 1,
       "log_every, validate_every, checkpoint_every and validation_pairs must be >= 1");
   ETO_REQUIRE(validation_every >= 2 && cache_side >= 32, "validation_every >= 2, cache_side >= 32");
+#ifdef ETO_WITH_OPENCV
   const std::vector<std::string> layouts = data::DepthLayoutNames();
   ETO_REQUIRE(std::find(layouts.begin(), layouts.end(), depth_layout) != layouts.end(),
               "depth_layout must be {}, got '{}'", fmt::join(layouts, " or "), depth_layout);
+#else
+  ETO_REQUIRE(depth_pairs.empty(),
+              "this torch-only build reads no depth pairs (they need OpenCV): train on them "
+              "with the full build, or leave depth_pairs empty");
+#endif
   ETO_REQUIRE(depth_share > 0 && depth_share <= 1, "depth_share must be in (0, 1], got {}",
               depth_share);
   ETO_REQUIRE(depth_order == "step" || depth_order == "shuffled",
