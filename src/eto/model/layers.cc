@@ -25,44 +25,30 @@ ConvBnImpl::ConvBnImpl(int in, int out, int kernel, int stride, bool relu)
 
 torch::Tensor ConvBnImpl::forward(const torch::Tensor& x) { return Apply(x, stride_, padding_); }
 
-torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t padding) {
-  torch::Tensor y;
-  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x}))
-    y = dnnl_->Run(x, stride, padding, relu_);
-  if (y.defined()) {
-    if (g_flops) {
-      const auto& w = conv_->weight;
-      FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
-    }
-    return y;
-  }
-  if (fused_) {
-    y = torch::conv2d(x, fused_weight_, fused_bias_, stride, padding);
-  } else {
-    y = bn_(torch::conv2d(x, conv_->weight, {}, stride, padding));
-  }
+torch::Tensor ConvBnImpl::Counted(const torch::Tensor& y) const {
   if (g_flops) {
     const auto& w = conv_->weight;
     FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
   }
+  return y;
+}
+
+bool ConvBnImpl::OnDnnl(std::initializer_list<torch::Tensor> inputs) const {
+  return dnnl_ && fused_ && inputs.begin()->numel() > 0 && FusedCpuPathApplies(inputs);
+}
+
+torch::Tensor ConvBnImpl::Apply(const torch::Tensor& x, int64_t stride, int64_t padding) {
+  if (OnDnnl({x})) return Counted(dnnl_->Run(x, stride, padding, relu_));
+  const auto y = Counted(fused_ ? torch::conv2d(x, fused_weight_, fused_bias_, stride, padding)
+                                : bn_(torch::conv2d(x, conv_->weight, {}, stride, padding)));
   return relu_ ? torch::relu(y) : y;
 }
 
 torch::Tensor ConvBnImpl::AddRelu(const torch::Tensor& x, const torch::Tensor& residual) {
   ETO_CHECK(!relu_, "AddRelu: the layer has a ReLU of its own");
-  torch::Tensor fused;
-  if (dnnl_ && fused_ && x.numel() > 0 && FusedCpuPathApplies({x, residual}))
-    fused = dnnl_->Run(x, stride_, padding_, /*relu=*/true, residual);
-  if (fused.defined()) {
-    const auto& y = fused;
-    if (g_flops) {
-      const auto& w = conv_->weight;
-      FlopCount::Add(2.0 * y.numel() * w.size(1) * w.size(2) * w.size(3));
-    }
-    return y;
-  }
-  const auto y = Apply(x, stride_, padding_);
-  return torch::relu(y + residual);
+  if (OnDnnl({x, residual}))
+    return Counted(dnnl_->Run(x, stride_, padding_, /*relu=*/true, residual));
+  return torch::relu(Apply(x, stride_, padding_) + residual);
 }
 
 void ConvBnImpl::Fuse() {
@@ -87,18 +73,31 @@ void UnfuseBatchNorms(torch::nn::Module& module) {
     if (auto* c = m->as<ConvBnImpl>()) c->Unfuse();
 }
 
+namespace {
+
+// rows [N, G * k] times each group's weights w [G * m, k] (transposed), plus bias: [N, G * m],
+// as one (grouped) 1x1 convolution of a [1, G * k, 1, N] map whose memory is the rows
+// themselves (channels-last); its output [1, G * m, 1, N] comes back channels-last, i.e. as
+// rows of G * m.
+torch::Tensor RowConvolution(const torch::Tensor& rows, const torch::Tensor& w,
+                             const torch::Tensor& bias, int64_t groups) {
+  const int64_t N = rows.size(0), k = rows.size(1) / groups;
+  const auto map = rows.reshape({1, 1, N, groups * k}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(map, w.reshape({w.size(0), k, 1, 1}), bias, at::IntArrayRef{1},
+                               at::IntArrayRef{0}, at::IntArrayRef{1}, groups);
+  return y.permute({0, 2, 3, 1}).reshape({N, w.size(0)});
+}
+
+}  // namespace
+
 torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight,
                      const torch::Tensor& bias) {
   const int64_t k = x.size(-1), m = weight.size(0);
   const int64_t rows = k > 0 ? x.numel() / k : 0;
   if (rows < 16 || !FusedCpuPathApplies({x, weight})) return torch::linear(x, weight, bias);
-  // Rows as the width of a [1, k, 1, rows] map whose memory is the rows themselves
-  // (channels-last); the output [1, m, 1, rows] comes back channels-last, i.e. as rows of m.
-  const auto map = x.reshape({1, 1, rows, k}).permute({0, 3, 1, 2});
-  const auto y = torch::conv2d(map, weight.reshape({m, k, 1, 1}), bias);
   auto sizes = x.sizes().vec();
   sizes.back() = m;
-  return y.permute({0, 2, 3, 1}).reshape(sizes);
+  return RowConvolution(x.reshape({rows, k}), weight, bias, 1).reshape(sizes);
 }
 
 torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
@@ -142,13 +141,10 @@ torch::Tensor MergeHeads(const torch::Tensor& x) { return x.transpose(1, 2).flat
 namespace {
 
 // Per group g of x [N, G, k] (rows n, groups side by side) the product with w[g] [m, k]^T:
-// -> [N, G, m], as one grouped 1x1 convolution of the rows laid out channels-last (as Linear).
+// -> [N, G, m].
 torch::Tensor GroupedRowProduct(const torch::Tensor& x, const torch::Tensor& w) {
   const int64_t N = x.size(0), G = x.size(1), k = x.size(2), m = w.size(1);
-  const auto map = x.reshape({1, 1, N, G * k}).permute({0, 3, 1, 2});
-  const auto y = torch::conv2d(map, w.reshape({G * m, k, 1, 1}), torch::Tensor(),
-                               at::IntArrayRef{1}, at::IntArrayRef{0}, at::IntArrayRef{1}, G);
-  return y.permute({0, 2, 3, 1}).reshape({N, G, m});
+  return RowConvolution(x.reshape({N, G * k}), w.reshape({G * m, k}), {}, G).view({N, G, m});
 }
 
 // SoftmaxAttention in fp32 CPU inference: the two products as grouped convolutions (oneDNN),

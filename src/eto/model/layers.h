@@ -52,6 +52,11 @@ class ConvBnImpl : public torch::nn::Module {
   torch::nn::BatchNorm2d bn_{nullptr};
   bool relu_;
   int64_t stride_, padding_;
+  // The FLOP count of one evaluation with output y (returns y).
+  torch::Tensor Counted(const torch::Tensor& y) const;
+  // Whether this evaluation runs through dnnl_ (inputs: the layer's input first).
+  bool OnDnnl(std::initializer_list<torch::Tensor> inputs) const;
+
   bool fused_ = false;
   torch::Tensor fused_weight_, fused_bias_;
   // After Fuse(), where the build has oneDNN: fp32 CPU inference runs through it.
