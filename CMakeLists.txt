@@ -48,7 +48,7 @@ set(ETO_NETWORK_SOURCES
   src/eto/geometry/homography_tensor.cc
   src/eto/model/config.cc
   src/eto/model/layers.cc
-  src/eto/model/dnnl_conv.cc
+  src/eto/model/dnnl_kernels.cc
   src/eto/model/hypothesis_geometry.cc
   src/eto/model/backbone.cc
   src/eto/model/transformer.cc
@@ -94,10 +94,10 @@ find_package(SQLiteCpp REQUIRED)
 # at::parallel_for is inline: a translation unit compiled without OpenMP runs it on one
 # thread. Debian's libtorch runs on libgomp, and so does everything of eto's.
 find_package(OpenMP REQUIRED COMPONENTS CXX)
-# oneDNN's own API for the CPU inference convolutions (src/eto/model/dnnl_conv.h). Debian's
+# oneDNN's own API for the CPU inference kernels (src/eto/model/dnnl_kernels.h). Debian's
 # libtorch already runs on this library; libdnnl-dev brings its headers and CMake config.
 find_package(dnnl CONFIG REQUIRED)
-set_source_files_properties(src/eto/model/dnnl_conv.cc PROPERTIES COMPILE_DEFINITIONS ETO_WITH_DNNL)
+set_source_files_properties(src/eto/model/dnnl_kernels.cc PROPERTIES COMPILE_DEFINITIONS ETO_WITH_DNNL)
 
 # ---------------------------------------------------------------------------------------
 # The libraries, one per layer a program may need (docs/ARCHITECTURE.md):

@@ -87,7 +87,7 @@ nlohmann::json BenchOne(const std::string& name, model::EtoNetwork network, cons
   network->Apply(settings);
   network->SetRefineAll(a.refine_all);
   network->eval();
-  model::FuseBatchNorms(*network);
+  model::FuseForInference(*network);
   network->to(device);
   network->SetBf16(a.dtype == "bf16");
   torch::InferenceMode guard;

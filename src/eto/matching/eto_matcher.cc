@@ -44,7 +44,7 @@ class EtoMatcher final : public Matcher {
     network_ = LoadWeights(options.model_path);
     network_->Apply(options.inference);
     network_->eval();
-    FuseBatchNorms(*network_);
+    FuseForInference(*network_);
     network_->to(device_);
     bf16_ = options.dtype == "bf16";
   }

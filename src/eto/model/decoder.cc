@@ -14,12 +14,6 @@ torch::Tensor Up2(const torch::Tensor& x) {
                                                    .align_corners(false));
 }
 
-torch::Tensor Conv1x1(torch::nn::Conv2d& conv, const torch::Tensor& x) {
-  const auto y = conv(x);
-  FlopCount::Add(2.0 * y.numel() * x.size(1));
-  return y;
-}
-
 // The 3x3 conv of an Up2 map at 1/2 cells (4r + 1 + i, 4c + 1 + j), i, j in 0..2, as a 3x3
 // conv of the map itself at its cells (2r + a, 2c + b): bilinear upsampling by 2 (source row
 // (o + 0.5) / 2 - 0.5) reads row 4r + 1 as 0.75 x[2r] + 0.25 x[2r + 1], row 4r + 2 as
@@ -48,9 +42,18 @@ torch::Tensor AnchorConvThroughUp2(const ConvBnImpl& conv, const torch::Tensor& 
   return conv.relu() ? torch::relu(y) : y;
 }
 
+// The f2 part of AnchorConvThroughUp2 as a stride-4 conv of f2 itself: a 4 x 4 kernel whose
+// first row and column are zero reads the same cells as the 3 x 3 kernel on f2 less its first
+// row and column, without copying that view.
+torch::Tensor KernelShiftedByOne(const torch::Tensor& w) {
+  return torch::nn::functional::pad(w, torch::nn::functional::PadFuncOptions({1, 0, 1, 0}))
+      .contiguous();
+}
+
 }  // namespace
 
-DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride) : start_stride_(start_stride) {
+DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride)
+    : start_stride_(start_stride), m3_dim_(c.m3_dim) {
   ETO_CHECK(start_stride == 32 || start_stride == 8, "start stride {}", start_stride);
   int in = c.d_model;
   if (start_stride == 32) {
@@ -73,11 +76,11 @@ DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const Backbone
   // base32 arrives at 1/16 and is upsampled; base8 tokens are already at 1/8.
   x = up8_(torch::cat({start_stride_ == 32 ? Up2(x) : x, s.f8}, 1));
   DecodedFeatures d;
-  d.m2 = Conv1x1(out2_, x);
+  d.m2 = Project(out2_, out2_dnnl_, x);
   if (mode == M3Mode::kNone) return d;
   x = up4_(torch::cat({Up2(x), s.f4}, 1));
   if (mode == M3Mode::kAnchors && up2_->fused()) {
-    d.m3 = Conv1x1(out3_, AnchorConvThroughUp2(*up2_, x, s.f2));
+    d.m3 = Project(out3_, out3_dnnl_, AnchorM3(x, s.f2));
     return d;
   }
   x = torch::cat({Up2(x), s.f2}, 1);
@@ -88,8 +91,49 @@ DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const Backbone
     // column, then a stride-4 conv without padding lands exactly on those cells.
     x = up2_->Apply(x.narrow(2, 1, x.size(2) - 1).narrow(3, 1, x.size(3) - 1), kFinePerUnit, 0);
   }
-  d.m3 = Conv1x1(out3_, x);
+  d.m3 = Project(out3_, out3_dnnl_, x);
   return d;
+}
+
+torch::Tensor DecoderImpl::Project(torch::nn::Conv2d& conv, const std::shared_ptr<DnnlConv>& dnnl,
+                                   const torch::Tensor& x) {
+  const auto y =
+      dnnl && x.numel() > 0 && FusedCpuPathApplies({x}) ? dnnl->Run(x, 1, 0, false) : conv(x);
+  FlopCount::Add(2.0 * y.numel() * x.size(1));
+  return y;
+}
+
+torch::Tensor DecoderImpl::AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2) {
+  if (!anchor_up_ || x4.numel() == 0 || !FusedCpuPathApplies({x4, f2}))
+    return AnchorConvThroughUp2(*up2_, x4, f2);
+  const auto from_f2 = anchor_f2_->Run(f2, 4, 0, /*relu=*/false);
+  const auto padded = torch::nn::functional::pad(
+      x4, torch::nn::functional::PadFuncOptions({0, 1, 0, 1}).mode(torch::kReplicate));
+  auto y = anchor_up_->Run(padded, 2, 0, up2_->relu(), from_f2);
+  FlopCount::Add(2.0 * y.numel() * up2_->fused_weight().size(1) * 9);
+  return y;
+}
+
+void DecoderImpl::Fuse() {
+  Unfuse();
+  const auto& w3 = out3_->weight;
+  if (!DnnlAvailable() || !w3.device().is_cpu() || w3.scalar_type() != torch::kFloat) return;
+  out2_dnnl_ = std::make_shared<DnnlConv>(out2_->weight, out2_->bias);
+  out3_dnnl_ = std::make_shared<DnnlConv>(w3, out3_->bias);
+  if (!up2_->fused()) return;
+  const auto& w = up2_->fused_weight();
+  anchor_up_ =
+      std::make_shared<DnnlConv>(KernelThroughUp2(w.narrow(1, 0, m3_dim_)), up2_->fused_bias());
+  anchor_f2_ =
+      std::make_shared<DnnlConv>(KernelShiftedByOne(w.narrow(1, m3_dim_, w.size(1) - m3_dim_)),
+                                 torch::zeros({w.size(0)}, w.options()));
+}
+
+void DecoderImpl::Unfuse() {
+  out2_dnnl_.reset();
+  out3_dnnl_.reset();
+  anchor_up_.reset();
+  anchor_f2_.reset();
 }
 
 }  // namespace eto::model

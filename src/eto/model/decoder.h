@@ -18,7 +18,7 @@ struct DecodedFeatures {
 
 enum class M3Mode { kNone, kFull, kAnchors };
 
-class DecoderImpl : public torch::nn::Module {
+class DecoderImpl : public torch::nn::Module, public Fusable {
  public:
   // start_stride: the stride of the coarse map fed in (32 for base32, 8 for base8).
   DecoderImpl(const EtoConfig& config, int start_stride);
@@ -26,11 +26,21 @@ class DecoderImpl : public torch::nn::Module {
   // evaluates the 1/2 stage only at the unit anchors (UnitAnchor, grid.h).
   DecodedFeatures forward(const torch::Tensor& coarse, const BackboneFeatures& skips,
                           M3Mode m3 = M3Mode::kFull);
+  // The 1x1 output convs and the anchor-only up2 (its kernels folded through the upsampling
+  // once, AnchorConvThroughUp2) as oneDNN kernels; reads up2's folded weights.
+  void Fuse() override;
+  void Unfuse() override;
 
  private:
   int start_stride_;
+  int64_t m3_dim_;
   ConvBn up16_{nullptr}, up8_{nullptr}, up4_{nullptr}, up2_{nullptr};
   torch::nn::Conv2d out2_{nullptr}, out3_{nullptr};
+  std::shared_ptr<DnnlConv> out2_dnnl_, out3_dnnl_, anchor_up_, anchor_f2_;
+
+  torch::Tensor Project(torch::nn::Conv2d& conv, const std::shared_ptr<DnnlConv>& dnnl,
+                        const torch::Tensor& x);
+  torch::Tensor AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2);
 };
 TORCH_MODULE(Decoder);
 

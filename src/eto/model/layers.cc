@@ -58,33 +58,34 @@ void ConvBnImpl::Fuse() {
   fused_bias_ = (bn_->bias - bn_->running_mean * scale).contiguous();
   fused_ = true;
   dnnl_.reset();
-  if (DnnlConvAvailable() && fused_weight_.device().is_cpu() &&
+  if (DnnlAvailable() && fused_weight_.device().is_cpu() &&
       fused_weight_.scalar_type() == torch::kFloat)
     dnnl_ = std::make_shared<DnnlConv>(fused_weight_, fused_bias_);
 }
 
-void FuseBatchNorms(torch::nn::Module& module) {
-  for (auto& m : module.modules(/*include_self=*/true))
+void FuseForInference(torch::nn::Module& module) {
+  const auto modules = module.modules(/*include_self=*/true);
+  for (auto& m : modules)
     if (auto* c = m->as<ConvBnImpl>()) c->Fuse();
+  for (auto& m : modules)
+    if (auto* f = dynamic_cast<Fusable*>(m.get()); f && !m->as<ConvBnImpl>()) f->Fuse();
 }
 
-void UnfuseBatchNorms(torch::nn::Module& module) {
+void UnfuseForInference(torch::nn::Module& module) {
   for (auto& m : module.modules(/*include_self=*/true))
-    if (auto* c = m->as<ConvBnImpl>()) c->Unfuse();
+    if (auto* f = dynamic_cast<Fusable*>(m.get())) f->Unfuse();
 }
 
 namespace {
 
-// rows [N, G * k] times each group's weights w [G * m, k] (transposed), plus bias: [N, G * m],
-// as one (grouped) 1x1 convolution of a [1, G * k, 1, N] map whose memory is the rows
-// themselves (channels-last); its output [1, G * m, 1, N] comes back channels-last, i.e. as
-// rows of G * m.
+// rows [N, k] times w [m, k] (transposed), plus bias: [N, m], as a 1x1 convolution of a
+// [1, k, 1, N] map whose memory is the rows themselves (channels-last); its output
+// [1, m, 1, N] comes back channels-last, i.e. as rows of m.
 torch::Tensor RowConvolution(const torch::Tensor& rows, const torch::Tensor& w,
-                             const torch::Tensor& bias, int64_t groups) {
-  const int64_t N = rows.size(0), k = rows.size(1) / groups;
-  const auto map = rows.reshape({1, 1, N, groups * k}).permute({0, 3, 1, 2});
-  const auto y = torch::conv2d(map, w.reshape({w.size(0), k, 1, 1}), bias, at::IntArrayRef{1},
-                               at::IntArrayRef{0}, at::IntArrayRef{1}, groups);
+                             const torch::Tensor& bias) {
+  const int64_t N = rows.size(0), k = rows.size(1);
+  const auto map = rows.reshape({1, 1, N, k}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(map, w.reshape({w.size(0), k, 1, 1}), bias);
   return y.permute({0, 2, 3, 1}).reshape({N, w.size(0)});
 }
 
@@ -97,7 +98,7 @@ torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight,
   if (rows < 16 || !FusedCpuPathApplies({x, weight})) return torch::linear(x, weight, bias);
   auto sizes = x.sizes().vec();
   sizes.back() = m;
-  return RowConvolution(x.reshape({rows, k}), weight, bias, 1).reshape(sizes);
+  return RowConvolution(x.reshape({rows, k}), weight, bias).reshape(sizes);
 }
 
 torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
@@ -105,19 +106,47 @@ torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x) {
   return Linear(x, layer->weight, layer->bias);
 }
 
+torch::Tensor FusedLinear::operator()(const torch::Tensor& x, bool relu) {
+  const int64_t k = x.size(-1), m = layer_->weight.size(0);
+  const int64_t rows = k > 0 ? x.numel() / k : 0;
+  if (!dnnl_ || rows < 16 || !FusedCpuPathApplies({x})) {
+    const auto y = CountedLinear(layer_, x);
+    return relu ? torch::relu(y) : y;
+  }
+  FlopCount::Add(2.0 * rows * layer_->weight.numel());
+  // The rows [rows, k] as a [1, k, 1, rows] map whose memory they are (channels-last).
+  const auto map = x.reshape({1, 1, rows, k}).permute({0, 3, 1, 2});
+  auto sizes = x.sizes().vec();
+  sizes.back() = m;
+  return dnnl_->Run(map, 1, 0, relu).permute({0, 2, 3, 1}).reshape(sizes);
+}
+
+void FusedLinear::Fuse() {
+  dnnl_.reset();
+  const auto& w = layer_->weight;
+  if (!DnnlAvailable() || !w.device().is_cpu() || w.scalar_type() != torch::kFloat) return;
+  const auto bias = layer_->bias.defined() ? layer_->bias : torch::zeros({w.size(0)}, w.options());
+  dnnl_ = std::make_shared<DnnlConv>(w.view({w.size(0), w.size(1), 1, 1}), bias);
+}
+
 MlpImpl::MlpImpl(const std::vector<int>& sizes) {
   ETO_CHECK(sizes.size() >= 2, "an MLP needs at least an input and an output size");
   for (size_t i = 0; i + 1 < sizes.size(); ++i)
-    layers_.push_back(
+    layers_.emplace_back(
         register_module("fc" + std::to_string(i), torch::nn::Linear(sizes[i], sizes[i + 1])));
 }
 
 torch::Tensor MlpImpl::forward(torch::Tensor x) {
-  for (size_t i = 0; i < layers_.size(); ++i) {
-    x = CountedLinear(layers_[i], x);
-    if (i + 1 < layers_.size()) x = torch::relu(x);
-  }
+  for (size_t i = 0; i < layers_.size(); ++i) x = layers_[i](x, /*relu=*/i + 1 < layers_.size());
   return x;
+}
+
+void MlpImpl::Fuse() {
+  for (auto& l : layers_) l.Fuse();
+}
+
+void MlpImpl::Unfuse() {
+  for (auto& l : layers_) l.Unfuse();
 }
 
 PositionEncodingImpl::PositionEncodingImpl(int dim) {
@@ -138,49 +167,27 @@ torch::Tensor SplitHeads(const torch::Tensor& x, int heads) {
 
 torch::Tensor MergeHeads(const torch::Tensor& x) { return x.transpose(1, 2).flatten(-2); }
 
-namespace {
-
-// Per group g of x [N, G, k] (rows n, groups side by side) the product with w[g] [m, k]^T:
-// -> [N, G, m].
-torch::Tensor GroupedRowProduct(const torch::Tensor& x, const torch::Tensor& w) {
-  const int64_t N = x.size(0), G = x.size(1), k = x.size(2), m = w.size(1);
-  return RowConvolution(x.reshape({N, G * k}), w.reshape({G * m, k}), {}, G).view({N, G, m});
-}
-
-// SoftmaxAttention in fp32 CPU inference: the two products as grouped convolutions (oneDNN),
-// 2x faster than the batched BLAS products at the transformer's sizes; the logits in the
-// layout [Nq, B * H, Nk] they come in.
-torch::Tensor SoftmaxAttentionRows(const torch::Tensor& q, const torch::Tensor& k,
-                                   const torch::Tensor& v, const torch::Tensor& key_valid) {
-  const int64_t B = q.size(0), H = q.size(1), Nq = q.size(2), D = q.size(3), Nk = k.size(2);
-  const int64_t G = B * H;
-  const auto rows = [G](const torch::Tensor& t) {  // [B, H, N, D] -> [N, G, D]
-    return t.reshape({G, t.size(2), t.size(3)}).transpose(0, 1);
-  };
-  const auto scaled_q = rows(q) * (1.0 / std::sqrt(static_cast<double>(D)));
-  auto logits = GroupedRowProduct(scaled_q, k.reshape({G, Nk, D}));  // [Nq, G, Nk]
-  if (key_valid.defined())
-    logits = logits.masked_fill(~key_valid.repeat_interleave(H, 0).view({1, G, Nk}),
-                                -std::numeric_limits<float>::infinity());
-  const auto attn = torch::softmax(logits, -1);
-  const auto out = GroupedRowProduct(attn, v.reshape({G, Nk, v.size(3)}).transpose(1, 2));
-  return out.transpose(0, 1).view({B, H, Nq, v.size(3)});  // [Nq, G, D] -> [B, H, Nq, D]
-}
-
-}  // namespace
-
 torch::Tensor SoftmaxAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, const torch::Tensor& key_valid) {
-  if (q.size(0) * q.size(1) > 0 && q.size(2) >= 16 && k.size(2) >= 16 &&
-      FusedCpuPathApplies({q, k, v})) {
-    FlopCount::Add(4.0 * q.numel() * k.size(-2));
-    return SoftmaxAttentionRows(q, k, v, key_valid);
-  }
-  auto logits = torch::matmul(q, k.transpose(-1, -2)) / std::sqrt(static_cast<double>(q.size(-1)));
-  if (key_valid.defined())
-    logits = logits.masked_fill(~key_valid.view({key_valid.size(0), 1, 1, -1}),
-                                -std::numeric_limits<float>::infinity());
   FlopCount::Add(4.0 * q.numel() * k.size(-2));
+  const double root_d = std::sqrt(static_cast<double>(q.size(-1)));
+  const auto masked = [&](const torch::Tensor& logits) {
+    if (!key_valid.defined()) return logits;
+    return logits.masked_fill(~key_valid.view({key_valid.size(0), 1, 1, -1}),
+                              -std::numeric_limits<float>::infinity());
+  };
+  if (q.numel() > 0 && k.numel() > 0 && FusedCpuPathApplies({q, k, v})) {
+    // Both products through oneDNN on the operands as they lie (the heads' views of the
+    // token rows, K transposed), the second written straight into the layout in which
+    // MergeHeads reads it as rows: [B, Nq, H, D] viewed as [B, H, Nq, D].
+    const int64_t B = q.size(0), H = q.size(1), Nq = q.size(2), Nk = k.size(2), D = v.size(3);
+    const auto logits = torch::empty({B, H, Nq, Nk}, q.options());
+    const auto out = torch::empty({B, Nq, H, D}, q.options()).permute({0, 2, 1, 3});
+    if (DnnlMatmul(q, k.transpose(-1, -2), logits, static_cast<float>(1.0 / root_d)) &&
+        DnnlMatmul(torch::softmax(masked(logits), -1), v, out))
+      return out;
+  }
+  const auto logits = masked(torch::matmul(q, k.transpose(-1, -2)) / root_d);
   return torch::matmul(torch::softmax(logits, -1), v);
 }
 

@@ -7,7 +7,7 @@
 #include <memory>
 #include <vector>
 
-#include "eto/model/dnnl_conv.h"
+#include "eto/model/dnnl_kernels.h"
 
 namespace eto::model {
 
@@ -25,9 +25,19 @@ class FlopCount {
   FlopCount* previous_;
 };
 
+// A module with an inference form: Fuse() folds what training keeps apart (batch norms) and
+// prepares its kernels (DnnlConv); Unfuse() returns to the trainable form. The weights must
+// not change while fused (FuseForInference after loading them).
+class Fusable {
+ public:
+  virtual ~Fusable() = default;
+  virtual void Fuse() = 0;
+  virtual void Unfuse() = 0;
+};
+
 // Conv2d (no bias) + BatchNorm2d (+ ReLU). Fuse() folds the BatchNorm into the conv for
 // inference (the BatchNorm then stays unused; its tensors remain for saving).
-class ConvBnImpl : public torch::nn::Module {
+class ConvBnImpl : public torch::nn::Module, public Fusable {
  public:
   ConvBnImpl(int in, int out, int kernel, int stride, bool relu);
   torch::Tensor forward(const torch::Tensor& x);
@@ -36,8 +46,8 @@ class ConvBnImpl : public torch::nn::Module {
   // relu(layer(x) + residual) for a layer without a ReLU of its own (a residual block's last
   // conv).
   torch::Tensor AddRelu(const torch::Tensor& x, const torch::Tensor& residual);
-  void Fuse();
-  void Unfuse() {
+  void Fuse() override;
+  void Unfuse() override {
     fused_ = false;
     dnnl_.reset();
   }
@@ -64,9 +74,10 @@ class ConvBnImpl : public torch::nn::Module {
 };
 TORCH_MODULE(ConvBn);
 
-// Folds every ConvBn in `module` (recursively), or undoes it.
-void FuseBatchNorms(torch::nn::Module& module);
-void UnfuseBatchNorms(torch::nn::Module& module);
+// Fuses every Fusable module in `module` (recursively; every ConvBn first, so that the
+// others may read the folded weights), or undoes it.
+void FuseForInference(torch::nn::Module& module);
+void UnfuseForInference(torch::nn::Module& module);
 
 // x W^T + b over the last dimension of x [..., k] (W [m, k], b [m] or undefined). In fp32 CPU
 // inference it runs as a 1x1 convolution of the rows laid out channels-last, which oneDNN
@@ -78,14 +89,35 @@ torch::Tensor Linear(const torch::Tensor& x, const torch::Tensor& weight,
 // A linear layer (through Linear) that counts its FLOPs.
 torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x);
 
+// A linear layer with its inference kernel: once fused, fp32 CPU inference runs x W^T + b
+// (and the ReLU after it) as one oneDNN 1x1 convolution of the rows (DnnlConv: compiled once
+// per row count, the weights reordered once); otherwise CountedLinear. The owning module
+// registers the layer and forwards Fuse / Unfuse.
+class FusedLinear {
+ public:
+  FusedLinear() = default;
+  explicit FusedLinear(torch::nn::Linear layer) : layer_(std::move(layer)) {}
+  // relu(layer(x)) with `relu`, else layer(x); counts its FLOPs.
+  torch::Tensor operator()(const torch::Tensor& x, bool relu = false);
+  void Fuse();
+  void Unfuse() { dnnl_.reset(); }
+  const torch::nn::Linear& layer() const { return layer_; }
+
+ private:
+  torch::nn::Linear layer_{nullptr};
+  std::shared_ptr<DnnlConv> dnnl_;
+};
+
 // Linear layers with ReLU in between (none after the last).
-class MlpImpl : public torch::nn::Module {
+class MlpImpl : public torch::nn::Module, public Fusable {
  public:
   explicit MlpImpl(const std::vector<int>& sizes);
   torch::Tensor forward(torch::Tensor x);
+  void Fuse() override;
+  void Unfuse() override;
 
  private:
-  std::vector<torch::nn::Linear> layers_;
+  std::vector<FusedLinear> layers_;
 };
 TORCH_MODULE(Mlp);
 

@@ -204,7 +204,7 @@ TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
       b.value().normal_(0, 0.3);
   decoder->eval();
   backbone->eval();
-  FuseBatchNorms(*decoder);
+  FuseForInference(*decoder);
   for (const auto& [h, w] : {std::pair{64, 96}, std::pair{96, 64}}) {
     const auto f = backbone(torch::randn({1, 3, h, w}));
     const auto coarse = torch::randn({1, c.d_model, h / 32, w / 32});
@@ -474,7 +474,7 @@ TEST_F(WeightsTest, RoundTripReproducesOutputsExactly) {
   EXPECT_TRUE(torch::equal(o1.P_t, o2.P_t));
   EXPECT_TRUE(torch::equal(o1.fine_conf, o2.fine_conf));
   // Folding BatchNorm changes nothing but rounding.
-  FuseBatchNorms(*loaded);
+  FuseForInference(*loaded);
   const auto o3 = loaded->forward(a, b, {64, 96}, {64, 96});
   EXPECT_TRUE(torch::allclose(o1.P_t, o3.P_t, 1e-3, 1e-3));
 }
@@ -679,6 +679,16 @@ TEST(Layers, InferencePathsEqualTheTorchExpressions) {
   }
   EXPECT_EQ(attended.sizes(), reference.sizes());
   EXPECT_TRUE(torch::allclose(attended, reference, 1e-4, 1e-5));
+  // The heads' views of token rows, as the transformer passes them (strided, not contiguous).
+  const auto rows_q = torch::randn({2, 30, 64}), rows_kv = torch::randn({2, 20, 64});
+  const auto split_reference =
+      SoftmaxAttention(SplitHeads(rows_q, 4), SplitHeads(rows_kv, 4), SplitHeads(rows_kv, 4));
+  {
+    torch::NoGradGuard ng;
+    const auto split =
+        SoftmaxAttention(SplitHeads(rows_q, 4), SplitHeads(rows_kv, 4), SplitHeads(rows_kv, 4));
+    EXPECT_TRUE(torch::allclose(MergeHeads(split), MergeHeads(split_reference), 1e-4, 1e-5));
+  }
   EXPECT_TRUE(torch::allclose(unmasked, SoftmaxAttention(q, k, v), 1e-4, 1e-5));
   // The padded keys carry no weight: changing them changes nothing.
   auto v_changed = v.clone();
@@ -688,10 +698,50 @@ TEST(Layers, InferencePathsEqualTheTorchExpressions) {
   EXPECT_FALSE(torch::allclose(SoftmaxAttention(q, k, v_changed), unmasked, 1e-3, 1e-3));
 }
 
+// oneDNN's product reads and writes strided views in place and scales the result.
+TEST(Layers, DnnlMatmulEqualsTorchProduct) {
+  if (!DnnlAvailable()) GTEST_SKIP() << "this build has no oneDNN";
+  torch::manual_seed(4);
+  const auto a = torch::randn({2, 40, 3, 16}).permute({0, 2, 1, 3});  // [2, 3, 40, 16], strided
+  const auto b = torch::randn({2, 3, 24, 16}).transpose(-1, -2);      // [2, 3, 16, 24]
+  for (int round = 0; round < 2; ++round) {  // compiles, then reuses the plan
+    auto out = torch::empty({2, 40, 3, 24}).permute({0, 2, 1, 3});
+    ASSERT_TRUE(DnnlMatmul(a, b, out, 0.25f));
+    EXPECT_TRUE(torch::allclose(out, torch::matmul(a, b) * 0.25, 1e-4, 1e-5));
+    auto contiguous = torch::empty({2, 3, 40, 24});
+    ASSERT_TRUE(DnnlMatmul(a, b, contiguous));
+    EXPECT_TRUE(torch::allclose(contiguous, torch::matmul(a, b), 1e-4, 1e-5));
+  }
+  EXPECT_FALSE(DnnlMatmul(a.to(torch::kDouble), b.to(torch::kDouble),
+                          torch::empty({2, 3, 40, 24}, torch::kDouble)));
+  EXPECT_THROW(DnnlMatmul(a, b.flatten(0, 1), torch::empty({2, 3, 40, 24})), Error);
+}
+
+// A fused linear layer (oneDNN in fp32 CPU inference) computes the layer, with the ReLU
+// fused, for any row count; unfused it runs torch's layer again.
+TEST(Layers, FusedLinearEqualsTheLayer) {
+  torch::manual_seed(6);
+  for (const bool bias : {true, false}) {
+    torch::nn::Linear layer(torch::nn::LinearOptions(32, 48).bias(bias));
+    FusedLinear fused(layer);
+    fused.Fuse();
+    torch::NoGradGuard ng;
+    for (const int64_t rows : {5, 40, 300}) {  // below 16 rows torch's layer runs
+      const auto x = torch::randn({2, rows, 40}).narrow(2, 4, 32);
+      EXPECT_TRUE(torch::allclose(fused(x), layer(x), 1e-4, 1e-5));
+      EXPECT_TRUE(torch::allclose(fused(x, /*relu=*/true), torch::relu(layer(x)), 1e-4, 1e-5));
+      EXPECT_EQ(fused(x).sizes(), (torch::IntArrayRef{2, rows, 48}));
+    }
+    fused.Unfuse();
+    const auto x = torch::randn({64, 32});
+    EXPECT_TRUE(torch::equal(fused(x), layer(x)));
+  }
+}
+
 // The oneDNN convolution (fp32 CPU inference) computes torch's convolution, with the bias,
 // the residual sum and the ReLU fused, for any input layout, stride and padding.
 TEST(Layers, DnnlConvEqualsTorchConvolution) {
-  if (!DnnlConvAvailable()) GTEST_SKIP() << "this build has no oneDNN";
+  if (!DnnlAvailable()) GTEST_SKIP() << "this build has no oneDNN";
   torch::manual_seed(5);
   torch::NoGradGuard ng;
   for (const int64_t k : {1, 3, 7}) {

@@ -2,6 +2,7 @@
 
 #include <ATen/Parallel.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -40,15 +41,17 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
 
 // The window attention without autograd (inference on the CPU, fp32), read straight from
 // the projected target map: no window copy and no index tensor. Two passes over each match's
-// window rows (logits, then the attended message) around torch's vectorised softmax; the
-// same arithmetic as the batched path of UniRefinementImpl::forward.
+// window rows around torch's vectorised softmax: the logits, then the head-mean weights, their
+// soft-argmax (WindowSoftArgmax) and the attended message; the same arithmetic as the
+// batched path of UniRefinementImpl::forward.
 //   map [B, h, w, C] contiguous: the projected target map W f (channels last)
 //   cells [B, N, 2] (x, y): the lattice cell each window is centred on
 //   q [B*N, C]: the queries; e [K, C]: the window embedding's part W e_k + b
-// Returns weights [B*N, K] (head-mean attention) and, with `message`, the attended message
-// sum_k attn_kh (g + e)_kh [B*N, C] (heads side by side).
+//   offsets [K, 2]: the window cells' offsets; peak_radius: WindowSoftArgmax's
+// Returns weights [B*N, K] (head-mean attention), the soft-argmax shift [B*N, 2] and, with
+// `message`, the attended message sum_k attn_kh (g + e)_kh [B*N, C] (heads side by side).
 struct Attended {
-  torch::Tensor weights, message;
+  torch::Tensor weights, shift, message;
 };
 
 class WindowRowReader {
@@ -63,12 +66,14 @@ class WindowRowReader {
         C_(map.size(3)),
         window_(window),
         N_(N) {}
-  // Row of window cell k of match m (zeros outside the map).
-  const float* Row(int64_t m, int64_t k) const {
+  // The rows of match m's window cells, row-major (zeros outside the map), into rows[K].
+  void Rows(int64_t m, const float** rows) const {
     const int64_t* c = cell_xy_ + 2 * m;
-    const int64_t x = c[0] + k % window_ - window_ / 2, y = c[1] + k / window_ - window_ / 2;
-    if (x < 0 || x >= w_ || y < 0 || y >= h_) return zeros_.data();
-    return data_ + ((m / N_ * h_ + y) * w_ + x) * C_;
+    const int64_t x0 = c[0] - window_ / 2, y0 = c[1] - window_ / 2;
+    const float* image = data_ + m / N_ * h_ * w_ * C_;
+    for (int64_t i = 0, y = y0; y < y0 + window_; ++y)
+      for (int64_t x = x0; x < x0 + window_; ++x, ++i)
+        rows[i] = x < 0 || x >= w_ || y < 0 || y >= h_ ? zeros_.data() : image + (y * w_ + x) * C_;
   }
 
  private:
@@ -83,18 +88,29 @@ class WindowRowReader {
 
 Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cells, int window,
                               const torch::Tensor& q, const torch::Tensor& e, int64_t H,
-                              bool message) {
+                              const torch::Tensor& offsets, int peak_radius, bool message) {
   const int64_t N = cells.size(1), M = map.size(0) * N, C = map.size(3), K = e.size(0), D = C / H;
   const WindowRowReader rows(map, cells, window, N);
-  const auto qc = q.contiguous(), ec = e.contiguous();
+  const auto qc = q.contiguous(), ec = e.contiguous(), offsets_c = offsets.contiguous();
   const float *qp = qc.data_ptr<float>(), *ep = ec.data_ptr<float>();
+  const float* offp = offsets_c.data_ptr<float>();
   const float scale = 1.0f / std::sqrt(static_cast<float>(D));
+  Attended out;
+  out.weights = torch::empty({M, K}, q.options());
+  out.shift = torch::empty({M, 2}, q.options());
+  if (message) out.message = torch::zeros({M, C}, q.options());
+  float *wp = out.weights.data_ptr<float>(), *sp = out.shift.data_ptr<float>();
+  float* op = message ? out.message.data_ptr<float>() : nullptr;
+  // The logits [M, H, K], then torch's vectorised softmax over the window.
   auto logits = torch::empty({M, H, K}, q.options());
   float* lp = logits.data_ptr<float>();
   at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
-    for (int64_t m = begin; m < end; ++m)
+    std::vector<const float*> window_rows(K);
+    for (int64_t m = begin; m < end; ++m) {
+      rows.Rows(m, window_rows.data());
+      const float* qm = qp + m * C;
       for (int64_t k = 0; k < K; ++k) {
-        const float *row = rows.Row(m, k), *ek = ep + k * C, *qm = qp + m * C;
+        const float *row = window_rows[k], *ek = ep + k * C;
         for (int64_t hd = 0; hd < H; ++hd) {
           float acc = 0;
 #pragma omp simd reduction(+ : acc)
@@ -102,25 +118,50 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
           lp[(m * H + hd) * K + k] = acc * scale;
         }
       }
+    }
   });
-  const auto attn = torch::softmax(logits, -1);  // [M, H, K], over the window
-  Attended out;
-  out.weights = attn.mean(1);
-  if (!message) return out;
-  out.message = torch::zeros({M, C}, q.options());
-  const float* ap = attn.data_ptr<float>();
-  float* op = out.message.data_ptr<float>();
+  const auto attn_all = torch::softmax(logits, -1);
+  const float* ap = attn_all.data_ptr<float>();
   at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
-    for (int64_t m = begin; m < end; ++m)
+    std::vector<const float*> window_rows(K);
+    for (int64_t m = begin; m < end; ++m) {
+      const float* attn = ap + m * H * K;  // [H, K]
+      // The head-mean weights and their peak (the first of equal maxima, as argmax).
+      float* wm = wp + m * K;
+      int64_t peak = 0;
       for (int64_t k = 0; k < K; ++k) {
-        const float *row = rows.Row(m, k), *ek = ep + k * C;
-        float* om = op + m * C;
+        float sum = 0;
+        for (int64_t hd = 0; hd < H; ++hd) sum += attn[hd * K + k];
+        wm[k] = sum / H;
+        if (wm[k] > wm[peak]) peak = k;
+      }
+      // WindowSoftArgmax: over the cells within peak_radius of the peak (0: the whole window).
+      const int64_t reach = peak_radius > 0 ? peak_radius : window;
+      const int64_t px = peak % window, py = peak / window;
+      float total = 0, sx = 0, sy = 0;
+      for (int64_t y = std::max<int64_t>(py - reach, 0);
+           y <= std::min<int64_t>(py + reach, window - 1); ++y)
+        for (int64_t x = std::max<int64_t>(px - reach, 0);
+             x <= std::min<int64_t>(px + reach, window - 1); ++x) {
+          const int64_t k = y * window + x;
+          total += wm[k];
+          sx += wm[k] * offp[2 * k];
+          sy += wm[k] * offp[2 * k + 1];
+        }
+      sp[2 * m] = peak_radius > 0 ? sx / total : sx;
+      sp[2 * m + 1] = peak_radius > 0 ? sy / total : sy;
+      if (!op) continue;
+      rows.Rows(m, window_rows.data());
+      float* om = op + m * C;
+      for (int64_t k = 0; k < K; ++k) {
+        const float *row = window_rows[k], *ek = ep + k * C;
         for (int64_t hd = 0; hd < H; ++hd) {
-          const float a = ap[(m * H + hd) * K + k];
+          const float w = attn[hd * K + k];
 #pragma omp simd
-          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) om[d] += a * (row[d] + ek[d]);
+          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) om[d] += w * (row[d] + ek[d]);
         }
       }
+    }
   });
   return out;
 }
@@ -194,11 +235,11 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
   if (FusedCpuPathApplies({target, q})) {
     const auto map = Linear(target.permute({0, 2, 3, 1}), kv_->weight).contiguous();
-    const Attended a = FusedWindowAttention(map, lattice_.Cells(r.centre), window_,
-                                            q.view({B * N, C}), e, H, bool(conf_));
+    const Attended a =
+        FusedWindowAttention(map, lattice_.Cells(r.centre), window_, q.view({B * N, C}), e, H,
+                             r.offsets, SoftArgmaxRadius(*this, peak_radius_), bool(conf_));
     r.weights = a.weights.view({B, N, K});
-    r.P_t = r.centre + WindowSoftArgmax(r.weights, r.offsets, lattice_.stride,
-                                        SoftArgmaxRadius(*this, peak_radius_));
+    r.P_t = r.centre + a.shift.view({B, N, 2});
     if (conf_) {
       const auto message = CountedLinear(merge_, a.message.view({B, N, C}));
       r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));

@@ -4,11 +4,14 @@ namespace eto::model {
 
 AttentionLayerImpl::AttentionLayerImpl(int dim, int heads, bool linear)
     : heads_(heads), linear_(linear) {
-  q_ = register_module("q", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
-  k_ = register_module("k", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
-  v_ = register_module("v", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
-  merge_ =
-      register_module("merge", torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false)));
+  const auto projection = [this, dim](const char* name) {
+    return FusedLinear(
+        register_module(name, torch::nn::Linear(torch::nn::LinearOptions(dim, dim).bias(false))));
+  };
+  q_ = projection("q");
+  k_ = projection("k");
+  v_ = projection("v");
+  merge_ = projection("merge");
   mlp_ = register_module("mlp", Mlp(std::vector<int>{2 * dim, 2 * dim, dim}));
 }
 
@@ -17,13 +20,21 @@ torch::Tensor AttentionLayerImpl::forward(const torch::Tensor& x, const torch::T
                                           const torch::Tensor& source_valid) {
   const auto xq = x_pe.defined() ? x + x_pe : x;
   const auto sk = source_pe.defined() ? source + source_pe : source;
-  const auto q = SplitHeads(CountedLinear(q_, xq), heads_);      // [B, H, N, D]
-  const auto k = SplitHeads(CountedLinear(k_, sk), heads_);      // [B, H, M, D]
-  const auto v = SplitHeads(CountedLinear(v_, source), heads_);  // [B, H, M, D]
+  const auto q = SplitHeads(q_(xq), heads_);      // [B, H, N, D]
+  const auto k = SplitHeads(k_(sk), heads_);      // [B, H, M, D]
+  const auto v = SplitHeads(v_(source), heads_);  // [B, H, M, D]
   const auto a =
       linear_ ? LinearAttention(q, k, v, source_valid) : SoftmaxAttention(q, k, v, source_valid);
-  const auto message = CountedLinear(merge_, MergeHeads(a));  // [B, N, d]
+  const auto message = merge_(MergeHeads(a));  // [B, N, d]
   return x + mlp_(torch::cat({x, message}, -1));
+}
+
+void AttentionLayerImpl::Fuse() {
+  for (FusedLinear* l : {&q_, &k_, &v_, &merge_}) l->Fuse();
+}
+
+void AttentionLayerImpl::Unfuse() {
+  for (FusedLinear* l : {&q_, &k_, &v_, &merge_}) l->Unfuse();
 }
 
 CoarseTransformerImpl::CoarseTransformerImpl(int dim, int heads, int pairs, bool linear) {

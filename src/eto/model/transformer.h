@@ -12,7 +12,7 @@
 
 namespace eto::model {
 
-class AttentionLayerImpl : public torch::nn::Module {
+class AttentionLayerImpl : public torch::nn::Module, public Fusable {
  public:
   AttentionLayerImpl(int dim, int heads, bool linear);
   // x [B, N, d] attends to source [B, M, d]; x_pe / source_pe [N, d] / [M, d] (or undefined)
@@ -20,11 +20,13 @@ class AttentionLayerImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& source,
                         const torch::Tensor& x_pe, const torch::Tensor& source_pe,
                         const torch::Tensor& source_valid);
+  void Fuse() override;
+  void Unfuse() override;
 
  private:
   int heads_;
   bool linear_;
-  torch::nn::Linear q_{nullptr}, k_{nullptr}, v_{nullptr}, merge_{nullptr};
+  FusedLinear q_, k_, v_, merge_;
   Mlp mlp_{nullptr};
 };
 TORCH_MODULE(AttentionLayer);

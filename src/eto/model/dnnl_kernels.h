@@ -1,4 +1,4 @@
-// Convolutions of fp32 CPU inference through oneDNN's own API.
+// Convolutions and matrix products of fp32 CPU inference through oneDNN's own API.
 //
 // libtorch 1.13 runs a convolution through oneDNN too, but reorders the weights on every
 // call and leaves the bias-free ReLU and the residual sum to separate passes over the
@@ -8,8 +8,12 @@
 // needs its own blocked layout: with the reorders in and out it saved 2-5 ms of 99 on the
 // shipped network (`eto bench`) at a larger rounding error, and is not used.
 //
-// Builds without oneDNN's headers (the GPU machine's torch-only build) have no DnnlConv:
-// DnnlConvAvailable() is false and the layers run torch's convolution.
+// DnnlMatmul runs the attention's products on the heads' strided views as they lie, where
+// torch copies them into contiguous batches (or, as grouped 1x1 convolutions, reorders the
+// keys and values as weights on every call).
+//
+// Builds without oneDNN's headers (the GPU machine's torch-only build) have neither:
+// DnnlAvailable() is false and the layers run torch's operators.
 #pragma once
 
 #include <torch/torch.h>
@@ -19,7 +23,15 @@
 namespace eto::model {
 
 // Whether this build calls oneDNN directly (ETO_WITH_DNNL).
-bool DnnlConvAvailable();
+bool DnnlAvailable();
+
+// out = scale * (a b) for fp32 CPU tensors a [..., M, K], b [..., K, N] and out [..., M, N]
+// (the same batch dimensions), each read or written in place with its own strides (a
+// transposed or head-split view needs no copy). One primitive per shape and strides is
+// compiled once and kept (the most recently used 64). Returns false, computing nothing, where
+// oneDNN has no kernel for those strides or the build has no oneDNN.
+bool DnnlMatmul(const torch::Tensor& a, const torch::Tensor& b, const torch::Tensor& out,
+                float scale = 1.0f);
 
 // One convolution layer: y = [relu](conv(x, W) + b [+ residual]) for fp32 CPU tensors
 // x [N, C, H, W] (any layout; channels-last is read in place). y is channels-last.
