@@ -37,10 +37,12 @@ BackboneFeatures BackboneImpl::forward(const torch::Tensor& images) {
                 images.size(3) % kSizeMultiple == 0,
             "backbone input must be [B, C, H, W] with H, W multiples of {}", kSizeMultiple);
   BackboneFeatures f;
-  // The convolutions run channels-last (oneDNN's fast layout on the CPU); the taps go back to
-  // the standard layout, which the decoder's upsampling and concatenations are faster on.
+  // The convolutions run channels-last (oneDNN's fast layout on the CPU), and so do the taps.
   f.f2 = stem_(images.contiguous(torch::MemoryFormat::ChannelsLast));
-  auto x = torch::max_pool2d(torch::relu(f.f2), 3, 2, 1);
+  // The stem's ReLU after the pooling, on a quarter of the cells: the maximum of rectified
+  // values is the rectified maximum.
+  auto x = torch::max_pool2d(f.f2, 3, 2, 1);
+  x.relu_();
   f.f4 = layers_[0]->forward(x);
   f.f8 = layers_[1]->forward(f.f4);
   f.f16 = layers_[2]->forward(f.f8);

@@ -1,5 +1,11 @@
 #include "eto/model/decoder.h"
 
+#include <ATen/Parallel.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
 #include "eto/model/grid.h"
 #include "eto/util/check.h"
 
@@ -12,6 +18,79 @@ torch::Tensor Up2(const torch::Tensor& x) {
                                                    .scale_factor(std::vector<double>{2.0, 2.0})
                                                    .mode(torch::kBilinear)
                                                    .align_corners(false));
+}
+
+// One output coordinate of Up2 along an axis: the two source cells and their weights, as
+// torch's bilinear upsampling computes them (align_corners false, scale factor 2, the source
+// index clamped at 0 and the far neighbour at the last cell).
+struct UpTap {
+  int64_t i0, i1;
+  float l0, l1;
+};
+
+std::vector<UpTap> UpTaps(int64_t in_size) {
+  std::vector<UpTap> taps(2 * in_size);
+  for (int64_t o = 0; o < 2 * in_size; ++o) {
+    const float real = std::max(0.5f * (static_cast<float>(o) + 0.5f) - 0.5f, 0.0f);
+    const int64_t i0 = std::min(static_cast<int64_t>(std::floor(real)), in_size - 1);
+    const float l1 = std::min(std::max(real - static_cast<float>(i0), 0.0f), 1.0f);
+    taps[o] = {i0, i0 + (i0 < in_size - 1 ? 1 : 0), 1.0f - l1, l1};
+  }
+  return taps;
+}
+
+// cat([Up2(x), skip], 1) without the upsampled map (fp32 CPU inference): x [N, C1, h, w] and
+// the skip maps stacked along the batch, [N, C2, 2h, 2w] in all; channels-last out. One pass
+// writes each output cell's upsampled channels, then copies its skip channels.
+torch::Tensor UpsampleConcat(const torch::Tensor& x, const std::vector<torch::Tensor>& skips) {
+  const auto cl = torch::MemoryFormat::ChannelsLast;
+  const auto xc = x.contiguous(cl);
+  const int64_t N = x.size(0), C1 = x.size(1), h = x.size(2), w = x.size(3);
+  const int64_t H = 2 * h, W = 2 * w, C2 = skips.front().size(1), C = C1 + C2;
+  std::vector<torch::Tensor> parts;
+  std::vector<int64_t> first_image;  // the batch index each part starts at
+  int64_t images = 0;
+  for (const auto& skip : skips) {
+    ETO_CHECK(skip.dim() == 4 && skip.size(1) == C2 && skip.size(2) == H && skip.size(3) == W,
+              "UpsampleConcat: skip maps [n, {}, {}, {}] expected", C2, H, W);
+    parts.push_back(skip.contiguous(cl));
+    first_image.push_back(images);
+    images += skip.size(0);
+  }
+  ETO_CHECK(images == N, "UpsampleConcat: the skips hold {} images, x {}", images, N);
+  auto out = torch::empty({N, C, H, W}, x.options().memory_format(cl));
+  const auto ty = UpTaps(h), tx = UpTaps(w);
+  const float* xp = xc.data_ptr<float>();
+  float* op = out.data_ptr<float>();
+  at::parallel_for(0, N * H, 8, [&](int64_t begin, int64_t end) {
+    for (int64_t r = begin; r < end; ++r) {
+      const int64_t n = r / H, Y = r % H;
+      size_t part = 0;
+      while (part + 1 < parts.size() && n >= first_image[part + 1]) ++part;
+      const float* sp = parts[part].data_ptr<float>() + ((n - first_image[part]) * H + Y) * W * C2;
+      const float* row0 = xp + (n * h + ty[Y].i0) * w * C1;
+      const float* row1 = xp + (n * h + ty[Y].i1) * w * C1;
+      float* o = op + r * W * C;
+      for (int64_t X = 0; X < W; ++X, o += C) {
+        const UpTap& t = tx[X];
+        const float w00 = ty[Y].l0 * t.l0, w01 = ty[Y].l0 * t.l1, w10 = ty[Y].l1 * t.l0,
+                    w11 = ty[Y].l1 * t.l1;
+        const float *a = row0 + t.i0 * C1, *b = row0 + t.i1 * C1, *c = row1 + t.i0 * C1,
+                    *d = row1 + t.i1 * C1;
+#pragma omp simd
+        for (int64_t ch = 0; ch < C1; ++ch)
+          o[ch] = w00 * a[ch] + w01 * b[ch] + w10 * c[ch] + w11 * d[ch];
+        std::memcpy(o + C1, sp + X * C2, C2 * sizeof(float));
+      }
+    }
+  });
+  return out;
+}
+
+// cat([Up2(x), skips stacked along the batch], 1): UpsampleConcat in fp32 CPU inference.
+torch::Tensor UpCat(const torch::Tensor& x, const std::vector<torch::Tensor>& skips) {
+  if (x.numel() > 0 && FusedCpuPathApplies({x, skips.front()})) return UpsampleConcat(x, skips);
+  return torch::cat({Up2(x), skips.size() == 1 ? skips.front() : torch::cat(skips, 0)}, 1);
 }
 
 // The 3x3 conv of an Up2 map at 1/2 cells (4r + 1 + i, 4c + 1 + j), i, j in 0..2, as a 3x3
@@ -72,18 +151,18 @@ DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride)
 DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const BackboneFeatures& s,
                                      M3Mode mode) {
   torch::Tensor x = coarse;
-  if (start_stride_ == 32) x = up16_(torch::cat({Up2(x), s.f16}, 1));
+  if (start_stride_ == 32) x = up16_(UpCat(x, {s.f16}));
   // base32 arrives at 1/16 and is upsampled; base8 tokens are already at 1/8.
-  x = up8_(torch::cat({start_stride_ == 32 ? Up2(x) : x, s.f8}, 1));
+  x = up8_(start_stride_ == 32 ? UpCat(x, {s.f8}) : torch::cat({x, s.f8}, 1));
   DecodedFeatures d;
   d.m2 = Project(out2_, out2_dnnl_, x);
   if (mode == M3Mode::kNone) return d;
-  x = up4_(torch::cat({Up2(x), s.f4}, 1));
+  x = up4_(UpCat(x, {s.f4}));
   if (mode == M3Mode::kAnchors && up2_->fused()) {
     d.m3 = Project(out3_, out3_dnnl_, AnchorM3(x, s.f2));
     return d;
   }
-  x = torch::cat({Up2(x), s.f2}, 1);
+  x = UpCat(x, {s.f2});
   if (mode == M3Mode::kFull) {
     x = up2_(x);
   } else {
@@ -92,6 +171,30 @@ DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const Backbone
     x = up2_->Apply(x.narrow(2, 1, x.size(2) - 1).narrow(3, 1, x.size(3) - 1), kFinePerUnit, 0);
   }
   d.m3 = Project(out3_, out3_dnnl_, x);
+  return d;
+}
+
+bool DecoderImpl::PairApplies(const torch::Tensor& coarse, const BackboneFeatures& s0,
+                              const BackboneFeatures& s1) const {
+  return start_stride_ == 32 && anchor_up_ && coarse.numel() > 0 &&
+         s0.f2.sizes() == s1.f2.sizes() && FusedCpuPathApplies({coarse, s0.f2, s1.f2});
+}
+
+std::array<DecodedFeatures, 2> DecoderImpl::forward_pair(const torch::Tensor& coarse,
+                                                         const BackboneFeatures& s0,
+                                                         const BackboneFeatures& s1) {
+  ETO_CHECK(PairApplies(coarse, s0, s1), "Decoder::forward_pair: PairApplies is false");
+  const int64_t B = s0.f2.size(0);
+  const auto half = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
+  auto x = up16_(UpCat(coarse, {s0.f16, s1.f16}));
+  x = up8_(UpCat(x, {s0.f8, s1.f8}));
+  const auto m2 = Project(out2_, out2_dnnl_, x);
+  x = up4_(UpCat(x, {s0.f4, s1.f4}));
+  std::array<DecodedFeatures, 2> d;
+  d[0].m2 = half(m2, 0);
+  d[1].m2 = half(m2, 1);
+  d[0].m3 = Project(out3_, out3_dnnl_, AnchorM3(half(x, 0), s0.f2));
+  d[1].m3 = Project(out3_, out3_dnnl_, up2_(UpCat(half(x, 1), {s1.f2})));
   return d;
 }
 

@@ -4,6 +4,8 @@
 
 #include <torch/torch.h>
 
+#include <array>
+
 #include "eto/model/backbone.h"
 #include "eto/model/config.h"
 #include "eto/model/layers.h"
@@ -26,6 +28,15 @@ class DecoderImpl : public torch::nn::Module, public Fusable {
   // evaluates the 1/2 stage only at the unit anchors (UnitAnchor, grid.h).
   DecodedFeatures forward(const torch::Tensor& coarse, const BackboneFeatures& skips,
                           M3Mode m3 = M3Mode::kFull);
+  // Both images of a pair as one batch, image 0's M3 at the anchors and image 1's in full, as
+  // forward(kAnchors) and forward(kFull) compute them; the upsampling writes straight into the
+  // concatenations. coarse [2B, d_model, H/32, W/32], image 0's B first. Where PairApplies:
+  // fused fp32 CPU inference of base32 on two maps of one size.
+  std::array<DecodedFeatures, 2> forward_pair(const torch::Tensor& coarse,
+                                              const BackboneFeatures& skips0,
+                                              const BackboneFeatures& skips1);
+  bool PairApplies(const torch::Tensor& coarse, const BackboneFeatures& skips0,
+                   const BackboneFeatures& skips1) const;
   // The 1x1 output convs and the anchor-only up2 (its kernels folded through the upsampling
   // once, AnchorConvThroughUp2) as oneDNN kernels; reads up2's folded weights.
   void Fuse() override;

@@ -185,11 +185,21 @@ NetworkOutput EtoNetworkImpl::Match(const BackboneFeatures& f0, const BackboneFe
                                                                     : M3Mode::kFull;
     DecodedFeatures d0;
     if (!coarse_only_) {
-      d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
-      if (refine) {
-        const auto d1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull);
-        m3_1 = d1.m3;
-        m2_1 = d1.m2;
+      const auto both = grid0 == grid1 && refine && source_m3 == M3Mode::kAnchors
+                            ? Map(torch::cat({m1_0, m1_1}, 0), grid0)
+                            : torch::Tensor();
+      if (both.defined() && decoder_->PairApplies(both, f0, f1)) {
+        const auto d = decoder_->forward_pair(both, f0, f1);
+        d0 = d[0];
+        m3_1 = d[1].m3;
+        m2_1 = d[1].m2;
+      } else {
+        d0 = decoder_(Map(m1_0, grid0), f0, source_m3);
+        if (refine) {
+          const auto d1 = decoder_(Map(m1_1, grid1), f1, M3Mode::kFull);
+          m3_1 = d1.m3;
+          m2_1 = d1.m2;
+        }
       }
       m3_0 = d0.m3;
       m2_0 = d0.m2;

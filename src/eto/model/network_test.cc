@@ -190,12 +190,9 @@ TEST(Decoder, AnchorOnlyM3EqualsFullM3AtTheAnchors) {
   EXPECT_DOUBLE_EQ(UnitAnchor(0), CellCentre(2, kFineStride));
 }
 
-TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
-  // Inference folds the BatchNorms, and the anchors' M3 then skips the upsampled 1/2 map.
-  torch::manual_seed(3);
-  const EtoConfig c = Tiny("full");
+// A decoder with batch norms that change something, fused for inference.
+Decoder FusedDecoder(const EtoConfig& c) {
   Decoder decoder(c, 32);
-  Backbone backbone(c);
   torch::NoGradGuard ng;
   for (auto& b : decoder->named_buffers())
     if (b.key().find("running_var") != std::string::npos)
@@ -203,8 +200,18 @@ TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
     else if (b.key().find("running_mean") != std::string::npos)
       b.value().normal_(0, 0.3);
   decoder->eval();
-  backbone->eval();
   FuseForInference(*decoder);
+  return decoder;
+}
+
+TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
+  // Inference folds the BatchNorms, and the anchors' M3 then skips the upsampled 1/2 map.
+  torch::manual_seed(3);
+  const EtoConfig c = Tiny("full");
+  Decoder decoder = FusedDecoder(c);
+  Backbone backbone(c);
+  torch::NoGradGuard ng;
+  backbone->eval();
   for (const auto& [h, w] : {std::pair{64, 96}, std::pair{96, 64}}) {
     const auto f = backbone(torch::randn({1, 3, h, w}));
     const auto coarse = torch::randn({1, c.d_model, h / 32, w / 32});
@@ -217,6 +224,42 @@ TEST(Decoder, FusedAnchorM3EqualsFullM3AtTheAnchors) {
     EXPECT_TRUE(torch::allclose(anchors, picked, 1e-4, 1e-4))
         << (anchors - picked).abs().max().item<float>();
   }
+}
+
+// Inference's decoder (oneDNN kernels, the upsampling written into the concatenations, both
+// images as one batch) computes what the torch path computes.
+TEST(Decoder, FusedAndPairPathsEqualTheTorchPath) {
+  torch::manual_seed(8);
+  const EtoConfig c = Tiny("full");
+  Decoder decoder = FusedDecoder(c);
+  Backbone backbone(c);
+  backbone->eval();
+  const int64_t h = 64, w = 96;
+  BackboneFeatures f0, f1;
+  {
+    torch::NoGradGuard ng;
+    f0 = backbone(torch::randn({1, 3, h, w}));
+    f1 = backbone(torch::randn({1, 3, h, w}));
+  }
+  const auto coarse0 = torch::randn({1, c.d_model, h / 32, w / 32});
+  const auto coarse1 = torch::randn({1, c.d_model, h / 32, w / 32});
+  // Autograd on: torch's upsampling, concatenations and convolutions.
+  const auto ref0 = decoder(coarse0, f0, M3Mode::kAnchors), ref1 = decoder(coarse1, f1);
+  torch::NoGradGuard ng;
+  const auto close = [](const torch::Tensor& a, const torch::Tensor& b) {
+    return a.sizes() == b.sizes() && torch::allclose(a, b, 1e-4, 1e-4);
+  };
+  const auto single0 = decoder(coarse0, f0, M3Mode::kAnchors), single1 = decoder(coarse1, f1);
+  EXPECT_TRUE(close(single0.m2, ref0.m2) && close(single0.m3, ref0.m3));
+  EXPECT_TRUE(close(single1.m2, ref1.m2) && close(single1.m3, ref1.m3));
+  const auto both = torch::cat({coarse0, coarse1}, 0);
+  ASSERT_TRUE(decoder->PairApplies(both, f0, f1));
+  const auto pair = decoder->forward_pair(both, f0, f1);
+  EXPECT_TRUE(close(pair[0].m2, ref0.m2) && close(pair[0].m3, ref0.m3));
+  EXPECT_TRUE(close(pair[1].m2, ref1.m2) && close(pair[1].m3, ref1.m3));
+  BackboneFeatures smaller = f1;
+  smaller.f2 = f1.f2.narrow(2, 0, h / 4);
+  EXPECT_FALSE(decoder->PairApplies(both, f0, smaller));
 }
 
 // Target features k(x, y) = [x, y, x^2 + y^2, 1] per head at every lattice point; a query
