@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "eto/model/dnnl_kernels.h"
 #include "eto/model/grid.h"
 
 namespace eto::model {
@@ -41,9 +42,9 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
 
 // The window attention without autograd (inference on the CPU, fp32), read straight from
 // the projected target map: no window copy and no index tensor. Two passes over each match's
-// window rows around torch's vectorised softmax: the logits, then the head-mean weights, their
-// soft-argmax (WindowSoftArgmax) and the attended message; the same arithmetic as the
-// batched path of UniRefinementImpl::forward.
+// window rows around torch's vectorised softmax: the logits (their window embedding part as
+// one product per head), then the head-mean weights, their soft-argmax (WindowSoftArgmax) and
+// the attended message; the same arithmetic as the batched path of UniRefinementImpl::forward.
 //   map [B, h, w, C] contiguous: the projected target map W f (channels last)
 //   cells [B, N, 2] (x, y): the lattice cell each window is centred on
 //   q [B*N, C]: the queries; e [K, C]: the window embedding's part W e_k + b
@@ -101,21 +102,27 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
   if (message) out.message = torch::zeros({M, C}, q.options());
   float *wp = out.weights.data_ptr<float>(), *sp = out.shift.data_ptr<float>();
   float* op = message ? out.message.data_ptr<float>() : nullptr;
-  // The logits [M, H, K], then torch's vectorised softmax over the window.
+  // The logits [M, H, K]: the window embedding's part q_h . e_kh as one product per head
+  // (written in place, scaled), then each match's q_h . g_kh added from its window's rows;
+  // then torch's vectorised softmax over the window.
   auto logits = torch::empty({M, H, K}, q.options());
   float* lp = logits.data_ptr<float>();
+  const auto q_heads = qc.view({M, H, D}).transpose(0, 1);           // [H, M, D]
+  const auto e_heads = ec.view({K, H, D}).permute({1, 2, 0});        // [H, D, K]
+  if (!DnnlMatmul(q_heads, e_heads, logits.transpose(0, 1), scale))  // [H, M, K] view
+    logits.copy_(torch::matmul(q_heads, e_heads).transpose(0, 1) * scale);
   at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
     std::vector<const float*> window_rows(K);
     for (int64_t m = begin; m < end; ++m) {
       rows.Rows(m, window_rows.data());
       const float* qm = qp + m * C;
       for (int64_t k = 0; k < K; ++k) {
-        const float *row = window_rows[k], *ek = ep + k * C;
+        const float* row = window_rows[k];
         for (int64_t hd = 0; hd < H; ++hd) {
           float acc = 0;
 #pragma omp simd reduction(+ : acc)
-          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) acc += qm[d] * (row[d] + ek[d]);
-          lp[(m * H + hd) * K + k] = acc * scale;
+          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) acc += qm[d] * row[d];
+          lp[(m * H + hd) * K + k] += acc * scale;
         }
       }
     }
@@ -210,7 +217,7 @@ UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
 UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice, bool confidence,
                                      int peak_radius)
     : window_(window), heads_(heads), peak_radius_(peak_radius), lattice_(lattice) {
-  q_ = register_module("q", torch::nn::Linear(C, C));
+  q_ = FusedLinear(register_module("q", torch::nn::Linear(C, C)));
   kv_ = register_module("kv", torch::nn::Linear(C, C));
   if (confidence) {  // the confidence reads the attended message: merge exists only for it
     merge_ = register_module("merge", torch::nn::Linear(C, C));
@@ -231,10 +238,12 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   // is a map cell, since the window is centred on a lattice point) and keep the window
   // embedding's part e [K, C] apart (it is the same for every match).
   const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;  // [K, C]
-  const auto q = CountedLinear(q_, query).view({B * N, H, D});
+  const auto q = q_(query).view({B * N, H, D});
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
   if (FusedCpuPathApplies({target, q})) {
-    const auto map = Linear(target.permute({0, 2, 3, 1}), kv_->weight).contiguous();
+    const auto map = (map_dnnl_ ? map_dnnl_->Run(target, 1, 0, false).permute({0, 2, 3, 1})
+                                : Linear(target.permute({0, 2, 3, 1}), kv_->weight))
+                         .contiguous();
     const Attended a =
         FusedWindowAttention(map, lattice_.Cells(r.centre), window_, q.view({B * N, C}), e, H,
                              r.offsets, SoftArgmaxRadius(*this, peak_radius_), bool(conf_));
@@ -275,6 +284,20 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
     r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
   }
   return r;
+}
+
+void UniRefinementImpl::Fuse() {
+  q_.Fuse();
+  map_dnnl_.reset();
+  const auto& w = kv_->weight;
+  if (DnnlAvailable() && w.device().is_cpu() && w.scalar_type() == torch::kFloat)
+    map_dnnl_ = std::make_shared<DnnlConv>(w.view({w.size(0), w.size(1), 1, 1}),
+                                           torch::zeros({w.size(0)}, w.options()));
+}
+
+void UniRefinementImpl::Unfuse() {
+  q_.Unfuse();
+  map_dnnl_.reset();
 }
 
 BasicRefinementImpl::BasicRefinementImpl(const EtoConfig& c)

@@ -68,7 +68,7 @@ torch::Tensor WindowTargetDistribution(const torch::Tensor& target_offset,
 // positional encoding marks the window offsets. Output: the soft-argmax of the attention
 // over the window (-> refined P_t) and a fine confidence. The middle refinement is the same
 // block on M2 with the Middle lattice and no confidence.
-class UniRefinementImpl : public torch::nn::Module {
+class UniRefinementImpl : public torch::nn::Module, public Fusable {
  public:
   // The paper's M3 refinement of `config`.
   explicit UniRefinementImpl(const EtoConfig& config);
@@ -81,12 +81,18 @@ class UniRefinementImpl : public torch::nn::Module {
   // WindowSoftArgmax's peak radius at inference (EtoConfig::peak_radius; checked by the
   // config; SoftArgmaxRadius).
   void SetPeakRadius(int radius) { peak_radius_ = radius; }
+  // The query projection, and the target map's projection (kv without its bias) as oneDNN
+  // kernels for fp32 CPU inference.
+  void Fuse() override;
+  void Unfuse() override;
 
  private:
   int window_, heads_, peak_radius_;
   Lattice lattice_;
-  torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
-  torch::Tensor window_embed_;  // [K, m3_dim]
+  torch::nn::Linear kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
+  FusedLinear q_;
+  std::shared_ptr<DnnlConv> map_dnnl_;  // after Fuse(): W_kv as a 1x1 conv, no bias
+  torch::Tensor window_embed_;          // [K, m3_dim]
 };
 TORCH_MODULE(UniRefinement);
 
