@@ -14,6 +14,7 @@
 #include "eto/matching/matcher.h"
 #include "eto/geometry/homography.h"
 #include "eto/matching/factory.h"
+#include "eto/util/runtime.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 
@@ -166,12 +167,17 @@ TEST(Rewarp, MakesAStronglyDeformedPairPrecise) {
   ASSERT_GE(twice.corner_error, 0);
   EXPECT_LT(twice.corner_error, 1.0);
 
-  // In two steps: the pair's extracts give Match() exactly; each image extracted alone, the
-  // same up to float rounding (the network batches a pair).
+  // In two steps: the pair's extracts give Match() exactly at one thread count (oneDNN splits
+  // a kernel's work by the threads there are, which changes the rounding, and the matcher
+  // follows the machine's load: the count is held here); each image extracted alone, the same
+  // up to float rounding (the network batches a pair).
+  SetThreadAdaptation(false);
+  const Matches fixed = matcher->Match(a, b);
   const auto pair = matcher->ExtractPair(a, b);
   const Matches two_step = matcher->MatchFeatures(*pair[0], *pair[1]);
-  EXPECT_EQ(two_step.keypoints0, m.keypoints0);
-  EXPECT_EQ(two_step.keypoints1, m.keypoints1);
+  SetThreadAdaptation(true);
+  EXPECT_EQ(two_step.keypoints0, fixed.keypoints0);
+  EXPECT_EQ(two_step.keypoints1, fixed.keypoints1);
   const Matches alone = matcher->MatchFeatures(*matcher->Extract(a), *matcher->Extract(b));
   size_t shared = 0;  // matches of `m` from the same point of image 0 (to 0.01 px)
   double worst_px = 0;
