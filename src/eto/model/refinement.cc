@@ -87,6 +87,14 @@ class WindowRowReader {
   int64_t N_;
 };
 
+// A linear layer on the matches' rows: BLAS (torch::linear, the training path's arithmetic),
+// which needs nothing compiled for the match count; that count changes with every pair, and
+// oneDNN compiles a kernel for each.
+torch::Tensor PerMatchLinear(const torch::nn::Linear& layer, const torch::Tensor& x) {
+  FlopCount::Add(2.0 * (x.numel() / x.size(-1)) * layer->weight.numel());
+  return torch::linear(x, layer->weight, layer->bias);
+}
+
 Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cells, int window,
                               const torch::Tensor& q, const torch::Tensor& e, int64_t H,
                               const torch::Tensor& offsets, int peak_radius, bool message) {
@@ -103,14 +111,13 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
   float *wp = out.weights.data_ptr<float>(), *sp = out.shift.data_ptr<float>();
   float* op = message ? out.message.data_ptr<float>() : nullptr;
   // The logits [M, H, K]: the window embedding's part q_h . e_kh as one product per head
-  // (written in place, scaled), then each match's q_h . g_kh added from its window's rows;
-  // then torch's vectorised softmax over the window.
-  auto logits = torch::empty({M, H, K}, q.options());
+  // (BLAS: the match count M changes with every pair, and oneDNN would compile a kernel for
+  // each), then each match's q_h . g_kh added from its window's rows; then torch's vectorised
+  // softmax over the window.
+  const auto q_heads = qc.view({M, H, D}).transpose(0, 1);     // [H, M, D]
+  const auto e_heads = ec.view({K, H, D}).permute({1, 2, 0});  // [H, D, K]
+  auto logits = (torch::matmul(q_heads, e_heads) * scale).transpose(0, 1).contiguous();
   float* lp = logits.data_ptr<float>();
-  const auto q_heads = qc.view({M, H, D}).transpose(0, 1);           // [H, M, D]
-  const auto e_heads = ec.view({K, H, D}).permute({1, 2, 0});        // [H, D, K]
-  if (!DnnlMatmul(q_heads, e_heads, logits.transpose(0, 1), scale))  // [H, M, K] view
-    logits.copy_(torch::matmul(q_heads, e_heads).transpose(0, 1) * scale);
   at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
     std::vector<const float*> window_rows(K);
     for (int64_t m = begin; m < end; ++m) {
@@ -217,7 +224,7 @@ UniRefinementImpl::UniRefinementImpl(const EtoConfig& c)
 UniRefinementImpl::UniRefinementImpl(int C, int window, int heads, Lattice lattice, bool confidence,
                                      int peak_radius)
     : window_(window), heads_(heads), peak_radius_(peak_radius), lattice_(lattice) {
-  q_ = FusedLinear(register_module("q", torch::nn::Linear(C, C)));
+  q_ = register_module("q", torch::nn::Linear(C, C));
   kv_ = register_module("kv", torch::nn::Linear(C, C));
   if (confidence) {  // the confidence reads the attended message: merge exists only for it
     merge_ = register_module("merge", torch::nn::Linear(C, C));
@@ -238,7 +245,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
   // is a map cell, since the window is centred on a lattice point) and keep the window
   // embedding's part e [K, C] apart (it is the same for every match).
   const auto e = torch::matmul(window_embed_, kv_->weight.t()) + kv_->bias;  // [K, C]
-  const auto q = q_(query).view({B * N, H, D});
+  const auto q = PerMatchLinear(q_, query).view({B * N, H, D});
   FlopCount::Add(2.0 * target.numel() * C + 4.0 * B * N * K * C);
   if (FusedCpuPathApplies({target, q})) {
     const auto map = (map_dnnl_ ? map_dnnl_->Run(target, 1, 0, false).permute({0, 2, 3, 1})
@@ -250,8 +257,8 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
     r.weights = a.weights.view({B, N, K});
     r.P_t = r.centre + a.shift.view({B, N, 2});
     if (conf_) {
-      const auto message = CountedLinear(merge_, a.message.view({B, N, C}));
-      r.conf = torch::sigmoid(CountedLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
+      const auto message = PerMatchLinear(merge_, a.message.view({B, N, C}));
+      r.conf = torch::sigmoid(PerMatchLinear(conf_, torch::cat({query, message}, -1)).squeeze(-1));
     }
     return r;
   }
@@ -287,7 +294,6 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
 }
 
 void UniRefinementImpl::Fuse() {
-  q_.Fuse();
   map_dnnl_.reset();
   const auto& w = kv_->weight;
   if (DnnlAvailable() && w.device().is_cpu() && w.scalar_type() == torch::kFloat)
@@ -295,10 +301,7 @@ void UniRefinementImpl::Fuse() {
                                            torch::zeros({w.size(0)}, w.options()));
 }
 
-void UniRefinementImpl::Unfuse() {
-  q_.Unfuse();
-  map_dnnl_.reset();
-}
+void UniRefinementImpl::Unfuse() { map_dnnl_.reset(); }
 
 BasicRefinementImpl::BasicRefinementImpl(const EtoConfig& c)
     : window_(c.basic_window), peak_radius_(c.peak_radius) {

@@ -81,16 +81,15 @@ class UniRefinementImpl : public torch::nn::Module, public Fusable {
   // WindowSoftArgmax's peak radius at inference (EtoConfig::peak_radius; checked by the
   // config; SoftArgmaxRadius).
   void SetPeakRadius(int radius) { peak_radius_ = radius; }
-  // The query projection, and the target map's projection (kv without its bias) as oneDNN
-  // kernels for fp32 CPU inference.
+  // The target map's projection (kv without its bias) as a oneDNN kernel for fp32 CPU
+  // inference.
   void Fuse() override;
   void Unfuse() override;
 
  private:
   int window_, heads_, peak_radius_;
   Lattice lattice_;
-  torch::nn::Linear kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
-  FusedLinear q_;
+  torch::nn::Linear q_{nullptr}, kv_{nullptr}, merge_{nullptr}, conf_{nullptr};
   std::shared_ptr<DnnlConv> map_dnnl_;  // after Fuse(): W_kv as a 1x1 conv, no bias
   torch::Tensor window_embed_;          // [K, m3_dim]
 };
