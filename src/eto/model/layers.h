@@ -91,8 +91,9 @@ torch::Tensor CountedLinear(torch::nn::Linear& layer, const torch::Tensor& x);
 
 // A linear layer with its inference kernel: once fused, fp32 CPU inference runs x W^T + b
 // (and the ReLU after it) as one oneDNN 1x1 convolution of the rows (DnnlConv: compiled once
-// per row count, the weights reordered once); otherwise CountedLinear. The owning module
-// registers the layer and forwards Fuse / Unfuse.
+// per row count, the weights reordered once); otherwise CountedLinear. For rows whose count
+// the image size fixes (the transformer's tokens), not per-match rows: each new count
+// compiles a kernel. The owning module registers the layer and forwards Fuse / Unfuse.
 class FusedLinear {
  public:
   FusedLinear() = default;
@@ -101,7 +102,6 @@ class FusedLinear {
   torch::Tensor operator()(const torch::Tensor& x, bool relu = false);
   void Fuse();
   void Unfuse() { dnnl_.reset(); }
-  const torch::nn::Linear& layer() const { return layer_; }
 
  private:
   torch::nn::Linear layer_{nullptr};
