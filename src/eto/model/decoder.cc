@@ -220,7 +220,7 @@ torch::Tensor DecoderImpl::AnchorM3(const torch::Tensor& x4, const torch::Tensor
 void DecoderImpl::Fuse() {
   Unfuse();
   const auto& w3 = out3_->weight;
-  if (!DnnlAvailable() || !w3.device().is_cpu() || w3.scalar_type() != torch::kFloat) return;
+  if (!DnnlServes(w3)) return;
   out2_dnnl_ = std::make_shared<DnnlConv>(out2_->weight, out2_->bias);
   out3_dnnl_ = std::make_shared<DnnlConv>(w3, out3_->bias);
   if (!up2_->fused()) return;

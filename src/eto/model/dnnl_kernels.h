@@ -25,6 +25,12 @@ namespace eto::model {
 // Whether this build calls oneDNN directly (ETO_WITH_DNNL).
 bool DnnlAvailable();
 
+// Whether a layer with these weights gets oneDNN kernels when fused: this build has oneDNN and
+// the weights are fp32 on the CPU.
+inline bool DnnlServes(const torch::Tensor& weight) {
+  return DnnlAvailable() && weight.device().is_cpu() && weight.scalar_type() == torch::kFloat;
+}
+
 // out = scale * (a b) for fp32 CPU tensors a [..., M, K], b [..., K, N] and out [..., M, N]
 // (the same batch dimensions), each read or written in place with its own strides (a
 // transposed or head-split view needs no copy). One primitive per shape and strides is

@@ -58,9 +58,7 @@ void ConvBnImpl::Fuse() {
   fused_bias_ = (bn_->bias - bn_->running_mean * scale).contiguous();
   fused_ = true;
   dnnl_.reset();
-  if (DnnlAvailable() && fused_weight_.device().is_cpu() &&
-      fused_weight_.scalar_type() == torch::kFloat)
-    dnnl_ = std::make_shared<DnnlConv>(fused_weight_, fused_bias_);
+  if (DnnlServes(fused_weight_)) dnnl_ = std::make_shared<DnnlConv>(fused_weight_, fused_bias_);
 }
 
 void FuseForInference(torch::nn::Module& module) {
@@ -124,7 +122,7 @@ torch::Tensor FusedLinear::operator()(const torch::Tensor& x, bool relu) {
 void FusedLinear::Fuse() {
   dnnl_.reset();
   const auto& w = layer_->weight;
-  if (!DnnlAvailable() || !w.device().is_cpu() || w.scalar_type() != torch::kFloat) return;
+  if (!DnnlServes(w)) return;
   const auto bias = layer_->bias.defined() ? layer_->bias : torch::zeros({w.size(0)}, w.options());
   dnnl_ = std::make_shared<DnnlConv>(w.view({w.size(0), w.size(1), 1, 1}), bias);
 }

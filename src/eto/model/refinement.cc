@@ -296,7 +296,7 @@ Refined UniRefinementImpl::forward(const torch::Tensor& query, const torch::Tens
 void UniRefinementImpl::Fuse() {
   map_dnnl_.reset();
   const auto& w = kv_->weight;
-  if (DnnlAvailable() && w.device().is_cpu() && w.scalar_type() == torch::kFloat)
+  if (DnnlServes(w))
     map_dnnl_ = std::make_shared<DnnlConv>(w.view({w.size(0), w.size(1), 1, 1}),
                                            torch::zeros({w.size(0)}, w.options()));
 }
