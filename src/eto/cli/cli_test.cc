@@ -162,6 +162,19 @@ TEST_F(Cli, BenchPipelineTimesEveryStage) {
     for (const auto& [stage, ms] : row["mean_stage_ms"].items()) stages += ms.get<double>();
     for (const auto& ms : row["pair_ms"]) pairs += ms.get<double>() / 2;
     EXPECT_LE(stages, pairs * 1.001);
+    // The Match() call is the pair less its decoding and its estimator.
+    ASSERT_EQ(row["match_ms"].size(), 2u);
+    for (int i = 0; i < 2; ++i) {
+      const double match = row["match_ms"][i], pair = row["pair_ms"][i];
+      EXPECT_GT(match, 0);
+      EXPECT_LT(match, pair);
+    }
+    const auto& st = row["mean_stage_ms"];
+    double matches = 0;
+    for (const auto& ms : row["match_ms"]) matches += ms.get<double>() / 2;
+    EXPECT_LE(matches + st["decode"].get<double>() + st["estimator"].get<double>(),
+              pairs * 1.001);
+    EXPECT_GE(row["match_p90_ms"].get<double>(), row["match_median_ms"].get<double>());
     EXPECT_GT(stages, pairs * 0.5);  // the stages account for most of the time
     for (const char* stage : {"decode", "resize", "estimator"})
       EXPECT_TRUE(row["mean_stage_ms"].contains(stage)) << stage;

@@ -32,21 +32,26 @@ const char* kStageOrder[] = {"decode",       "resize",      "detect",     "descr
 struct Row {
   std::string method, preset;
   std::vector<double> total_ms;
+  std::vector<double> match_ms;  // the Match() call alone: no decoding, no estimator
   Profile profile;  // summed over the timed pairs
 };
 
 Row Run(const MatcherOptions& options, const std::string& preset,
         const std::vector<std::pair<std::string, std::string>>& pairs, int warmup) {
   auto matcher = CreateMatcher(options);
-  Row row{options.method, preset, {}, {}};
+  Row row{options.method, preset, {}, {}, {}};
+  // Returns the time of the Match() call.
   const auto one = [&](const std::pair<std::string, std::string>& pair, Profile& profile) {
     ProfileScope scope(profile);
     StageTimer decode("decode");
     const cv::Mat image0 = LoadImage(pair.first), image1 = LoadImage(pair.second);
     decode.Stop();
+    Timer match;
     const Matches m = matcher->Match(image0, image1);
+    const double match_ms = match.ElapsedMs();
     StageTimer estimator("estimator");
     FundamentalInliers(m.keypoints0, m.keypoints1, 1.0);
+    return match_ms;
   };
   for (int i = 0; i < warmup; ++i) {
     Profile ignored;
@@ -55,7 +60,7 @@ Row Run(const MatcherOptions& options, const std::string& preset,
   for (const auto& pair : pairs) {
     Profile profile;
     Timer timer;
-    one(pair, profile);
+    row.match_ms.push_back(one(pair, profile));
     row.total_ms.push_back(timer.ElapsedMs());
     for (const auto& [stage, ms] : profile.ms) row.profile.ms[stage] += ms;
     for (const auto& [name, n] : profile.counts) row.profile.counts[name] += n;
@@ -106,15 +111,19 @@ void RunPipelineBench(const PipelineBenchArgs& a) {
   for (const auto& [options, preset] : configs) {
     rows.push_back(Run(options, preset, pairs, a.warmup));
     const Row& r = rows.back();
-    fmt::print("  {} {}: median {:.1f} ms, p90 {:.1f} ms\n", r.method, r.preset, Median(r.total_ms),
-               Quantile(r.total_ms, 0.9));
+    fmt::print("  {} {}: median {:.1f} ms, p90 {:.1f} ms (the Match() call: {:.1f}, {:.1f})\n",
+               r.method, r.preset, Median(r.total_ms), Quantile(r.total_ms, 0.9),
+               Median(r.match_ms), Quantile(r.match_ms, 0.9));
     std::fflush(stdout);
   }
 
   const std::vector<std::string> stages = StageNames(rows);
   const double n = static_cast<double>(pairs.size());
-  fmt::print("\nms per pair: median and 90th percentile of the whole pair; stages: mean\n");
-  std::string header = fmt::format("{:<8} {:<9} {:>8} {:>8}", "method", "preset", "median", "p90");
+  fmt::print(
+      "\nms per pair: median and 90th percentile of the whole pair and of the Match() call "
+      "(the whole pair less decoding and the estimator); stages: mean\n");
+  std::string header = fmt::format("{:<8} {:<9} {:>8} {:>8} {:>8} {:>8}", "method", "preset",
+                                   "median", "p90", "match", "match90");
   for (const auto& s : stages) header += fmt::format(" {:>11.11}", s);
   header += fmt::format(" {:>7}", "passes");
   fmt::print("{}\n", header);
@@ -124,8 +133,10 @@ void RunPipelineBench(const PipelineBenchArgs& a) {
                            {"warmup", a.warmup}};
   nlohmann::json json_rows = nlohmann::json::array();
   for (const Row& r : rows) {
-    std::string line = fmt::format("{:<8} {:<9} {:>8.1f} {:>8.1f}", r.method, r.preset,
-                                   Median(r.total_ms), Quantile(r.total_ms, 0.9));
+    std::string line =
+        fmt::format("{:<8} {:<9} {:>8.1f} {:>8.1f} {:>8.1f} {:>8.1f}", r.method, r.preset,
+                    Median(r.total_ms), Quantile(r.total_ms, 0.9), Median(r.match_ms),
+                    Quantile(r.match_ms, 0.9));
     nlohmann::json st = nlohmann::json::object();
     for (const auto& s : stages) {
       const auto it = r.profile.ms.find(s);
@@ -144,9 +155,12 @@ void RunPipelineBench(const PipelineBenchArgs& a) {
                          {"preset", r.preset},
                          {"median_ms", Median(r.total_ms)},
                          {"p90_ms", Quantile(r.total_ms, 0.9)},
+                         {"match_median_ms", Median(r.match_ms)},
+                         {"match_p90_ms", Quantile(r.match_ms, 0.9)},
                          {"mean_stage_ms", st},
                          {"passes_per_pair", per_pair},
-                         {"pair_ms", r.total_ms}});
+                         {"pair_ms", r.total_ms},
+                         {"match_ms", r.match_ms}});
   }
   report["rows"] = json_rows;
   if (!a.json.empty()) WriteFileAtomic(a.json, report.dump(2) + "\n");

@@ -17,8 +17,8 @@ struct PipelineBenchArgs {
   MatcherFlags matcher;
 };
 
-// Prints the table (median and 90th-percentile ms per pair, mean ms per stage, network
-// passes per pair) and writes --json.
+// Prints the table (median and 90th-percentile ms per pair, the same of the Match() call
+// alone, mean ms per stage, network passes per pair) and writes --json.
 void RunPipelineBench(const PipelineBenchArgs& args);
 
 }  // namespace eto::cli
