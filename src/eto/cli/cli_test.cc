@@ -172,8 +172,7 @@ TEST_F(Cli, BenchPipelineTimesEveryStage) {
     const auto& st = row["mean_stage_ms"];
     double matches = 0;
     for (const auto& ms : row["match_ms"]) matches += ms.get<double>() / 2;
-    EXPECT_LE(matches + st["decode"].get<double>() + st["estimator"].get<double>(),
-              pairs * 1.001);
+    EXPECT_LE(matches + st["decode"].get<double>() + st["estimator"].get<double>(), pairs * 1.001);
     EXPECT_GE(row["match_p90_ms"].get<double>(), row["match_median_ms"].get<double>());
     EXPECT_GT(stages, pairs * 0.5);  // the stages account for most of the time
     for (const char* stage : {"decode", "resize", "estimator"})

@@ -33,7 +33,7 @@ struct Row {
   std::string method, preset;
   std::vector<double> total_ms;
   std::vector<double> match_ms;  // the Match() call alone: no decoding, no estimator
-  Profile profile;  // summed over the timed pairs
+  Profile profile;               // summed over the timed pairs
 };
 
 Row Run(const MatcherOptions& options, const std::string& preset,
@@ -133,10 +133,9 @@ void RunPipelineBench(const PipelineBenchArgs& a) {
                            {"warmup", a.warmup}};
   nlohmann::json json_rows = nlohmann::json::array();
   for (const Row& r : rows) {
-    std::string line =
-        fmt::format("{:<8} {:<9} {:>8.1f} {:>8.1f} {:>8.1f} {:>8.1f}", r.method, r.preset,
-                    Median(r.total_ms), Quantile(r.total_ms, 0.9), Median(r.match_ms),
-                    Quantile(r.match_ms, 0.9));
+    std::string line = fmt::format("{:<8} {:<9} {:>8.1f} {:>8.1f} {:>8.1f} {:>8.1f}", r.method,
+                                   r.preset, Median(r.total_ms), Quantile(r.total_ms, 0.9),
+                                   Median(r.match_ms), Quantile(r.match_ms, 0.9));
     nlohmann::json st = nlohmann::json::object();
     for (const auto& s : stages) {
       const auto it = r.profile.ms.find(s);

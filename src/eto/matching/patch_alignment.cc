@@ -3,6 +3,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <optional>
 
@@ -76,44 +77,88 @@ double Normalise(std::vector<float>& v, double min_std) {
   return norm;
 }
 
+// Sums over a patch's samples, as vector code (`#pragma omp simd` reassociates them).
+inline float Sum(const float* a, int n) {
+  float sum = 0;
+#pragma omp simd reduction(+ : sum)
+  for (int k = 0; k < n; ++k) sum += a[k];
+  return sum;
+}
+
+inline float Dot(const float* a, const float* b, int n) {
+  float sum = 0;
+#pragma omp simd reduction(+ : sum)
+  for (int k = 0; k < n; ++k) sum += a[k] * b[k];
+  return sum;
+}
+
 struct Aligner {
   const cv::Mat &g0, &gx0, &gy0, &g1;
   const PatchAlignmentOptions& o;
   std::vector<cv::Point2f> offsets;  // patch sample offsets u, row-major
 
-  // Image 1's patch s at p1 through the linear map A, reduced in one pass to what a step
-  // needs: its ZNCC with image 0's normalised patch t^, and the steepest-descent rows'
-  // products with the normalised patch, sd . s^ (the rows have zero mean, so the mean of s
-  // drops out of both). False when the patch leaves the image (its four corners bound it).
+  // One match's patches, per sample k (structure of arrays, so that the sums over the
+  // samples run as vector code): image 0's normalised patch t^, the steepest-descent rows
+  // sd[a], and image 1's latest patch s. One per thread, reused for its matches.
+  struct Scratch {
+    explicit Scratch(size_t n) : t(n), s(n) {
+      for (auto& row : sd) row.resize(n);
+    }
+    std::vector<float> t, s;
+    std::array<std::vector<float>, 6> sd;
+  };
+
+  // Image 0 and its gradients at (x, y) (inside the image): one bilinear weighting for all three.
+  float SampleWithGradient(float x, float y, float& gx, float& gy) const {
+    const int x0 = std::min(static_cast<int>(x), g0.cols - 2);
+    const int y0 = std::min(static_cast<int>(y), g0.rows - 2);
+    const float ax = x - x0, ay = y - y0;
+    const float w00 = (1 - ay) * (1 - ax), w01 = (1 - ay) * ax, w10 = ay * (1 - ax), w11 = ay * ax;
+    const auto read = [&](const cv::Mat& m) {
+      const float* r0 = m.ptr<float>(y0) + x0;
+      const float* r1 = m.ptr<float>(y0 + 1) + x0;
+      return w00 * r0[0] + w01 * r0[1] + w10 * r1[0] + w11 * r1[1];
+    };
+    gx = read(gx0);
+    gy = read(gy0);
+    return read(g0);
+  }
+
+  // Image 1's patch s at p1 through the linear map A, reduced to what a step needs: its ZNCC
+  // with image 0's normalised patch t^, and the steepest-descent rows' products with the
+  // normalised patch, sd . s^. s is centred on its mean first: t^ and the rows have zero
+  // mean, so the products are the same, and the sums of small centred values keep float
+  // precision on nearly flat patches. False when the patch leaves the image (its four
+  // corners bound it).
   struct Moments {
     double zncc = 0;
     cv::Vec6d sd_s = cv::Vec6d::all(0);
     bool flat = false;  // s's deviation under min_contrast
   };
-  bool Measure(const cv::Point2f& p1, const cv::Matx22f& A, const std::vector<float>& t,
-               const std::vector<cv::Vec6f>& sd, int np, Moments& m) const {
+  bool Measure(const cv::Point2f& p1, const cv::Matx22f& A, int np, Scratch& w, Moments& m) const {
     const float R = static_cast<float>(o.radius);
     for (const float cx : {-R, R})
       for (const float cy : {-R, R})
         if (!Inside(g1, p1.x + A(0, 0) * cx + A(0, 1) * cy, p1.y + A(1, 0) * cx + A(1, 1) * cy))
           return false;
-    const size_t n = offsets.size();
-    double sum = 0, sum2 = 0, st = 0;
-    double ss[6] = {0, 0, 0, 0, 0, 0};
-    for (size_t k = 0; k < n; ++k) {
+    const int n = static_cast<int>(offsets.size());
+    float* s = w.s.data();
+    const float* t = w.t.data();
+    const float xmax = g1.cols - 1.f, ymax = g1.rows - 1.f;
+    for (int k = 0; k < n; ++k) {
       const cv::Point2f u = offsets[k];
       const float x = p1.x + A(0, 0) * u.x + A(0, 1) * u.y;
       const float y = p1.y + A(1, 0) * u.x + A(1, 1) * u.y;
-      const double v =
-          Sample(g1, std::clamp(x, 0.f, g1.cols - 1.f), std::clamp(y, 0.f, g1.rows - 1.f));
-      sum += v, sum2 += v * v, st += v * t[k];
-      for (int a = 0; a < np; ++a) ss[a] += v * sd[k][a];
+      s[k] = Sample(g1, std::clamp(x, 0.f, xmax), std::clamp(y, 0.f, ymax));
     }
-    const double sigma = std::sqrt(std::max(0.0, sum2 - sum * sum / n));
+    const float mean = Sum(s, n) / static_cast<float>(n);
+#pragma omp simd
+    for (int k = 0; k < n; ++k) s[k] -= mean;
+    const double sigma = std::sqrt(static_cast<double>(Dot(s, s, n)));
     m.flat = sigma < std::max(o.min_contrast, 1e-6) * std::sqrt(static_cast<double>(n));
     if (m.flat) return true;
-    m.zncc = st / sigma;
-    for (int a = 0; a < np; ++a) m.sd_s[a] = ss[a] / sigma;
+    m.zncc = Dot(s, t, n) / sigma;
+    for (int a = 0; a < np; ++a) m.sd_s[a] = Dot(s, w.sd[a].data(), n) / sigma;
     return true;
   }
 
@@ -132,34 +177,37 @@ struct Aligner {
   // (row - mean row) / |t - mean t|, rows [tx, ty] or, with estimate_affine, [tx, ty, tx ux,
   // tx uy, ty ux, ty uy], and their normal matrix are computed once per match; each step
   // solves for the template warp W_D(u) = delta + (I + D) u and composes W with its inverse.
-  Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J) const {
+  Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J,
+               Scratch& w) const {
     Result r;
     const size_t n = offsets.size();
     const int np = o.estimate_affine ? 6 : 2;
-    std::vector<float> t(n);
-    std::vector<cv::Vec6f> sd(n);
+    std::vector<float>& t = w.t;
+    auto& sd = w.sd;
     for (size_t k = 0; k < n; ++k) {
       const float x = p0.x + offsets[k].x, y = p0.y + offsets[k].y;
       if (!Inside(g0, x, y)) return r;
-      t[k] = Sample(g0, x, y);
-      const float tx = Sample(gx0, x, y), ty = Sample(gy0, x, y);
+      float tx, ty;
+      t[k] = SampleWithGradient(x, y, tx, ty);
       const float ux = offsets[k].x, uy = offsets[k].y;
-      sd[k] = cv::Vec6f(tx, ty, tx * ux, tx * uy, ty * ux, ty * uy);
+      const float row[6] = {tx, ty, tx * ux, tx * uy, ty * ux, ty * uy};
+      for (int a = 0; a < 6; ++a) sd[a][k] = row[a];
     }
     const double norm_t = Normalise(t, o.min_contrast);
     if (norm_t == 0.0) return r;
-    cv::Vec6d mean_sd = cv::Vec6d::all(0);
-    for (const auto& row : sd) mean_sd += cv::Vec6d(row);
-    mean_sd *= 1.0 / n;
+    const int nk = static_cast<int>(n);
+    const float inv_norm = static_cast<float>(1.0 / norm_t);
+    for (auto& row : sd) {
+      float* v = row.data();
+      const float mean = Sum(v, nk) / static_cast<float>(nk);
+#pragma omp simd
+      for (int k = 0; k < nk; ++k) v[k] = (v[k] - mean) * inv_norm;
+    }
     cv::Matx66d H = cv::Matx66d::zeros();
     cv::Vec6d sd_t = cv::Vec6d::all(0);  // sd . t^, constant
-    for (size_t k = 0; k < n; ++k) {
-      const cv::Vec6d row = (cv::Vec6d(sd[k]) - mean_sd) * (1.0 / norm_t);
-      sd[k] = cv::Vec6f(row);
-      for (int a = 0; a < np; ++a) {
-        sd_t[a] += row[a] * t[k];
-        for (int c = 0; c <= a; ++c) H(a, c) += row[a] * row[c];
-      }
+    for (int a = 0; a < np; ++a) {
+      sd_t[a] = Dot(sd[a].data(), t.data(), nk);
+      for (int c = 0; c <= a; ++c) H(a, c) = Dot(sd[a].data(), sd[c].data(), nk);
     }
     for (int a = 0; a < np; ++a)
       for (int c = 0; c < a; ++c) H(c, a) = H(a, c);
@@ -179,7 +227,7 @@ struct Aligner {
     cv::Matx22f A = J;
     Moments m;
     for (int it = 0; it < o.iterations; ++it) {
-      if (!Measure(p1 + d, A, t, sd, textured ? np : 0, m)) return r;
+      if (!Measure(p1 + d, A, textured ? np : 0, w, m)) return r;
       if (m.flat) {
         if (it == 0) r.zncc = 0.0;  // a textured patch against a flat one: no correlation
         return r;
@@ -209,7 +257,7 @@ struct Aligner {
       if (std::hypot(step.x, step.y) < o.converged_px) break;
     }
     // Keep the move only if it raised the correlation.
-    if (!Measure(p1 + d, A, t, sd, 0, m) || m.flat || m.zncc <= *r.zncc) return r;
+    if (!Measure(p1 + d, A, 0, w, m) || m.flat || m.zncc <= *r.zncc) return r;
     r.moved = true;
     r.target = p1 + d;
     r.zncc = m.zncc;
@@ -243,11 +291,12 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
   std::vector<float> shift(n, -1.f);  // -1: kept
   std::vector<char> drop(n, 0);
   ParallelChunks(n, 16, [&](int64_t begin, int64_t end) {
+    Aligner::Scratch scratch(aligner.offsets.size());
     for (int64_t i = begin; i < end; ++i) {
       const cv::Matx22f J =
           jacobians.empty() || !options.affine ? cv::Matx22f::eye() : jacobians[i];
       const cv::Point2f p1 = matches.keypoints1[i];
-      const Aligner::Result r = aligner.Align(matches.keypoints0[i], p1, J);
+      const Aligner::Result r = aligner.Align(matches.keypoints0[i], p1, J, scratch);
       if (r.moved) {
         matches.keypoints1[i] = r.target;
         shift[i] = std::hypot(r.target.x - p1.x, r.target.y - p1.y);

@@ -67,6 +67,35 @@ TEST(AlignPatches, MovesPerturbedTargetsOntoTheTruthThroughTheLocalAffineMap) {
   EXPECT_FLOAT_EQ(m.keypoints0[0].x, 40.5f);
 }
 
+// A faint texture on a bright ground (a fifth of the contrast, on 0.75; still well above
+// min_contrast) aligns as the same texture at full contrast does: the correlation
+// ignores gain and bias, and the sums over a patch are taken on values centred on its mean,
+// so float arithmetic keeps their precision.
+TEST(AlignPatches, AlignsAFaintTextureOnABrightGroundAsAtFullContrast) {
+  const cv::Matx33d H(1, 0, 3.3, 0, 1, -2.6, 0, 0, 1);
+  const cv::Size size(320, 240);
+  const cv::Mat texture = testing::MakeTexturedImage(size, 7);
+  std::vector<cv::Point2f> truth;
+  const Matches input = PerturbedMatches(H, size, 1.5f, truth);
+  PatchAlignmentOptions o;
+  o.min_zncc = -1;
+  std::vector<Matches> aligned;
+  std::vector<PatchAlignmentStats> stats;
+  for (const double gain : {1.0, 0.2}) {
+    cv::Mat a;
+    texture.convertTo(a, CV_32F, gain / 255, gain == 1.0 ? 0.0 : 0.75);
+    Matches m = input;
+    stats.push_back(AlignPatches(a, testing::WarpImage(a, H, size), {}, m, o));
+    aligned.push_back(m);
+  }
+  EXPECT_GT(MedianError(input, truth), 0.7);
+  EXPECT_LT(MedianError(aligned[0], truth), 0.1);
+  EXPECT_LT(MedianError(aligned[1], truth), 0.1);
+  EXPECT_GT(stats[1].moved, 0.5 * static_cast<double>(input.size()));
+  EXPECT_NEAR(stats[1].moved, stats[0].moved, 2);
+  EXPECT_LT(MedianError(aligned[1], aligned[0].keypoints1), 0.01);
+}
+
 TEST(AlignPatches, EstimatingTheLinearMapRecoversTargetsAWrongJacobianBiases) {
   // Zoom 0.8 and a 14 degree rotation, but the matches' Jacobians say "identity" (a wrong
   // hypothesis): the shift alone aligns distorted patches, the 6-parameter fit the true ones.
