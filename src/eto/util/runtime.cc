@@ -37,6 +37,10 @@ void InitRuntime(int threads) {
     malloc_tuned = true;
   }
   SetNumThreads(threads);
+  // The load's first reading, so that the first pair's AdaptThreadsToLoad can already decide
+  // (else the first second runs at the full count beside a busy process, and then compiles
+  // every kernel again at the new one).
+  OthersBusyCores();
 }
 
 int NumThreads() { return at::get_num_threads(); }
@@ -106,6 +110,9 @@ double SelfTicks() {
   return in ? utime + stime : -1;
 }
 
+// The shortest interval a load reading spans, in seconds.
+constexpr double kMinLoadInterval = 0.2;
+
 double NowSeconds() {
   static const Timer since_start;
   return since_start.ElapsedMs() / 1000.0;
@@ -134,7 +141,10 @@ double OthersBusyCores() {
   static std::mutex mutex;
   static double last_wall = -1, last_busy = -1, last_self = -1;
   const std::lock_guard<std::mutex> lock(mutex);
-  const double wall = NowSeconds(), busy = BusyTicks(), self = SelfTicks();
+  const double wall = NowSeconds();
+  // /proc counts in ticks (10 ms): a shorter interval reads noise. Keep the baseline.
+  if (last_wall >= 0 && wall - last_wall < kMinLoadInterval) return -1;
+  const double busy = BusyTicks(), self = SelfTicks();
   const double tick = static_cast<double>(sysconf(_SC_CLK_TCK));
   double others = -1;
   if (last_wall >= 0 && busy >= 0 && self >= 0 && last_busy >= 0 && last_self >= 0 &&
@@ -150,14 +160,15 @@ void AdaptThreadsToLoad() {
   if (!adapt_to_load) return;
   static std::mutex mutex;
   static double last_decision = -1;
+  double others = -1;
   {
     const std::lock_guard<std::mutex> lock(mutex);
     const double now = NowSeconds();
     if (last_decision >= 0 && now - last_decision < 0.5) return;
+    others = OthersBusyCores();
+    if (others < 0) return;  // no reading yet, or too short an interval: a later call decides
     last_decision = now;
   }
-  const double others = OthersBusyCores();
-  if (others < 0) return;  // the first reading: the next call decides
   const int threads = ThreadsBesideLoad(RequestedThreads(), AvailableCores(), others);
   load_cap = threads;
   ApplyThreads(threads);

@@ -11,7 +11,8 @@ namespace eto {
 //    costs several times the compute in eager torch, and gives every thread the main arena
 //    (docs/ARCHITECTURE.md, threads and memory);
 //  * sets torch's intra-op thread count to `threads`, or to the number of cores when
-//    threads <= 0 (torch defaults to 1 here).
+//    threads <= 0 (torch defaults to 1 here);
+//  * takes the first reading of the machine's load (AdaptThreadsToLoad).
 void InitRuntime(int threads = 0);
 
 // The cores this process may run on (its CPU affinity), at least 1.
@@ -30,9 +31,10 @@ void SetNumThreads(int threads);
 // busy (rounded), at least 1 and at most `requested`.
 int ThreadsBesideLoad(int requested, int cores, double others_busy_cores);
 
-// Cores other processes kept busy over the interval since the previous call (/proc/stat over
-// this process's CPUs, less this process's own time); negative on the first call or where
-// /proc cannot be read.
+// Cores other processes kept busy over the interval since the previous reading (/proc/stat
+// over this process's CPUs, less this process's own time); negative on the first call, where
+// /proc cannot be read, and less than 0.2 s after the previous reading (which then stays the
+// start of the interval). InitRuntime takes the first reading.
 double OthersBusyCores();
 
 // Re-decides the thread count from the load of the last half second or more (cheap: two

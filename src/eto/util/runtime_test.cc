@@ -41,6 +41,18 @@ TEST(OthersBusyCores, DoesNotCountThisProcess) {
   EXPECT_GT(spins.load(), 0);
 }
 
+// A reading needs 0.2 s of interval: a call sooner reads nothing and keeps the interval's
+// start, so that the next call spans the whole of it.
+TEST(OthersBusyCores, NeedsAnIntervalOfAFifthOfASecond) {
+  std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  ASSERT_GE(OthersBusyCores(), 0.0) << "/proc/stat or /proc/self/stat unreadable";
+  EXPECT_LT(OthersBusyCores(), 0.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(120));
+  EXPECT_LT(OthersBusyCores(), 0.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(120));
+  EXPECT_GE(OthersBusyCores(), 0.0);  // 0.24 s since the reading the first call took
+}
+
 }  // namespace
 
 TEST(ParallelChunks, CoversTheRangeOnceOnEveryThread) {
