@@ -81,6 +81,10 @@ class Matcher:
         model: weights file for "eto"; None: the shipped model (`eto.default_model_path()`).
         device: "cpu", "cuda" or "cuda:N".
         threads: CPU threads for the whole process (capped at the cores); None leaves them.
+        fixed_threads: True keeps `threads`' count while other processes keep cores busy
+            (the same arithmetic in every run: the network's float rounding depends on the
+            count), False uses fewer then (the default policy, re-decided before each pair),
+            None leaves the process's policy; as the CLI's `--fixed-threads`.
         **options: any setting of `eto match --help-all`, by its key (`fine_threshold=0.1`,
             `rewarp="off"`, `view_search_scales=[1, 0.5]` or `**{"view_search.scales": ...}`);
             None restores a model setting to the file's own value.
@@ -90,7 +94,9 @@ class Matcher:
     """
 
     def __init__(self, method="eto", preset=None, model=None, device="cpu", threads=None,
-                 **options):
+                 fixed_threads=None, **options):
+        if fixed_threads is not None:
+            _eto.set_thread_adaptation(not fixed_threads)
         if threads is not None:
             _eto.set_threads(int(threads))
         assignments = [f"{_setting_key(k)}={_setting_value(v)}" for k, v in options.items()]

@@ -39,11 +39,15 @@ def test_the_api_a_user_sees():
 @pytest.mark.parametrize("method", ["eto", "sift"])
 def test_same_matches_as_the_cli_to_the_last_digit(tmp_path, method):
     out = tmp_path / "m.json"
-    threads = str(min(2, len(os.sched_getaffinity(0))))  # the same threads, the same arithmetic
-    subprocess.run([CLI, "--threads", threads, "match", GRAF1, GRAF3, "--method", method,
-                    "--out", str(out)], check=True, capture_output=True)
+    # The same threads, the same arithmetic: held, whatever else keeps the cores busy.
+    threads = str(min(2, len(os.sched_getaffinity(0))))
+    subprocess.run([CLI, "--threads", threads, "--fixed-threads", "match", GRAF1, GRAF3,
+                    "--method", method, "--out", str(out)], check=True, capture_output=True)
     cli = json.loads(out.read_text())
-    r = eto.Matcher(method=method, threads=int(threads)).match(GRAF1, GRAF3)
+    try:
+        r = eto.Matcher(method=method, threads=int(threads), fixed_threads=True).match(GRAF1, GRAF3)
+    finally:
+        eto._eto.set_thread_adaptation(True)  # the default policy for the later tests
     want = np.array(cli["matches"], np.float64).reshape(-1, 5)
     assert len(r) == cli["num_matches"] == len(want) > 100
     got = np.concatenate([r.keypoints0, r.keypoints1, r.confidence[:, None]], 1)

@@ -256,6 +256,7 @@ PYBIND11_MODULE(_eto, m) {
     g_threads = std::clamp(threads, 0, AvailableCores());
     SetNumThreads(g_threads);
   });
+  m.def("set_thread_adaptation", &SetThreadAdaptation);
   m.def("match_pairs", &MatchPairs);
   // The COLMAP export's keypoint merging and one-to-one selection, for eto.hloc.
   py::class_<batch::KeypointMerger>(m, "KeypointMerger")
