@@ -613,7 +613,11 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   const std::string d = testing::ScratchDir();
   const std::string common =
       fmt::format("--threads 1 match-pairs --method sift --images {} --sequential 2", Images());
-  ASSERT_EQ(RunEto(fmt::format("{0} --out {1}/all.db --viz {1}/viz", common, d)).status, 0);
+  const auto all = RunEto(fmt::format("{0} --out {1}/all.db --viz {1}/viz", common, d));
+  ASSERT_EQ(all.status, 0) << all.output;
+  // Where the time went, per pair: the method's stages, writing, the pictures.
+  for (const char* stage : {"ms a pair by stage:", "detect", "database", "pictures"})
+    EXPECT_NE(all.output.find(stage), std::string::npos) << stage << "\n" << all.output;
   EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols,
             480);  // both images side by side
   std::string inputs;

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "eto/io/image_io.h"
+#include "eto/util/profile.h"
 #include "eto/matching/factory.h"
 #include "eto/model/weights_header.h"
 #include "eto/io/visualize.h"
@@ -141,10 +142,14 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
   FeatureCache cache(options.cache_bytes);
   std::set<std::string> recorded;
   for (const auto& im : db.Images()) recorded.insert(im.name);
+  Profile profile;
+  ProfileScope scope(profile);
   const auto features_of = [&](const std::string& name) {
     if (auto f = cache.Find(name)) return f;
     const std::string path = (std::filesystem::path(options.images_dir) / name).string();
+    StageTimer decode("decode");
     const cv::Mat image = LoadImage(path);
+    decode.Stop();
     auto f = matcher.Extract(image);
     if (!recorded.count(name)) {
       db.AddImage({name, image.cols, image.rows});
@@ -160,8 +165,12 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     const auto f0 = features_of(todo[i].name0);
     const auto f1 = features_of(todo[i].name1);
     const Matches m = matcher.MatchFeatures(*f0, *f1);
+    StageTimer write("database");
     db.AddPair(todo[i], m);
+    write.Stop();
+    StageTimer draw("pictures");
     if (!options.viz_dir.empty()) DrawPair(options.viz_dir, todo[i], *f0, *f1, m);
+    draw.Stop();
     ++summary.matched;
     summary.matches += m.size();
     if (bar) bar->Update(i + 1, fmt::format("{} matches", m.size()));
@@ -170,6 +179,7 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
   summary.cache_hits = cache.hits();
   summary.cache_misses = cache.misses();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.stage_ms = profile.ms;
   return summary;
 }
 

@@ -12,6 +12,7 @@
 #include "eto/batch/match_database.h"
 #include "eto/batch/pair_list.h"
 #include "eto/matching/matcher.h"
+#include "eto/util/profile.h"
 
 namespace eto::batch {
 
@@ -51,6 +52,10 @@ struct MatchPairsSummary {
   size_t matches = 0;    // correspondences written by this run
   double seconds = 0;
   size_t cache_hits = 0, cache_misses = 0;
+  // Where the time went (eto/util/profile.h): decode, the matcher's stages (the backbone once
+  // per image the cache misses), database (writing each pair), pictures (--viz); ms summed
+  // over the run.
+  StageTimes stage_ms;
 };
 
 // A text that identifies how `options` make matches: the method, the resize, for eto the

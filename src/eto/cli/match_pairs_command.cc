@@ -127,6 +127,12 @@ void RunMatchPairs(const MatchPairsArgs& a) {
         s.requested, shard.IsWhole() ? "" : fmt::format(" in shard {}", a.shard), names.size(),
         s.matched, s.matches, s.seconds, s.matched ? 1000 * s.seconds / s.matched : 0.0, s.skipped,
         s.cache_hits, s.cache_misses, a.out);
+    if (s.matched) {
+      std::string stages;
+      for (const auto& [stage, ms] : s.stage_ms)
+        if (ms >= 0.05 * s.matched) stages += fmt::format(", {} {:.1f}", stage, ms / s.matched);
+      fmt::print("ms a pair by stage{}\n", stages.empty() ? ": -" : ":" + stages.substr(1));
+    }
     // A shard holds part of the pairs: its COLMAP tables come from `eto merge`.
     if (shard.IsWhole()) WriteColmap(db, a.colmap);
   });
