@@ -167,8 +167,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
         pairs: "exhaustive", an int k (each image with its k successors), a pairs file
             (two names a line), or a list of (name0, name1).
         out_db: the database to create or resume.
-        matcher: an eto.Matcher (default: eto.Matcher(preset="fast"), as `eto match-pairs`);
-            its view search does not apply here.
+        matcher: an eto.Matcher (default: the fast preset with match-pairs' own settings,
+            align.min_zncc=0.6, as `eto match-pairs`); its view search does not apply here.
         force: write into an existing database eto did not make.
         colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end.
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and
@@ -180,7 +180,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
     Returns:
         {"requested", "matched", "skipped", "matches", "seconds"}.
     """
-    matcher = matcher or Matcher(preset="fast")
+    matcher = matcher or Matcher(preset="fast",
+                                 **dict(s.split("=", 1) for s in _eto.batch_settings()))
     if not isinstance(pairs, (str, int)) and not isinstance(pairs, os.PathLike):
         pairs = [(str(a), str(b)) for a, b in pairs]
     elif isinstance(pairs, os.PathLike):

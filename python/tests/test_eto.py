@@ -236,6 +236,14 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
         con.commit()
         con.close()
         eto.match_pairs(images, "exhaustive", tmp_path / "other.db", matcher=sift)
+    # The default matcher is match-pairs': the fast preset with its batch settings on top.
+    default = eto.match_pairs(images, [("graf1.png", "graf3.png")], tmp_path / "eto.db",
+                              colmap=False)
+    assert default["matched"] == 1
+    con = sqlite3.connect(tmp_path / "eto.db")
+    (record,), = con.execute("SELECT value FROM eto_meta WHERE key = 'matcher'")
+    con.close()
+    assert record.startswith("method=eto") and ",zncc:0.6," in record, record
     pairs = eto.read_database(tmp_path / "db.db")
     assert len(pairs) == 3
     direct = sift.match(images / "graf1.png", images / "graf3.png")

@@ -657,6 +657,31 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   EXPECT_EQ(RunEto(fmt::format("{} --exhaustive --out {}/y.db", common, d)).status, 2);
 }
 
+// match-pairs applies its batch settings (BatchSettings) on top of its preset, and the
+// user's --config and --set after them; the database's matcher record says which applied.
+TEST_F(MatchPairsCli, BatchSettingsGoOnTopOfThePresetBeforeTheUsersOwn) {
+  const std::string d = testing::ScratchDir();
+  const auto names = ListImages(Images());
+  WriteFileAtomic(d + "/pairs.txt", names[0] + " " + names[1] + "\n");
+  WriteFileAtomic(d + "/c.json", "{\"align.min_zncc\": 0.45}");
+  const auto zncc = [&](const std::string& flags, const std::string& db) {
+    const auto r = RunEto(fmt::format(
+        "--threads 2 match-pairs --images {0} --pairs {1}/pairs.txt --out {1}/{2} --no-colmap {3}",
+        Images(), d, db, flags));
+    EXPECT_EQ(r.status, 0) << r.output;
+    SQLite::Database sql(d + "/" + db);
+    const std::string matcher =
+        sql.execAndGet("SELECT value FROM eto_meta WHERE key = 'matcher'").getString();
+    const size_t at = matcher.find(",zncc:");
+    return at == std::string::npos ? std::string("none")
+                                   : matcher.substr(at + 6, matcher.find(',', at + 1) - at - 6);
+  };
+  EXPECT_EQ(zncc("", "a.db"), "0.6");
+  EXPECT_EQ(zncc("--set align.min_zncc=0.3", "b.db"), "0.3");
+  EXPECT_EQ(zncc(fmt::format("--config {}/c.json", d), "c.db"), "0.45");
+  EXPECT_EQ(BatchSettings(), std::vector<std::string>{"align.min_zncc=0.6"});
+}
+
 TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {
   ASSERT_EQ(RunShell("command -v colmap").status, 0)
       << "colmap is not installed: run scripts/setup.sh --tests (as root)";

@@ -109,6 +109,11 @@ std::string MatcherSignature(const MatcherOptions& o) {
   return s;
 }
 
+const std::vector<std::string>& BatchSettings() {
+  static const std::vector<std::string> settings = {"align.min_zncc=0.6"};
+  return settings;
+}
+
 void CheckBatchOptions(const MatcherOptions& options) {
   const ViewSearchOptions& views = options.view_search;
   ETO_REQUIRE(views.use != StageUse::kOn || !views.HasViews(),

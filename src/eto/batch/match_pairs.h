@@ -58,6 +58,13 @@ struct MatchPairsSummary {
   StageTimes stage_ms;
 };
 
+// Settings (`KEY=VALUE`, as `--set`) that batch matching applies on top of its preset and
+// before the user's own: eto's patch alignment drops matches whose patches correlate under
+// 0.6 after alignment (fast's 0.3), chosen on a training scene's video frames and confirmed on
+// a held-apart one (docs/EXPERIMENTS.md): the mapper's time and error fall with the
+// imprecise matches.
+const std::vector<std::string>& BatchSettings();
+
 // A text that identifies how `options` make matches: the method, the resize, for eto the
 // model by the checksum of its tensors (the shipped one when no path is given) and every
 // inference setting in effect (the options' or the file's own), the stages' settings; a

@@ -32,6 +32,8 @@ struct MatcherFlags {
   std::string method = "eto", preset = "default", model, device = "cpu", dtype = "f32";
   std::vector<std::string> sets;
   std::string config;
+  // The command's own settings on top of the preset, before --config and --set.
+  std::vector<std::string> command_sets;
   // --time-budget-ms (< 0: the preset's, which is no limit).
   double time_budget_ms = -1;
   // The text of --resize (AddResizeFlag; empty: the preset's).

@@ -13,9 +13,14 @@ void AddMatcherFlags(CLI::App* cmd, MatcherFlags& flags, const std::string& meth
       ->capture_default_str();
   std::vector<std::string> presets;
   for (const auto& p : MatcherPresets()) presets.push_back(p.name);
+  const std::string own =
+      flags.command_sets.empty()
+          ? ""
+          : fmt::format("; this command sets {} on top of it, before --config and --set",
+                        fmt::join(flags.command_sets, " "));
   cmd->add_option("--preset", flags.preset,
-                  fmt::format("pipeline preset: {} (`--help-all` says what each runs)",
-                              fmt::join(presets, ", ")))
+                  fmt::format("pipeline preset: {} (`--help-all` says what each runs){}",
+                              fmt::join(presets, ", "), own))
       ->capture_default_str();
   cmd->add_option(
       "--model", flags.model,
@@ -58,6 +63,7 @@ MatcherOptions MatcherFromFlags(const MatcherFlags& flags) {
   o.dtype = flags.dtype;
   if (!flags.resize.empty()) o.resize = ResizeOptions::Parse(flags.resize);
   if (flags.time_budget_ms >= 0) o.time_budget_ms = flags.time_budget_ms;
+  for (const auto& assignment : flags.command_sets) ApplyMatcherSetting(o, assignment);
   if (!flags.config.empty())
     ApplyMatcherSettingsJson(o, ReadFile(flags.config, "settings file"),
                              fmt::format("settings file '{}'", flags.config));

@@ -243,8 +243,9 @@ void AddMatchPairsCommand(CLI::App& app) {
       ->capture_default_str();
   args->matcher.resize = MatcherOptions{}.resize.ToString();
   // One pass a pair: for video and SfM the rewarp's second pass costs more time than the
-  // mapper gains from it (docs/EXPERIMENTS.md).
+  // mapper gains from it; and the batch settings on top (BatchSettings; docs/EXPERIMENTS.md).
   args->matcher.preset = "fast";
+  args->matcher.command_sets = BatchSettings();
   AddMatcherFlags(cmd, args->matcher, "matching method");
   AddResizeFlag(cmd, args->matcher);
   AddColmapFlags(cmd, args->colmap);

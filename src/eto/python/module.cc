@@ -258,6 +258,7 @@ PYBIND11_MODULE(_eto, m) {
   });
   m.def("set_thread_adaptation", &SetThreadAdaptation);
   m.def("match_pairs", &MatchPairs);
+  m.def("batch_settings", &batch::BatchSettings);
   // The COLMAP export's keypoint merging and one-to-one selection, for eto.hloc.
   py::class_<batch::KeypointMerger>(m, "KeypointMerger")
       .def(py::init<double>())
