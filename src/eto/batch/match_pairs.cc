@@ -173,9 +173,10 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     StageTimer write("database");
     db.AddPair(todo[i], m);
     write.Stop();
-    StageTimer draw("pictures");
-    if (!options.viz_dir.empty()) DrawPair(options.viz_dir, todo[i], *f0, *f1, m);
-    draw.Stop();
+    if (!options.viz_dir.empty()) {
+      StageTimer draw("pictures");
+      DrawPair(options.viz_dir, todo[i], *f0, *f1, m);
+    }
     ++summary.matched;
     summary.matches += m.size();
     if (bar) bar->Update(i + 1, fmt::format("{} matches", m.size()));

@@ -4,12 +4,15 @@
 // eto export-matches DB --out FILE.jsonl
 #include <SQLiteCpp/Exception.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <unistd.h>
 
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "eto/batch/colmap_export.h"
 #include "eto/batch/match_database.h"
@@ -128,10 +131,12 @@ void RunMatchPairs(const MatchPairsArgs& a) {
         s.matched, s.matches, s.seconds, s.matched ? 1000 * s.seconds / s.matched : 0.0, s.skipped,
         s.cache_hits, s.cache_misses, a.out);
     if (s.matched) {
-      std::string stages;
+      std::vector<std::string> stages;
       for (const auto& [stage, ms] : s.stage_ms)
-        if (ms >= 0.05 * s.matched) stages += fmt::format(", {} {:.1f}", stage, ms / s.matched);
-      fmt::print("ms a pair by stage{}\n", stages.empty() ? ": -" : ":" + stages.substr(1));
+        if (ms >= 0.05 * s.matched)
+          stages.push_back(fmt::format("{} {:.1f}", stage, ms / s.matched));
+      fmt::print("ms a pair by stage: {}\n",
+                 stages.empty() ? "-" : fmt::format("{}", fmt::join(stages, ", ")));
     }
     // A shard holds part of the pairs: its COLMAP tables come from `eto merge`.
     if (shard.IsWhole()) WriteColmap(db, a.colmap);
