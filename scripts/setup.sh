@@ -8,6 +8,7 @@ set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libtorch-dev libopenblas0-openmp libgloo-dev libdnnl-dev
+  ocl-icd-opencl-dev  # oneDNN's CMake config looks for OpenCL (libdnnl-dev only recommends it)
   libopencv-dev opencv-doc
   libeigen3-dev
   libgtest-dev libgmock-dev
