@@ -16,6 +16,13 @@
 #               --merge-radius 1": match once, then write COLMAP's tables once per set (its
 #               time added to the matching time) and run the mapper RUNS times on each; one
 #               side per set, named by its flags [""]
+#   SEEDS       perturbed databases per side [0]: after the RUNS runs on a database, the mapper
+#               runs once on each of SEEDS copies of it with a random DROP % of its verified
+#               matches left out (seeds 1..SEEDS; rows "seed S"). Repeated runs on one
+#               database agree within about a second, but such a perturbation can move eto's
+#               mapper time by half and its registered images by half (docs/MATCH_PAIRS.md):
+#               compare designs over seeds, not over runs
+#   DROP        percent of each verified pair's matches a perturbed copy leaves out [3]
 #   SINGLE_CAMERA  1: one camera for all images (video), 0: one per image [1]
 #   ETO_BIN     the eto binary [build/eto]
 set -euo pipefail
@@ -25,7 +32,10 @@ images=$(realpath "$1")
 out=$(realpath -m "${2:-runs/bench-reconstruction}")
 pairs=${PAIRS:-sequential 5} runs=${RUNS:-3} threads=${THREADS:-2}
 eto_flags=${ETO_FLAGS:-} single=${SINGLE_CAMERA:-1} eto=${ETO_BIN:-build/eto}
-tables=${TABLES:-}
+tables=${TABLES:-} seeds=${SEEDS:-0} drop=${DROP:-3}
+[[ $seeds =~ ^[0-9]+$ ]] || { echo "SEEDS must be a count, got '$seeds'" >&2; exit 2; }
+[[ $drop =~ ^[0-9]+(\.[0-9]+)?$ ]] && awk -v d="$drop" 'BEGIN { exit !(d < 100) }' ||
+  { echo "DROP must be a percent under 100, got '$drop'" >&2; exit 2; }
 [[ -d $images ]] || { echo "$images is not a folder of images" >&2; exit 2; }
 [[ -x $eto ]] || { echo "$eto not found: run scripts/build.sh first" >&2; exit 1; }
 command -v colmap >/dev/null || { echo "colmap not found: apt-get install colmap" >&2; exit 1; }
@@ -62,20 +72,45 @@ model_stats() {  # SPARSE_DIR
   echo "$best $models"
 }
 
+# A copy of a database with a random share of each verified pair's matches left out.
+perturb() {  # DATABASE OUT PERCENT SEED
+  python3 - "$@" <<'EOF'
+import random, shutil, sqlite3, struct, sys
+src, dst, percent, seed = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+shutil.copyfile(src, dst)
+c = sqlite3.connect(dst)
+rng = random.Random(seed)
+for pair_id, rows, data in c.execute(
+        "SELECT pair_id, rows, data FROM two_view_geometries WHERE rows > 0").fetchall():
+    ids = struct.unpack(f"<{2 * rows}I", data)
+    kept = [ids[2 * r:2 * r + 2] for r in range(rows) if rng.random() * 100 >= percent]
+    c.execute("UPDATE two_view_geometries SET rows = ?, data = ? WHERE pair_id = ?",
+              (len(kept), struct.pack(f"<{2 * len(kept)}I", *(i for k in kept for i in k)),
+               pair_id))
+c.commit()
+EOF
+}
+
 rows=()
+mapper_run() {  # SIDE DATABASE MATCH_SECONDS LABEL
+  local side=$1 db=$2 match_s=$3 label=$4 t0 t1 map_s
+  mkdir -p "$out/$side/sparse-$label"
+  log "$side: mapper, $label"
+  t0=$(now)
+  # A mapper that finds no initial pair exits non-zero: a row with nothing registered.
+  colmap mapper --database_path "$db" --image_path "$images" --output_path "$out/$side/sparse-$label" \
+    --Mapper.num_threads "$threads" >"$out/$side/mapper-$label.log" 2>&1 || true
+  t1=$(now)
+  map_s=$(seconds "$t0" "$t1")
+  read -r reg pts err models <<<"$(model_stats "$out/$side/sparse-$label")"
+  rows+=("| $side | ${label/-/ } | $match_s | $map_s | $(sum "$match_s" "$map_s") | $reg | $models | $pts | $err |")
+}
 mapper_runs() {  # SIDE DATABASE MATCH_SECONDS
-  local side=$1 db=$2 match_s=$3 r t0 t1 map_s
-  for ((r = 1; r <= runs; ++r)); do
-    mkdir -p "$out/$side/sparse$r"
-    log "$side: mapper run $r"
-    t0=$(now)
-    # A mapper that finds no initial pair exits non-zero: a row with nothing registered.
-    colmap mapper --database_path "$db" --image_path "$images" --output_path "$out/$side/sparse$r" \
-      --Mapper.num_threads "$threads" >"$out/$side/mapper$r.log" 2>&1 || true
-    t1=$(now)
-    map_s=$(seconds "$t0" "$t1")
-    read -r reg pts err models <<<"$(model_stats "$out/$side/sparse$r")"
-    rows+=("| $side | $r | $match_s | $map_s | $(sum "$match_s" "$map_s") | $reg | $models | $pts | $err |")
+  local side=$1 db=$2 match_s=$3 r
+  for ((r = 1; r <= runs; ++r)); do mapper_run "$side" "$db" "$match_s" "$r"; done
+  for ((r = 1; r <= seeds; ++r)); do
+    perturb "$db" "$out/$side/perturbed$r.db" "$drop" "$r"
+    mapper_run "$side" "$out/$side/perturbed$r.db" "$match_s" "seed-$r"
   done
 }
 

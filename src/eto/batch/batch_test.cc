@@ -724,12 +724,27 @@ TEST_F(MatchPairsCli, ReconstructionBenchmarkPrintsBothPipelines) {
   ASSERT_EQ(RunShell("command -v colmap").status, 0)
       << "colmap is not installed: run scripts/setup.sh --tests (as root)";
   const std::string d = testing::ScratchDir();
-  const auto r = RunShell(
-      fmt::format("RUNS=1 THREADS=1 PAIRS=exhaustive ETO_BIN={} ETO_FLAGS='--max-keypoints 1500' "
-                  "{}/scripts/bench-reconstruction.sh {} {}/bench 2>&1",
-                  ETO_CLI_PATH, ETO_SOURCE_DIR, Images(), d));
+  const auto r =
+      RunShell(fmt::format("RUNS=1 SEEDS=1 DROP=20 THREADS=1 PAIRS=exhaustive ETO_BIN={} "
+                           "ETO_FLAGS='--max-keypoints 1500' {}/scripts/bench-reconstruction.sh {} "
+                           "{}/bench 2>&1",
+                           ETO_CLI_PATH, ETO_SOURCE_DIR, Images(), d));
   ASSERT_EQ(r.status, 0) << r.output;
   const std::string table = ReadFile(d + "/bench/table.md", "table.md");
+  // The perturbed copy holds about 80 % of the database's verified matches.
+  const auto verified = [](const std::string& db) {
+    return std::stol(RunShell(fmt::format("python3 -c \"import sqlite3; print(sqlite3.connect("
+                                          "'{}').execute('SELECT SUM(rows) FROM "
+                                          "two_view_geometries').fetchone()[0])\"",
+                                          db))
+                         .output);
+  };
+  const long all = verified(d + "/bench/eto/database.db");
+  const long kept = verified(d + "/bench/eto/perturbed1.db");
+  EXPECT_GT(kept, 0.7 * all);
+  EXPECT_LT(kept, 0.9 * all);
+  for (const char* side : {"colmap", "eto"})
+    EXPECT_NE(table.find(fmt::format("| {} | seed 1 |", side)), std::string::npos) << table;
   for (const char* side : {"colmap", "eto"}) {
     // | side | 1 | match s | mapper s | total s | registered | models | points | error |
     const size_t at = table.find(fmt::format("| {} | 1 |", side));
