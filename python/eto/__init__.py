@@ -168,7 +168,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
             (two names a line), or a list of (name0, name1).
         out_db: the database to create or resume.
         matcher: an eto.Matcher (default: the fast preset with match-pairs' own settings,
-            align.min_zncc=0.6, as `eto match-pairs`); its view search does not apply here.
+            align.min_zncc=0.6 and align.keep_unaligned=false, as `eto match-pairs`); its
+            view search does not apply here.
         force: write into an existing database eto did not make.
         colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end.
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and

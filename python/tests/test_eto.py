@@ -244,6 +244,7 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     (record,), = con.execute("SELECT value FROM eto_meta WHERE key = 'matcher'")
     con.close()
     assert record.startswith("method=eto") and ",zncc:0.6," in record, record
+    assert ",drop_unaligned" in record, record
     pairs = eto.read_database(tmp_path / "db.db")
     assert len(pairs) == 3
     direct = sift.match(images / "graf1.png", images / "graf3.png")

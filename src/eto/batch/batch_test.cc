@@ -679,7 +679,16 @@ TEST_F(MatchPairsCli, BatchSettingsGoOnTopOfThePresetBeforeTheUsersOwn) {
   EXPECT_EQ(zncc("", "a.db"), "0.6");
   EXPECT_EQ(zncc("--set align.min_zncc=0.3", "b.db"), "0.3");
   EXPECT_EQ(zncc(fmt::format("--config {}/c.json", d), "c.db"), "0.45");
-  EXPECT_EQ(BatchSettings(), std::vector<std::string>{"align.min_zncc=0.6"});
+  EXPECT_EQ(BatchSettings(),
+            (std::vector<std::string>{"align.min_zncc=0.6", "align.keep_unaligned=false"}));
+  // The unaligned matches are dropped unless the user keeps them.
+  const auto record = [&](const std::string& db) {
+    SQLite::Database sql(d + "/" + db);
+    return sql.execAndGet("SELECT value FROM eto_meta WHERE key = 'matcher'").getString();
+  };
+  EXPECT_NE(record("a.db").find(",drop_unaligned"), std::string::npos) << record("a.db");
+  EXPECT_EQ(zncc("--set align.keep_unaligned=true", "d.db"), "0.6");
+  EXPECT_EQ(record("d.db").find(",drop_unaligned"), std::string::npos) << record("d.db");
 }
 
 TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {

@@ -100,6 +100,8 @@ std::string MatcherSignature(const MatcherOptions& o) {
       s += fmt::format(",step:{},fit_map:{},damping:{},max_map_change:{},converged:{}",
                        a.sample_step, a.estimate_affine, a.affine_damping, a.max_affine_change,
                        a.converged_px);
+      // Recorded only when off, so that databases made before the setting existed resume.
+      if (!a.keep_unaligned) s += ",drop_unaligned";
     }
   } else {
     s += fmt::format(" max_features={} ratio={} orb_ratio={} cross_check={}", o.max_features,
@@ -110,7 +112,8 @@ std::string MatcherSignature(const MatcherOptions& o) {
 }
 
 const std::vector<std::string>& BatchSettings() {
-  static const std::vector<std::string> settings = {"align.min_zncc=0.6"};
+  static const std::vector<std::string> settings = {"align.min_zncc=0.6",
+                                                    "align.keep_unaligned=false"};
   return settings;
 }
 

@@ -301,7 +301,7 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
         matches.keypoints1[i] = r.target;
         shift[i] = std::hypot(r.target.x - p1.x, r.target.y - p1.y);
       }
-      drop[i] = r.zncc && *r.zncc < options.min_zncc;
+      drop[i] = (r.zncc && *r.zncc < options.min_zncc) || (!r.moved && !options.keep_unaligned);
     }
   });
   double total = 0;

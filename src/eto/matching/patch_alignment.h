@@ -40,6 +40,11 @@ struct PatchAlignmentOptions {
   // Matches whose patches correlate less than this (ZNCC in [-1, 1], after alignment; image
   // 0's patch not flat) are dropped as wrong; -1 drops none.
   double min_zncc = 0.3;
+  // Matches whose target alignment left where it was (no texture, no gain in correlation,
+  // moved too far, near the border) stay with the network's target (true), or are dropped
+  // (false): for batch matching into an SfM model, where a match's precision counts more
+  // than the match count.
+  bool keep_unaligned = true;
   // Sample image 1's patch through each match's Jacobian (false: the identity for all).
   bool affine = true;
   // Estimate the local linear map too (Gauss-Newton on 6 parameters, starting at the
@@ -55,16 +60,16 @@ struct PatchAlignmentOptions {
 
 // What AlignPatches did.
 struct PatchAlignmentStats {
-  int moved = 0;             // targets moved
-  int kept = 0;              // targets left where they were (no gain, too far, no texture, border)
-  int dropped = 0;           // matches removed (min_zncc), of the moved and kept ones
+  int moved = 0;    // targets moved
+  int kept = 0;     // targets left where they were (no gain, too far, no texture, border)
+  int dropped = 0;  // matches removed (min_zncc, keep_unaligned), of the moved and kept ones
   double mean_shift_px = 0;  // mean |move| of the moved ones
 };
 
 // image0, image1: the images the matches' coordinates refer to (8-bit or float, 1 or 3
 // channels; converted to gray). jacobians[i]: d(x1)/d(x0) at match i (empty: the identity
 // for every match). Moves matches.keypoints1 in place (keypoints0 stay) and removes the
-// matches min_zncc drops.
+// matches min_zncc and keep_unaligned drop.
 PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
                                  const std::vector<cv::Matx22f>& jacobians, Matches& matches,
                                  const PatchAlignmentOptions& options = {});

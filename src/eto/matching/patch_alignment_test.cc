@@ -160,6 +160,37 @@ TEST(AlignPatches, LeavesUntexturedPatchesAndBordersAlone) {
   EXPECT_EQ(AlignPatches(flat, flat, {}, none).kept, 0);
 }
 
+// keep_unaligned false drops what alignment left where it was (a flat half of the image, the
+// border) and keeps exactly the matches it moved, where it moved them.
+TEST(AlignPatches, DropsTheUnalignedMatchesWhenAsked) {
+  const cv::Matx33d H(1, 0, 2.4, 0, 1, -1.7, 0, 0, 1);
+  const cv::Size size(320, 240);
+  cv::Mat a = testing::MakeTexturedImage(size, 6);
+  a(cv::Rect(160, 0, 160, 240)).setTo(cv::Scalar::all(128));  // the right half flat
+  const cv::Mat b = testing::WarpImage(a, H, size);
+  std::vector<cv::Point2f> truth;
+  const Matches all = PerturbedMatches(H, size, 1.0f, truth);
+  PatchAlignmentOptions o;
+  o.min_zncc = -1;
+  Matches kept = all;
+  const PatchAlignmentStats by_default = AlignPatches(a, b, {}, kept, o);
+  ASSERT_EQ(kept.size(), all.size());
+  ASSERT_GT(by_default.kept, 0);
+  ASSERT_GT(by_default.moved, 0);
+  Matches moved;
+  for (size_t i = 0; i < all.size(); ++i)
+    if (kept.keypoints1[i] != all.keypoints1[i])
+      moved.Add(kept.keypoints0[i], kept.keypoints1[i], kept.confidence[i]);
+  o.keep_unaligned = false;
+  Matches dropped = all;
+  const PatchAlignmentStats s = AlignPatches(a, b, {}, dropped, o);
+  EXPECT_EQ(s.dropped, by_default.kept);
+  EXPECT_EQ(s.moved, by_default.moved);
+  EXPECT_EQ(dropped.keypoints0, moved.keypoints0);
+  EXPECT_EQ(dropped.keypoints1, moved.keypoints1);
+  for (const auto& p : dropped.keypoints0) EXPECT_LT(p.x, 160.f + o.radius);  // on the texture
+}
+
 TEST(AlignPatches, RejectsBadInput) {
   const cv::Mat a = testing::MakeTexturedImage({64, 64}, 1);
   Matches m;

@@ -117,6 +117,9 @@ const std::vector<MatcherSetting>& MatcherSettings() {
           "patches with a smaller intensity deviation (0-1 scale) keep the network's target"),
       ETO_NUMBER("align.min_zncc", alignment.min_zncc, double,
                  "drop matches whose aligned patches correlate less (ZNCC; -1: keep all)"),
+      ETO_BOOL("align.keep_unaligned", alignment.keep_unaligned,
+               "keep the matches alignment leaves where they were, at the network's target "
+               "(false: drop them)"),
       ETO_BOOL("align.affine", alignment.affine,
                "sample image 1's patch through the match's hypothesis (false: unwarped)"),
       ETO_BOOL(
