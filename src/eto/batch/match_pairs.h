@@ -61,9 +61,9 @@ struct MatchPairsSummary {
 // Settings (`KEY=VALUE`, as `--set`) that batch matching applies on top of its preset and
 // before the user's own: eto's patch alignment drops matches whose patches correlate under
 // 0.6 after alignment (fast's 0.3), and the matches it could not align, which keep the
-// network's target (fast keeps them). Each chosen on training scenes' video frames and
-// confirmed on a held-apart one (docs/EXPERIMENTS.md): the mapper's time and error fall with
-// the imprecise matches.
+// network's target, whatever the preset (fast drops them too). Each chosen on training
+// scenes' video frames and confirmed on a held-apart one (docs/EXPERIMENTS.md): the mapper's
+// time and error fall with the imprecise matches.
 const std::vector<std::string>& BatchSettings();
 
 // A text that identifies how `options` make matches: the method, the resize, for eto the

@@ -111,6 +111,33 @@ TEST(DefaultMatcher, ReproducesTheRecordedGrafMatches) { ExpectRecordedGrafMatch
 TEST(SiftMatcher, ReproducesTheRecordedGrafMatches) { ExpectRecordedGrafMatches("sift"); }
 
 // The shipped weights are the release artifact its checksum file names.
+// The fast preset drops the matches patch alignment cannot move (posed validation AUC@10
+// +5.4, docs/EXPERIMENTS.md); the presets with view search keep them. On a generated warp
+// every match fast returns lies on the truth.
+TEST(Presets, FastDropsTheMatchesAlignmentCannotMove) {
+  EXPECT_FALSE(MatcherOptions::FromPreset("fast").alignment.keep_unaligned);
+  for (const char* name : {"default", "accurate", "pose"})
+    EXPECT_TRUE(MatcherOptions::FromPreset(name).alignment.keep_unaligned) << name;
+  const cv::Matx33d H(0.95, -0.06, 14.0, 0.05, 0.97, 6.0, 2e-5, -1e-5, 1.0);
+  const cv::Mat a = testing::MakeTexturedImage({320, 256}, 12);
+  const cv::Mat b = testing::WarpImage(a, H, a.size());
+  size_t counts[2] = {0, 0}, far[2] = {0, 0};
+  for (int keep = 0; keep < 2; ++keep) {
+    MatcherOptions o = MatcherOptions::FromPreset("fast");
+    o.alignment.keep_unaligned = keep == 1;
+    const Matches m = CreateMatcher(o)->Match(a, b);
+    counts[keep] = m.size();
+    for (size_t i = 0; i < m.size(); ++i) {
+      const cv::Vec3d q = H * cv::Vec3d(m.keypoints0[i].x, m.keypoints0[i].y, 1.0);
+      const cv::Point2f truth(static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2]));
+      far[keep] += cv::norm(m.keypoints1[i] - truth) > 0.5;
+    }
+  }
+  EXPECT_GT(counts[0], 200u);
+  EXPECT_LE(counts[0], counts[1]);
+  EXPECT_LE(far[0], counts[0] / 50) << far[1] << " of " << counts[1] << " when kept";
+}
+
 TEST(DefaultMatcher, ShippedModelMatchesItsChecksum) {
   const auto r =
       testing::RunShell(std::string("cd ") + ETO_SOURCE_DIR +

@@ -42,8 +42,8 @@ struct PatchAlignmentOptions {
   double min_zncc = 0.3;
   // Matches whose target alignment left where it was (no texture, no gain in correlation,
   // moved too far, near the border) stay with the network's target (true), or are dropped
-  // (false): for batch matching into an SfM model, where a match's precision counts more
-  // than the match count.
+  // (false: the fast preset and batch matching, where the precision of the matches left
+  // counts more than the ones dropped; docs/EXPERIMENTS.md).
   bool keep_unaligned = true;
   // Sample image 1's patch through each match's Jacobian (false: the identity for all).
   bool affine = true;

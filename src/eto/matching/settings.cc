@@ -229,7 +229,9 @@ void ApplyMatcherSettingsJson(MatcherOptions& options, const std::string& json_t
 
 const std::vector<MatcherPreset>& MatcherPresets() {
   static const std::vector<MatcherPreset> presets = {
-      {"fast", "one network pass with patch alignment: no view search, no rewarp"},
+      {"fast",
+       "one network pass with patch alignment, dropping the matches it cannot align: no view "
+       "search, no rewarp"},
       {"default",
        "one pass, then view search and rewarp where the first pass does not explain the pair"},
       {"accurate",
@@ -246,6 +248,9 @@ MatcherOptions MatcherOptions::FromPreset(const std::string& name) {
   if (name == "fast") {
     o.view_search.use = StageUse::kOff;
     o.rewarp.use = StageUse::kOff;
+    // Posed validation AUC@10 +5.4 (paired bootstrap 5th percentile +1.9), and a tenth faster
+    // (docs/EXPERIMENTS.md).
+    o.alignment.keep_unaligned = false;
   } else if (name == "accurate") {
     o.view_search.tilts = {1, 4, 0.25};
     o.view_search.tilt_directions = {0, 45, 90, 135};
