@@ -664,14 +664,17 @@ TEST_F(MatchPairsCli, BatchSettingsGoOnTopOfThePresetBeforeTheUsersOwn) {
   const auto names = ListImages(Images());
   WriteFileAtomic(d + "/pairs.txt", names[0] + " " + names[1] + "\n");
   WriteFileAtomic(d + "/c.json", "{\"align.min_zncc\": 0.45}");
-  const auto zncc = [&](const std::string& flags, const std::string& db) {
+  // Matches into `db` with `flags`; the database's matcher record.
+  const auto record = [&](const std::string& flags, const std::string& db) {
     const auto r = RunEto(fmt::format(
         "--threads 2 match-pairs --images {0} --pairs {1}/pairs.txt --out {1}/{2} --no-colmap {3}",
         Images(), d, db, flags));
     EXPECT_EQ(r.status, 0) << r.output;
     SQLite::Database sql(d + "/" + db);
-    const std::string matcher =
-        sql.execAndGet("SELECT value FROM eto_meta WHERE key = 'matcher'").getString();
+    return sql.execAndGet("SELECT value FROM eto_meta WHERE key = 'matcher'").getString();
+  };
+  const auto zncc = [&](const std::string& flags, const std::string& db) {
+    const std::string matcher = record(flags, db);
     const size_t at = matcher.find(",zncc:");
     return at == std::string::npos ? std::string("none")
                                    : matcher.substr(at + 6, matcher.find(',', at + 1) - at - 6);
@@ -681,14 +684,12 @@ TEST_F(MatchPairsCli, BatchSettingsGoOnTopOfThePresetBeforeTheUsersOwn) {
   EXPECT_EQ(zncc(fmt::format("--config {}/c.json", d), "c.db"), "0.45");
   EXPECT_EQ(BatchSettings(),
             (std::vector<std::string>{"align.min_zncc=0.6", "align.keep_unaligned=false"}));
-  // The unaligned matches are dropped unless the user keeps them.
-  const auto record = [&](const std::string& db) {
-    SQLite::Database sql(d + "/" + db);
-    return sql.execAndGet("SELECT value FROM eto_meta WHERE key = 'matcher'").getString();
-  };
-  EXPECT_NE(record("a.db").find(",drop_unaligned"), std::string::npos) << record("a.db");
-  EXPECT_EQ(zncc("--set align.keep_unaligned=true", "d.db"), "0.6");
-  EXPECT_EQ(record("d.db").find(",drop_unaligned"), std::string::npos) << record("d.db");
+  // The unaligned matches are dropped unless the user keeps them (the databases above resume).
+  const std::string dropped = record("", "a.db");
+  EXPECT_NE(dropped.find(",drop_unaligned"), std::string::npos) << dropped;
+  const std::string kept = record("--set align.keep_unaligned=true", "d.db");
+  EXPECT_NE(kept.find(",zncc:0.6,"), std::string::npos) << kept;
+  EXPECT_EQ(kept.find(",drop_unaligned"), std::string::npos) << kept;
 }
 
 TEST_F(MatchPairsCli, ColmapMapperReconstructsTheScene) {

@@ -127,11 +127,7 @@ TEST(Presets, FastDropsTheMatchesAlignmentCannotMove) {
     o.alignment.keep_unaligned = keep == 1;
     const Matches m = CreateMatcher(o)->Match(a, b);
     counts[keep] = m.size();
-    for (size_t i = 0; i < m.size(); ++i) {
-      const cv::Vec3d q = H * cv::Vec3d(m.keypoints0[i].x, m.keypoints0[i].y, 1.0);
-      const cv::Point2f truth(static_cast<float>(q[0] / q[2]), static_cast<float>(q[1] / q[2]));
-      far[keep] += cv::norm(m.keypoints1[i] - truth) > 0.5;
-    }
+    for (double e : TransferErrors(H, m.keypoints0, m.keypoints1)) far[keep] += e > 0.5;
   }
   EXPECT_GT(counts[0], 200u);
   EXPECT_LE(counts[0], counts[1]);
