@@ -59,7 +59,11 @@ def pose_errors(spec):
         if "pose_error_deg" not in r:
             sys.exit(f"{path}: a per_pair row without pose_error_deg: not an `eto eval pose` report")
         e = r["pose_error_deg"]
-        out[(r["image0"], r["image1"])] = math.inf if e is None else float(e)
+        # Scenes of a pooled report (`--scenes`) may share image names.
+        key = (r.get("scene", ""), r["image0"], r["image1"])
+        if key in out:
+            sys.exit(f"{path}: the pair {' '.join(key).strip()} is in the report twice")
+        out[key] = math.inf if e is None else float(e)
     return out, report.get("auc", {})
 
 
