@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <regex>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -247,6 +248,19 @@ TEST_F(Cli, EvalPoseOverScenesFromPairListsAndColmapModels) {
   EXPECT_EQ(pa["pose_error_deg"], pb["pose_error_deg"]);  // the same pair, the same truth
   EXPECT_LT(pa["pose_error_deg"].get<double>(), 5.0);
   EXPECT_EQ(j["per_pair"][1]["scene"], "sB");
+
+  // scripts/paired-auc.py tells pooled scenes' pairs apart by scene, also where two scenes
+  // name their images alike (sC is a copy of sA).
+  fs::copy(dir_ + "/sA", dir_ + "/sC", fs::copy_options::recursive);
+  r = Eto(fmt::format(
+      "eval pose --scenes {0}/sA,{0}/sC --method sift --resize none -q --json {0}/r2.json", dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  r =
+      testing::RunShell(fmt::format("{0}/scripts/paired-auc.py --threshold 10 --resamples 50 "
+                                    "two={1}/r2.json,{1}/r2.json 2>&1",
+                                    ETO_SOURCE_DIR, dir_));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\npooled +2 )"))) << r.output;
 
   EXPECT_EQ(
       Eto(fmt::format("eval pose --scenes {0}/sA --pairs {0}/sA/pairs_with_gt.txt", dir_)).status,
