@@ -70,9 +70,10 @@ set(ETO_TRAINER_SOURCES
   src/eto/train/trainer.cc
 )
 set(ETO_TORCH_CORE_SOURCES ${ETO_NETWORK_SOURCES} ${ETO_TRAINER_SOURCES})
-# The fused window attention's and the patch alignment's loops are vectorised through
-# `#pragma omp simd` (no OpenMP runtime involved).
-set_source_files_properties(src/eto/model/refinement.cc src/eto/matching/patch_alignment.cc
+# The loops of the fused window attention, the verified scores and the patch alignment are
+# vectorised through `#pragma omp simd` (no OpenMP runtime involved).
+set_source_files_properties(src/eto/model/refinement.cc src/eto/model/segmentation.cc
+                            src/eto/matching/patch_alignment.cc
                             PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
 set(ETO_UTIL_SOURCES
   src/eto/util/fs.cc

@@ -8,6 +8,7 @@
 
 #include "eto/model/dnnl_kernels.h"
 #include "eto/model/grid.h"
+#include "eto/util/vector_clones.h"
 
 namespace eto::model {
 
@@ -90,6 +91,34 @@ class WindowRowReader {
 // A linear layer on the matches' rows: BLAS (torch::linear, the training path's arithmetic),
 // which needs nothing compiled for the match count; that count changes with every pair, and
 // oneDNN compiles a kernel for each.
+// One match's window logits: lm[h K + k] += scale q_h . g_kh over its window's rows g_k.
+ETO_VECTOR_CLONES void AddWindowLogits(const float* qm, const float* const* rows, int64_t K,
+                                       int64_t H, int64_t D, float scale, float* lm) {
+  for (int64_t k = 0; k < K; ++k) {
+    const float* row = rows[k];
+    for (int64_t hd = 0; hd < H; ++hd) {
+      float acc = 0;
+#pragma omp simd reduction(+ : acc)
+      for (int64_t d = hd * D; d < (hd + 1) * D; ++d) acc += qm[d] * row[d];
+      lm[hd * K + k] += acc * scale;
+    }
+  }
+}
+
+// One match's attended message: om += sum_k attn_hk (g_k + e_k), head by head.
+ETO_VECTOR_CLONES void AddWindowMessage(const float* attn, const float* const* rows, const float* e,
+                                        int64_t K, int64_t H, int64_t D, float* om) {
+  const int64_t C = H * D;
+  for (int64_t k = 0; k < K; ++k) {
+    const float *row = rows[k], *ek = e + k * C;
+    for (int64_t hd = 0; hd < H; ++hd) {
+      const float w = attn[hd * K + k];
+#pragma omp simd
+      for (int64_t d = hd * D; d < (hd + 1) * D; ++d) om[d] += w * (row[d] + ek[d]);
+    }
+  }
+}
+
 torch::Tensor PerMatchLinear(const torch::nn::Linear& layer, const torch::Tensor& x) {
   FlopCount::Add(2.0 * (x.numel() / x.size(-1)) * layer->weight.numel());
   return torch::linear(x, layer->weight, layer->bias);
@@ -122,16 +151,7 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
     std::vector<const float*> window_rows(K);
     for (int64_t m = begin; m < end; ++m) {
       rows.Rows(m, window_rows.data());
-      const float* qm = qp + m * C;
-      for (int64_t k = 0; k < K; ++k) {
-        const float* row = window_rows[k];
-        for (int64_t hd = 0; hd < H; ++hd) {
-          float acc = 0;
-#pragma omp simd reduction(+ : acc)
-          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) acc += qm[d] * row[d];
-          lp[(m * H + hd) * K + k] += acc * scale;
-        }
-      }
+      AddWindowLogits(qp + m * C, window_rows.data(), K, H, D, scale, lp + m * H * K);
     }
   });
   const auto attn_all = torch::softmax(logits, -1);
@@ -166,15 +186,7 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
       sp[2 * m + 1] = peak_radius > 0 ? sy / total : sy;
       if (!op) continue;
       rows.Rows(m, window_rows.data());
-      float* om = op + m * C;
-      for (int64_t k = 0; k < K; ++k) {
-        const float *row = window_rows[k], *ek = ep + k * C;
-        for (int64_t hd = 0; hd < H; ++hd) {
-          const float w = attn[hd * K + k];
-#pragma omp simd
-          for (int64_t d = hd * D; d < (hd + 1) * D; ++d) om[d] += w * (row[d] + ek[d]);
-        }
-      }
+      AddWindowMessage(attn, window_rows.data(), ep, K, H, D, op + m * C);
     }
   });
   return out;

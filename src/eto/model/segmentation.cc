@@ -7,14 +7,46 @@
 #include "eto/model/grid.h"
 #include "eto/model/layers.h"
 #include "eto/util/runtime.h"
+#include "eto/util/vector_clones.h"
 
 namespace eto::model {
 
 namespace {
 constexpr int kUnitsPerCell = kCoarseStride / kMiddleStride;  // 4 units of 1/8 per 1/32 side
+
+// One unit's scores against its K candidate targets: out[k] = scale a . b_k / |b_k|, b_k the
+// bilinear sample of image 1's rows (h x w cells of C, zeros outside) at f[k].
+ETO_VECTOR_CLONES void VerifiedScoresOfUnit(const float* am, const float* rows, const float* f,
+                                            int64_t K, int64_t C, int64_t h, int64_t w, float scale,
+                                            float* sampled, float* out) {
+  for (int64_t k = 0; k < K; ++k) {
+    const float fx = f[2 * k], fy = f[2 * k + 1];
+    const float x0 = std::floor(fx), y0 = std::floor(fy);
+    const float wx = fx - x0, wy = fy - y0;
+    std::fill(sampled, sampled + C, 0.f);
+    for (int dy = 0; dy < 2; ++dy)
+      for (int dx = 0; dx < 2; ++dx) {
+        const int64_t xi = static_cast<int64_t>(x0) + dx, yi = static_cast<int64_t>(y0) + dy;
+        if (xi < 0 || xi >= w || yi < 0 || yi >= h) continue;  // zeros outside
+        const float weight = (dx ? wx : 1 - wx) * (dy ? wy : 1 - wy);
+        const float* r = rows + (yi * w + xi) * C;
+#pragma omp simd
+        for (int64_t c = 0; c < C; ++c) sampled[c] += r[c] * weight;
+      }
+    float dot = 0, norm2 = 0;
+#pragma omp simd reduction(+ : dot, norm2)
+    for (int64_t c = 0; c < C; ++c) {
+      dot += am[c] * sampled[c];
+      norm2 += sampled[c] * sampled[c];
+    }
+    out[k] = dot / std::max(std::sqrt(norm2), 1e-12f) * scale;
+  }
+}
+
 // VerifiedScores without autograd (inference on the CPU, fp32): each candidate's bilinear
 // read, its norm and its dot product with the unit's normalised feature in one pass over the
-// four rows it reads, instead of four [B, N2, 9, C] gathers and products. The same arithmetic.
+// four rows it reads, instead of four [B, N2, 9, C] gathers and products. The same arithmetic,
+// the sums in another order.
 //   a [B * N2, C]: image 0's normalised M2 per unit; rows [B * h * w, C]: image 1's M2;
 //   f [B * N2, 9, 2]: the targets in image 1's M2 cells (clamped, finite).
 torch::Tensor FusedVerifiedScores(const torch::Tensor& a, const torch::Tensor& rows,
@@ -26,30 +58,9 @@ torch::Tensor FusedVerifiedScores(const torch::Tensor& a, const torch::Tensor& r
   float* op = out.data_ptr<float>();
   ParallelChunks(M, 64, [&](int64_t begin, int64_t end) {
     std::vector<float> sampled(C);
-    for (int64_t m = begin; m < end; ++m) {
-      const float* am = ap + m * C;
-      const int64_t base = m / N2 * h * w;
-      for (int64_t k = 0; k < K; ++k) {
-        const float fx = fp[(m * K + k) * 2], fy = fp[(m * K + k) * 2 + 1];
-        const float x0 = std::floor(fx), y0 = std::floor(fy);
-        const float wx = fx - x0, wy = fy - y0;
-        std::fill(sampled.begin(), sampled.end(), 0.f);
-        for (int dy = 0; dy < 2; ++dy)
-          for (int dx = 0; dx < 2; ++dx) {
-            const int64_t xi = static_cast<int64_t>(x0) + dx, yi = static_cast<int64_t>(y0) + dy;
-            if (xi < 0 || xi >= w || yi < 0 || yi >= h) continue;  // zeros outside
-            const float weight = (dx ? wx : 1 - wx) * (dy ? wy : 1 - wy);
-            const float* r = rp + (base + yi * w + xi) * C;
-            for (int64_t c = 0; c < C; ++c) sampled[c] += r[c] * weight;
-          }
-        float dot = 0, norm2 = 0;
-        for (int64_t c = 0; c < C; ++c) {
-          dot += am[c] * sampled[c];
-          norm2 += sampled[c] * sampled[c];
-        }
-        op[m * K + k] = dot / std::max(std::sqrt(norm2), 1e-12f) * scale;
-      }
-    }
+    for (int64_t m = begin; m < end; ++m)
+      VerifiedScoresOfUnit(ap + m * C, rp + m / N2 * h * w * C, fp + m * K * 2, K, C, h, w, scale,
+                           sampled.data(), op + m * K);
   });
   return out;
 }
