@@ -4,10 +4,12 @@
 #include "eto/model/network.h"
 
 #include <ATen/Parallel.h>
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cstring>
 #include <random>
+#include <tuple>
 
 #include "eto/matching/eto_matcher.h"
 #include "eto/model/grid.h"
@@ -299,11 +301,15 @@ TEST(UniRefinement, RecoversSubPixelShiftWithHandSetAttention) {
 // The window attention (batched with autograd, fused without) equals the block written out
 // match by match: keys W f_k + W e_k + b (f_k = 0 outside the map), per-head softmax,
 // soft-argmax of the head-mean weights, the message and the fine confidence; on both
-// lattices, windows crossing the border.
+// lattices, windows crossing the border; two heads of 4, and four heads of 8 and of 16 (the
+// shipped networks', which the fused path sums four heads at a time).
 TEST(UniRefinement, EqualsANaivePerMatchComputation) {
   torch::manual_seed(11);
-  for (const Lattice lattice : {Lattice::Fine(), Lattice::Middle()}) {
-    const int C = 8, H = 2, D = C / H, window = 3;
+  for (const auto& [lattice, C, H] :
+       {std::tuple{Lattice::Fine(), 8, 2}, std::tuple{Lattice::Middle(), 8, 2},
+        std::tuple{Lattice::Fine(), 32, 4}, std::tuple{Lattice::Middle(), 64, 4}}) {
+    SCOPED_TRACE(fmt::format("C {} H {}", C, H));
+    const int D = C / H, window = 3;
     UniRefinement refine(C, window, H, lattice, true);
     {
       torch::NoGradGuard ng;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "eto/model/dnnl_kernels.h"
@@ -92,8 +93,41 @@ class WindowRowReader {
 // which needs nothing compiled for the match count; that count changes with every pair, and
 // oneDNN compiles a kernel for each.
 // One match's window logits: lm[h K + k] += scale q_h . g_kh over its window's rows g_k.
+// Eight floats as one value (GCC's vector extension): one AVX register in the AVX2 clone,
+// two SSE registers in the baseline one.
+typedef float Float8 __attribute__((vector_size(32)));
+typedef int Int8 __attribute__((vector_size(32)));
+
+// One match's window logits: lm[h K + k] += scale q_h . g_kh over its window's rows g_k.
 ETO_VECTOR_CLONES void AddWindowLogits(const float* qm, const float* const* rows, int64_t K,
                                        int64_t H, int64_t D, float scale, float* lm) {
+  if (H == 4 && D % 8 == 0) {
+    // The shipped networks' heads: each head's products as one vector, then the four heads'
+    // lane sums at once by pairwise shuffles (lanes 0-3 of abcd), instead of one horizontal
+    // reduction per head.
+    const Int8 even = {0, 8, 2, 10, 4, 12, 6, 14}, odd = {1, 9, 3, 11, 5, 13, 7, 15};
+    const Int8 low = {0, 1, 8, 9, 4, 5, 12, 13}, high = {2, 3, 10, 11, 6, 7, 14, 15};
+    const Int8 halves = {4, 5, 6, 7, 0, 1, 2, 3};
+    for (int64_t k = 0; k < K; ++k) {
+      const float* row = rows[k];
+      Float8 p[4];
+      for (int64_t hd = 0; hd < 4; ++hd) {
+        p[hd] = Float8{};
+        for (int64_t d = hd * D; d < (hd + 1) * D; d += 8) {
+          Float8 q8, g8;
+          std::memcpy(&q8, qm + d, sizeof q8);
+          std::memcpy(&g8, row + d, sizeof g8);
+          p[hd] += q8 * g8;
+        }
+      }
+      const Float8 ab = __builtin_shuffle(p[0], p[1], even) + __builtin_shuffle(p[0], p[1], odd);
+      const Float8 cd = __builtin_shuffle(p[2], p[3], even) + __builtin_shuffle(p[2], p[3], odd);
+      Float8 abcd = __builtin_shuffle(ab, cd, low) + __builtin_shuffle(ab, cd, high);
+      abcd += __builtin_shuffle(abcd, halves);
+      for (int64_t hd = 0; hd < 4; ++hd) lm[hd * K + k] += abcd[hd] * scale;
+    }
+    return;
+  }
   for (int64_t k = 0; k < K; ++k) {
     const float* row = rows[k];
     for (int64_t hd = 0; hd < H; ++hd) {
