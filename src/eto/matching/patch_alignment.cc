@@ -9,6 +9,7 @@
 
 #include "eto/util/check.h"
 #include "eto/util/runtime.h"
+#include "eto/util/vector_clones.h"
 
 namespace eto {
 
@@ -44,16 +45,6 @@ cv::Mat SmoothGray(const cv::Mat& image, double sigma) {
   gray.convertTo(f, CV_32F, gray.depth() == CV_8U ? 1.0 / 255 : 1.0);
   if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(), sigma, sigma, cv::BORDER_REPLICATE);
   return f;
-}
-
-// Bilinear read of a CV_32F image at (x, y); the caller keeps (x, y) in [0, w-1] x [0, h-1].
-inline float Sample(const cv::Mat& m, float x, float y) {
-  const int x0 = std::min(static_cast<int>(x), m.cols - 2);
-  const int y0 = std::min(static_cast<int>(y), m.rows - 2);
-  const float ax = x - x0, ay = y - y0;
-  const float* r0 = m.ptr<float>(y0) + x0;
-  const float* r1 = m.ptr<float>(y0 + 1) + x0;
-  return (1 - ay) * ((1 - ax) * r0[0] + ax * r0[1]) + ay * ((1 - ax) * r1[0] + ax * r1[1]);
 }
 
 inline bool Inside(const cv::Mat& m, float x, float y) {
@@ -95,7 +86,8 @@ inline float Dot(const float* a, const float* b, int n) {
 struct Aligner {
   const cv::Mat &g0, &gx0, &gy0, &g1;
   const PatchAlignmentOptions& o;
-  std::vector<cv::Point2f> offsets;  // patch sample offsets u, row-major
+  std::vector<cv::Point2f> offsets;         // patch sample offsets u, row-major
+  std::vector<float> offsets_x, offsets_y;  // the same, as two arrays
 
   // One match's patches, per sample k (structure of arrays, so that the sums over the
   // samples run as vector code): image 0's normalised patch t^, the steepest-descent rows
@@ -144,12 +136,25 @@ struct Aligner {
     const int n = static_cast<int>(offsets.size());
     float* s = w.s.data();
     const float* t = w.t.data();
+    // Bilinear reads of image 1 (kept inside [0, w-1] x [0, h-1]), written on its rows so that
+    // the samples run as vector code (gathers, in the AVX2 clone of Align).
     const float xmax = g1.cols - 1.f, ymax = g1.rows - 1.f;
+    const int x_last = g1.cols - 2, y_last = g1.rows - 2;
+    const float* base = g1.ptr<float>(0);
+    const int stride = static_cast<int>(g1.step1());
+    const float *ux = offsets_x.data(), *uy = offsets_y.data();
+    const float px = p1.x, py = p1.y;
+    const float a00 = A(0, 0), a01 = A(0, 1), a10 = A(1, 0), a11 = A(1, 1);
+#pragma omp simd
     for (int k = 0; k < n; ++k) {
-      const cv::Point2f u = offsets[k];
-      const float x = p1.x + A(0, 0) * u.x + A(0, 1) * u.y;
-      const float y = p1.y + A(1, 0) * u.x + A(1, 1) * u.y;
-      s[k] = Sample(g1, std::clamp(x, 0.f, xmax), std::clamp(y, 0.f, ymax));
+      const float x = std::min(std::max(px + a00 * ux[k] + a01 * uy[k], 0.f), xmax);
+      const float y = std::min(std::max(py + a10 * ux[k] + a11 * uy[k], 0.f), ymax);
+      const int x0 = std::min(static_cast<int>(x), x_last);
+      const int y0 = std::min(static_cast<int>(y), y_last);
+      const float ax = x - x0, ay = y - y0;
+      const int i = y0 * stride + x0;
+      s[k] = (1 - ay) * ((1 - ax) * base[i] + ax * base[i + 1]) +
+             ay * ((1 - ax) * base[i + stride] + ax * base[i + stride + 1]);
     }
     const float mean = Sum(s, n) / static_cast<float>(n);
 #pragma omp simd
@@ -177,8 +182,8 @@ struct Aligner {
   // (row - mean row) / |t - mean t|, rows [tx, ty] or, with estimate_affine, [tx, ty, tx ux,
   // tx uy, ty ux, ty uy], and their normal matrix are computed once per match; each step
   // solves for the template warp W_D(u) = delta + (I + D) u and composes W with its inverse.
-  Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J,
-               Scratch& w) const {
+  ETO_VECTOR_CLONES Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J,
+                                 Scratch& w) const {
     Result r;
     const size_t n = offsets.size();
     const int np = o.estimate_affine ? 6 : 2;
@@ -282,10 +287,14 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
   cv::Mat gx0, gy0;  // central differences of image 0 (the linearisation's side)
   cv::Sobel(g0, gx0, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
   cv::Sobel(g0, gy0, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
-  Aligner aligner{g0, gx0, gy0, g1, options, {}};
+  Aligner aligner{g0, gx0, gy0, g1, options, {}, {}, {}};
   for (int dy = -options.radius; dy <= options.radius; dy += options.sample_step)
     for (int dx = -options.radius; dx <= options.radius; dx += options.sample_step)
       aligner.offsets.emplace_back(static_cast<float>(dx), static_cast<float>(dy));
+  for (const cv::Point2f& u : aligner.offsets) {
+    aligner.offsets_x.push_back(u.x);
+    aligner.offsets_y.push_back(u.y);
+  }
 
   const int n = static_cast<int>(matches.size());
   std::vector<float> shift(n, -1.f);  // -1: kept
