@@ -16,6 +16,7 @@
 #include <iterator>
 #include <map>
 #include <random>
+#include <regex>
 #include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -769,6 +770,36 @@ TEST_F(MatchPairsCli, ReconstructionBenchmarkPrintsBothPipelines) {
     EXPECT_LT(std::stod(cells[8]), 1.0) << side << ": reprojection error\n" << table;
   }
   EXPECT_NE(table.find("eto database: "), std::string::npos);
+}
+
+// scripts/track-filter.py counts the tracks of a database's verified matches and writes a copy
+// that keeps the consistent tracks spanning at least 3 images: analysed again, the copy holds
+// only such tracks, and all of their matches.
+TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
+  const std::string d = testing::ScratchDir();
+  const auto r = RunEto(fmt::format(
+      "--threads 2 match-pairs --images {} --exhaustive --out {}/database.db", Images(), d));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const std::string script = fmt::format("{}/scripts/track-filter.py", ETO_SOURCE_DIR);
+  const auto all = RunShell(fmt::format("{} {}/database.db 2>&1", script, d));
+  ASSERT_EQ(all.status, 0) << all.output;
+  ASSERT_NE(all.output.find("inconsistent tracks hold"), std::string::npos) << all.output;
+  const auto filtered = RunShell(fmt::format(
+      "{0} {1}/database.db --out {1}/long.db --min-images 3 --drop-inconsistent 2>&1", script, d));
+  ASSERT_EQ(filtered.status, 0) << filtered.output;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(filtered.output, m, std::regex(R"(kept (\d+) of (\d+) verified)")))
+      << filtered.output;
+  const long kept = std::stol(m[1]), total = std::stol(m[2]);
+  EXPECT_GT(kept, 0);
+  EXPECT_LT(kept, total);
+  const auto again = RunShell(fmt::format("{} {}/long.db 2>&1", script, d));
+  ASSERT_EQ(again.status, 0) << again.output;
+  EXPECT_FALSE(std::regex_search(again.output, std::regex(R"(\n +2 +[1-9])"))) << again.output;
+  EXPECT_NE(again.output.find("inconsistent tracks hold 0 of"), std::string::npos) << again.output;
+  SQLite::Database sql(d + "/long.db");
+  const long stored = sql.execAndGet("SELECT SUM(rows) FROM two_view_geometries").getInt64();
+  EXPECT_EQ(stored, kept);
 }
 
 // Pairs of unrelated photos (opencv-doc's) enter two_view_geometries under COLMAP's own rule

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""The tracks a COLMAP database's verified matches form, and a copy with some of them left out.
+
+A track is a connected component of (image, keypoint) nodes joined by the verified matches
+(two_view_geometries): what the mapper can triangulate as one 3D point. A track that holds
+two keypoints of one image is inconsistent: merged keypoints or a wrong match have joined
+different points. Prints the tracks by the number of images they span (10: 10 or more), how
+many of them are inconsistent and their share of the nodes. With --out, writes a copy of the
+database whose verified matches keep only the tracks that span at least --min-images images
+and, with --drop-inconsistent, hold no image twice (the raw matches table is left as it is;
+the mapper reads two_view_geometries).
+
+  scripts/track-filter.py DB [--out OUT.db --min-images N] [--drop-inconsistent]
+"""
+import argparse
+import collections
+import shutil
+import sqlite3
+import struct
+import sys
+
+PAIR_BASE = 2147483647  # COLMAP's pair_id = id1 * PAIR_BASE + id2
+
+
+def verified_pairs(db):
+    """[(pair_id, image1, image2, [(keypoint1, keypoint2), ...])] of the verified pairs."""
+    out = []
+    rows = db.execute("SELECT pair_id, rows, cols, data FROM two_view_geometries WHERE rows > 0")
+    for pair_id, n, cols, data in rows:
+        if cols != 2:
+            sys.exit(f"pair {pair_id}: {cols} columns of matches, expected 2")
+        image2 = pair_id % PAIR_BASE
+        image1 = (pair_id - image2) // PAIR_BASE
+        flat = struct.unpack(f"<{2 * n}I", data)
+        out.append((pair_id, image1, image2, list(zip(flat[0::2], flat[1::2]))))
+    return out
+
+
+class Tracks:
+    """Union-find over (image, keypoint) nodes."""
+
+    def __init__(self, pairs):
+        self.parent = {}
+        for _, i1, i2, matches in pairs:
+            for a, b in matches:
+                ra, rb = self.root((i1, a)), self.root((i2, b))
+                if ra != rb:
+                    self.parent[ra] = rb
+        self.images = collections.defaultdict(list)  # root -> the images of its nodes
+        for node in list(self.parent):
+            self.images[self.root(node)].append(node[0])
+
+    def root(self, node):
+        parent = self.parent
+        while parent.setdefault(node, node) != node:
+            parent[node] = parent[parent[node]]
+            node = parent[node]
+        return node
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("db", help="COLMAP database with two_view_geometries")
+    p.add_argument("--out", help="write a copy keeping the tracks that pass the filters")
+    p.add_argument("--min-images", type=int, default=2, help="tracks spanning fewer are left out")
+    p.add_argument("--drop-inconsistent", action="store_true",
+                   help="leave out the tracks that hold two keypoints of one image")
+    a = p.parse_args()
+    if a.min_images < 2:
+        sys.exit("--min-images must be at least 2")
+    db = sqlite3.connect(a.db)
+    pairs = verified_pairs(db)
+    tracks = Tracks(pairs)
+
+    spans, inconsistent = collections.Counter(), collections.Counter()
+    nodes = nodes_inconsistent = 0
+    for images in tracks.images.values():
+        span = len(set(images))
+        spans[min(span, 10)] += 1
+        nodes += len(images)
+        if span != len(images):
+            inconsistent[min(span, 10)] += 1
+            nodes_inconsistent += len(images)
+    print(f"{len(tracks.images)} tracks, {nodes} nodes, {len(pairs)} verified pairs")
+    print("images spanned  tracks  inconsistent")
+    for span in sorted(spans):
+        label = f"{span}+" if span == 10 else f"{span}"
+        print(f"{label:>14}  {spans[span]:6d}  {inconsistent[span]:12d}")
+    share = 100.0 * nodes_inconsistent / max(nodes, 1)
+    print(f"inconsistent tracks hold {nodes_inconsistent} of the {nodes} nodes ({share:.1f} %)")
+    if not a.out:
+        return
+
+    def keep(root):
+        images = tracks.images[root]
+        span = len(set(images))
+        return span >= a.min_images and not (a.drop_inconsistent and span != len(images))
+
+    db.close()
+    shutil.copyfile(a.db, a.out)
+    out = sqlite3.connect(a.out)
+    kept = total = 0
+    for pair_id, i1, _, matches in pairs:
+        left = [(k1, k2) for k1, k2 in matches if keep(tracks.root((i1, k1)))]
+        total += len(matches)
+        kept += len(left)
+        blob = struct.pack(f"<{2 * len(left)}I", *[k for m in left for k in m])
+        out.execute("UPDATE two_view_geometries SET rows = ?, data = ? WHERE pair_id = ?",
+                    (len(left), blob, pair_id))
+    out.commit()
+    print(f"{a.out}: kept {kept} of {total} verified matches")
+
+
+if __name__ == "__main__":
+    main()
