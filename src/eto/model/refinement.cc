@@ -89,14 +89,10 @@ class WindowRowReader {
   int64_t N_;
 };
 
-// A linear layer on the matches' rows: BLAS (torch::linear, the training path's arithmetic),
-// which needs nothing compiled for the match count; that count changes with every pair, and
-// oneDNN compiles a kernel for each.
-// One match's window logits: lm[h K + k] += scale q_h . g_kh over its window's rows g_k.
 // Eight floats as one value (GCC's vector extension): one AVX register in the AVX2 clone,
 // two SSE registers in the baseline one.
 typedef float Float8 __attribute__((vector_size(32)));
-typedef int Int8 __attribute__((vector_size(32)));
+typedef int Index8 __attribute__((vector_size(32)));  // shuffle masks
 
 // One match's window logits: lm[h K + k] += scale q_h . g_kh over its window's rows g_k.
 ETO_VECTOR_CLONES void AddWindowLogits(const float* qm, const float* const* rows, int64_t K,
@@ -105,9 +101,9 @@ ETO_VECTOR_CLONES void AddWindowLogits(const float* qm, const float* const* rows
     // The shipped networks' heads: each head's products as one vector, then the four heads'
     // lane sums at once by pairwise shuffles (lanes 0-3 of abcd), instead of one horizontal
     // reduction per head.
-    const Int8 even = {0, 8, 2, 10, 4, 12, 6, 14}, odd = {1, 9, 3, 11, 5, 13, 7, 15};
-    const Int8 low = {0, 1, 8, 9, 4, 5, 12, 13}, high = {2, 3, 10, 11, 6, 7, 14, 15};
-    const Int8 halves = {4, 5, 6, 7, 0, 1, 2, 3};
+    const Index8 even = {0, 8, 2, 10, 4, 12, 6, 14}, odd = {1, 9, 3, 11, 5, 13, 7, 15};
+    const Index8 low = {0, 1, 8, 9, 4, 5, 12, 13}, high = {2, 3, 10, 11, 6, 7, 14, 15};
+    const Index8 halves = {4, 5, 6, 7, 0, 1, 2, 3};
     for (int64_t k = 0; k < K; ++k) {
       const float* row = rows[k];
       Float8 p[4];
@@ -153,6 +149,9 @@ ETO_VECTOR_CLONES void AddWindowMessage(const float* attn, const float* const* r
   }
 }
 
+// A linear layer on the matches' rows: BLAS (torch::linear, the training path's arithmetic),
+// which needs nothing compiled for the match count; that count changes with every pair, and
+// oneDNN compiles a kernel for each.
 torch::Tensor PerMatchLinear(const torch::nn::Linear& layer, const torch::Tensor& x) {
   FlopCount::Add(2.0 * (x.numel() / x.size(-1)) * layer->weight.numel());
   return torch::linear(x, layer->weight, layer->bias);
