@@ -7,10 +7,12 @@ two keypoints of one image is inconsistent: merged keypoints or a wrong match ha
 different points. Prints the tracks by the number of images they span (10: 10 or more), how
 many of them are inconsistent and their share of the nodes. With --out, writes a copy of the
 database whose verified matches keep only the tracks that span at least --min-images images
-and, with --drop-inconsistent, hold no image twice (the raw matches table is left as it is;
-the mapper reads two_view_geometries).
+and, with --drop-inconsistent, hold no image twice; --split-inconsistent instead leaves out
+only the matches of the keypoints of an image that a track holds twice, so that the rest of
+the track stays (the raw matches table is left as it is; the mapper reads
+two_view_geometries).
 
-  scripts/track-filter.py DB [--out OUT.db --min-images N] [--drop-inconsistent]
+  scripts/track-filter.py DB [--out OUT.db --min-images N] [--drop-inconsistent | --split-inconsistent]
 """
 import argparse
 import collections
@@ -65,7 +67,11 @@ def main():
     p.add_argument("--min-images", type=int, default=2, help="tracks spanning fewer are left out")
     p.add_argument("--drop-inconsistent", action="store_true",
                    help="leave out the tracks that hold two keypoints of one image")
+    p.add_argument("--split-inconsistent", action="store_true",
+                   help="leave out only the matches of the keypoints of an image a track holds twice")
     a = p.parse_args()
+    if a.drop_inconsistent and a.split_inconsistent:
+        sys.exit("--drop-inconsistent and --split-inconsistent exclude each other")
     if a.min_images < 2:
         sys.exit("--min-images must be at least 2")
     db = sqlite3.connect(a.db)
@@ -96,12 +102,24 @@ def main():
         span = len(set(images))
         return span >= a.min_images and not (a.drop_inconsistent and span != len(images))
 
+    # The nodes of an image that its track holds twice or more (--split-inconsistent).
+    conflicts = set()
+    if a.split_inconsistent:
+        members = collections.defaultdict(list)  # root -> its nodes
+        for node in list(tracks.parent):
+            members[tracks.root(node)].append(node)
+        for nodes_of in members.values():
+            count = collections.Counter(image for image, _ in nodes_of)
+            conflicts.update(node for node in nodes_of if count[node[0]] > 1)
+
     db.close()
     shutil.copyfile(a.db, a.out)
     out = sqlite3.connect(a.out)
     kept = total = 0
-    for pair_id, i1, _, matches in pairs:
-        left = [(k1, k2) for k1, k2 in matches if keep(tracks.root((i1, k1)))]
+    for pair_id, i1, i2, matches in pairs:
+        left = [(k1, k2) for k1, k2 in matches
+                if keep(tracks.root((i1, k1))) and (i1, k1) not in conflicts
+                and (i2, k2) not in conflicts]
         total += len(matches)
         kept += len(left)
         blob = struct.pack(f"<{2 * len(left)}I", *[k for m in left for k in m])

@@ -773,8 +773,8 @@ TEST_F(MatchPairsCli, ReconstructionBenchmarkPrintsBothPipelines) {
 }
 
 // scripts/track-filter.py counts the tracks of a database's verified matches and writes a copy
-// that keeps the consistent tracks spanning at least 3 images: analysed again, the copy holds
-// only such tracks, and all of their matches.
+// that keeps the consistent tracks spanning at least 3 images (analysed again, the copy holds
+// only such tracks, and all of their matches), or one with the inconsistent tracks split.
 TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   const std::string d = testing::ScratchDir();
   const auto r = RunEto(fmt::format(
@@ -800,6 +800,18 @@ TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   SQLite::Database sql(d + "/long.db");
   const long stored = sql.execAndGet("SELECT SUM(rows) FROM two_view_geometries").getInt64();
   EXPECT_EQ(stored, kept);
+  // Splitting instead leaves every track consistent too; the two ways exclude each other.
+  const auto split = RunShell(
+      fmt::format("{0} {1}/database.db --out {1}/split.db --split-inconsistent 2>&1", script, d));
+  ASSERT_EQ(split.status, 0) << split.output;
+  const auto split_again = RunShell(fmt::format("{} {}/split.db 2>&1", script, d));
+  EXPECT_NE(split_again.output.find("inconsistent tracks hold 0 of"), std::string::npos)
+      << split_again.output;
+  EXPECT_NE(RunShell(fmt::format("{0} {1}/database.db --out {1}/x.db --split-inconsistent "
+                                 "--drop-inconsistent 2>&1",
+                                 script, d))
+                .status,
+            0);
 }
 
 // Pairs of unrelated photos (opencv-doc's) enter two_view_geometries under COLMAP's own rule
