@@ -48,9 +48,9 @@ class Tracks:
                 ra, rb = self.root((i1, a)), self.root((i2, b))
                 if ra != rb:
                     self.parent[ra] = rb
-        self.images = collections.defaultdict(list)  # root -> the images of its nodes
+        self.nodes = collections.defaultdict(list)  # root -> its (image, keypoint) nodes
         for node in list(self.parent):
-            self.images[self.root(node)].append(node[0])
+            self.nodes[self.root(node)].append(node)
 
     def root(self, node):
         parent = self.parent
@@ -80,14 +80,15 @@ def main():
 
     spans, inconsistent = collections.Counter(), collections.Counter()
     nodes = nodes_inconsistent = 0
-    for images in tracks.images.values():
+    for members in tracks.nodes.values():
+        images = [image for image, _ in members]
         span = len(set(images))
         spans[min(span, 10)] += 1
         nodes += len(images)
         if span != len(images):
             inconsistent[min(span, 10)] += 1
             nodes_inconsistent += len(images)
-    print(f"{len(tracks.images)} tracks, {nodes} nodes, {len(pairs)} verified pairs")
+    print(f"{len(tracks.nodes)} tracks, {nodes} nodes, {len(pairs)} verified pairs")
     print("images spanned  tracks  inconsistent")
     for span in sorted(spans):
         label = f"{span}+" if span == 10 else f"{span}"
@@ -97,20 +98,16 @@ def main():
     if not a.out:
         return
 
-    def keep(root):
-        images = tracks.images[root]
-        span = len(set(images))
-        return span >= a.min_images and not (a.drop_inconsistent and span != len(images))
-
-    # The nodes of an image that its track holds twice or more (--split-inconsistent).
-    conflicts = set()
-    if a.split_inconsistent:
-        members = collections.defaultdict(list)  # root -> its nodes
-        for node in list(tracks.parent):
-            members[tracks.root(node)].append(node)
-        for nodes_of in members.values():
-            count = collections.Counter(image for image, _ in nodes_of)
-            conflicts.update(node for node in nodes_of if count[node[0]] > 1)
+    # The tracks that pass the filters, and (--split-inconsistent) the nodes of an image that
+    # its track holds twice or more.
+    kept_tracks, conflicts = set(), set()
+    for root, members in tracks.nodes.items():
+        count = collections.Counter(image for image, _ in members)
+        if len(count) < a.min_images or (a.drop_inconsistent and len(count) != len(members)):
+            continue
+        kept_tracks.add(root)
+        if a.split_inconsistent:
+            conflicts.update(node for node in members if count[node[0]] > 1)
 
     db.close()
     shutil.copyfile(a.db, a.out)
@@ -118,7 +115,7 @@ def main():
     kept = total = 0
     for pair_id, i1, i2, matches in pairs:
         left = [(k1, k2) for k1, k2 in matches
-                if keep(tracks.root((i1, k1))) and (i1, k1) not in conflicts
+                if tracks.root((i1, k1)) in kept_tracks and (i1, k1) not in conflicts
                 and (i2, k2) not in conflicts]
         total += len(matches)
         kept += len(left)

@@ -110,7 +110,6 @@ void ExpectRecordedGrafMatches(const std::string& method) {
 TEST(DefaultMatcher, ReproducesTheRecordedGrafMatches) { ExpectRecordedGrafMatches("eto"); }
 TEST(SiftMatcher, ReproducesTheRecordedGrafMatches) { ExpectRecordedGrafMatches("sift"); }
 
-// The shipped weights are the release artifact its checksum file names.
 // The fast preset drops the matches patch alignment cannot move (posed validation AUC@10
 // +5.4, docs/EXPERIMENTS.md); the presets with view search keep them. On a generated warp
 // every match fast returns lies on the truth.
@@ -134,6 +133,7 @@ TEST(Presets, FastDropsTheMatchesAlignmentCannotMove) {
   EXPECT_LE(far[0], counts[0] / 50) << far[1] << " of " << counts[1] << " when kept";
 }
 
+// The shipped weights are the release artifact its checksum file names.
 TEST(DefaultMatcher, ShippedModelMatchesItsChecksum) {
   const auto r =
       testing::RunShell(std::string("cd ") + ETO_SOURCE_DIR +

@@ -86,8 +86,8 @@ inline float Dot(const float* a, const float* b, int n) {
 struct Aligner {
   const cv::Mat &g0, &gx0, &gy0, &g1;
   const PatchAlignmentOptions& o;
-  std::vector<cv::Point2f> offsets;         // patch sample offsets u, row-major
-  std::vector<float> offsets_x, offsets_y;  // the same, as two arrays
+  // Patch sample offsets u, row-major, as two arrays (so that the samples run as vector code).
+  std::vector<float> offsets_x, offsets_y;
 
   // One match's patches, per sample k (structure of arrays, so that the sums over the
   // samples run as vector code): image 0's normalised patch t^, the steepest-descent rows
@@ -133,7 +133,7 @@ struct Aligner {
       for (const float cy : {-R, R})
         if (!Inside(g1, p1.x + A(0, 0) * cx + A(0, 1) * cy, p1.y + A(1, 0) * cx + A(1, 1) * cy))
           return false;
-    const int n = static_cast<int>(offsets.size());
+    const int n = static_cast<int>(offsets_x.size());
     float* s = w.s.data();
     const float* t = w.t.data();
     // Bilinear reads of image 1 (kept inside [0, w-1] x [0, h-1]), written on its rows so that
@@ -185,16 +185,16 @@ struct Aligner {
   ETO_VECTOR_CLONES Result Align(const cv::Point2f& p0, const cv::Point2f& p1, const cv::Matx22f& J,
                                  Scratch& w) const {
     Result r;
-    const size_t n = offsets.size();
+    const size_t n = offsets_x.size();
     const int np = o.estimate_affine ? 6 : 2;
     std::vector<float>& t = w.t;
     auto& sd = w.sd;
     for (size_t k = 0; k < n; ++k) {
-      const float x = p0.x + offsets[k].x, y = p0.y + offsets[k].y;
+      const float ux = offsets_x[k], uy = offsets_y[k];
+      const float x = p0.x + ux, y = p0.y + uy;
       if (!Inside(g0, x, y)) return r;
       float tx, ty;
       t[k] = SampleWithGradient(x, y, tx, ty);
-      const float ux = offsets[k].x, uy = offsets[k].y;
       const float row[6] = {tx, ty, tx * ux, tx * uy, ty * ux, ty * uy};
       for (int a = 0; a < 6; ++a) sd[a][k] = row[a];
     }
@@ -287,20 +287,18 @@ PatchAlignmentStats AlignPatches(const cv::Mat& image0, const cv::Mat& image1,
   cv::Mat gx0, gy0;  // central differences of image 0 (the linearisation's side)
   cv::Sobel(g0, gx0, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
   cv::Sobel(g0, gy0, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
-  Aligner aligner{g0, gx0, gy0, g1, options, {}, {}, {}};
+  Aligner aligner{g0, gx0, gy0, g1, options, {}, {}};
   for (int dy = -options.radius; dy <= options.radius; dy += options.sample_step)
-    for (int dx = -options.radius; dx <= options.radius; dx += options.sample_step)
-      aligner.offsets.emplace_back(static_cast<float>(dx), static_cast<float>(dy));
-  for (const cv::Point2f& u : aligner.offsets) {
-    aligner.offsets_x.push_back(u.x);
-    aligner.offsets_y.push_back(u.y);
-  }
+    for (int dx = -options.radius; dx <= options.radius; dx += options.sample_step) {
+      aligner.offsets_x.push_back(static_cast<float>(dx));
+      aligner.offsets_y.push_back(static_cast<float>(dy));
+    }
 
   const int n = static_cast<int>(matches.size());
   std::vector<float> shift(n, -1.f);  // -1: kept
   std::vector<char> drop(n, 0);
   ParallelChunks(n, 16, [&](int64_t begin, int64_t end) {
-    Aligner::Scratch scratch(aligner.offsets.size());
+    Aligner::Scratch scratch(aligner.offsets_x.size());
     for (int64_t i = begin; i < end; ++i) {
       const cv::Matx22f J =
           jacobians.empty() || !options.affine ? cv::Matx22f::eye() : jacobians[i];
