@@ -138,6 +138,7 @@ set(ETO_BATCH_SOURCES
   src/eto/batch/pair_list.cc
   src/eto/batch/match_database.cc
   src/eto/batch/colmap_export.cc
+  src/eto/batch/track_graph.cc
   src/eto/batch/match_pairs.cc
 )
 set(ETO_TRAIN_TORCH_SOURCES ${ETO_TRAINER_SOURCES}

@@ -28,6 +28,7 @@
 #include "eto/batch/match_database.h"
 #include "eto/batch/match_pairs.h"
 #include "eto/batch/pair_list.h"
+#include "eto/batch/track_graph.h"
 #include "eto/io/image_io.h"
 #include "eto/testing/cli_run.h"
 #include "eto/testing/mutate.h"
@@ -257,6 +258,95 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   o.min_inlier_ratio = 1.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
+// Tracks: a chain a-b-c-d of one track holds one keypoint of each image; a match that brings a
+// second keypoint of a into it makes it inconsistent, and only that image's keypoints are
+// conflicted.
+TEST(TrackGraph, MarksTheKeypointsOfAnImageATrackHoldsTwice) {
+  TrackGraph g({3, 2, 2, 2});
+  g.Join(0, 0, 1, 0);
+  g.Join(1, 0, 2, 0);
+  g.Join(2, 0, 3, 0);
+  g.Join(3, 0, 0, 2);  // a's keypoint 2 joins the track of a's keypoint 0
+  g.Join(0, 1, 1, 1);  // a consistent two-image track
+  const TrackCounts c = g.Analyse();
+  EXPECT_EQ(c.tracks, 2u);
+  EXPECT_EQ(c.inconsistent, 1u);
+  EXPECT_EQ(c.nodes, 7u);
+  EXPECT_EQ(c.conflicted, 2u);
+  EXPECT_TRUE(g.Conflicted(0, 0));
+  EXPECT_TRUE(g.Conflicted(0, 2));
+  for (auto [image, k] : {std::pair<size_t, uint32_t>{0, 1}, {1, 0}, {1, 1}, {2, 0}, {3, 0}})
+    EXPECT_FALSE(g.Conflicted(image, k)) << image << " " << k;
+  EXPECT_THROW(g.Join(4, 0, 0, 0), InvalidInput);
+  EXPECT_THROW(g.Join(0, 3, 1, 0), InvalidInput);
+}
+
+// Four images under horizontal translations (every match an inlier). Pairs (a, b), (b, c),
+// (a, c), (c, d) follow 40 points through all four; (a, d) holds 40 other points and one match
+// from another keypoint of a to d's end of the first point's track, which then holds a twice.
+// Split, that track loses a's two keypoints' matches (3 of them) and every
+// track left is consistent; kept whole, two_view_geometries holds every inlier.
+TEST(ColmapExport, SplitsTheTracksThatHoldAnImageTwice) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  for (const char* name : {"a.png", "b.png", "c.png", "d.png"}) db.AddImage({name, 640, 480});
+  const auto shifted = [](float from, float to, float dy) {
+    Matches m;
+    for (int i = 0; i < 40; ++i) {
+      const float x = 10.f + 7 * i, y = 20.f + (i * 37) % 200 + dy;
+      m.Add({x + from, y}, {x + to, y}, 0.5f + 0.01f * i);
+    }
+    return m;
+  };
+  db.AddPair({"a.png", "b.png"}, shifted(0, 5, 0));
+  db.AddPair({"b.png", "c.png"}, shifted(5, 10, 0));
+  db.AddPair({"a.png", "c.png"}, shifted(0, 10, 0));
+  db.AddPair({"c.png", "d.png"}, shifted(10, 15, 0));
+  Matches other = shifted(0, 15, 250);
+  // A keypoint of a 2.5 px from the first point's (beyond the merge radius), matched to d's end
+  // of that point's track: within the verification threshold of the translation.
+  other.Add({12.5f, 20}, {25, 20}, 0.9f);
+  db.AddPair({"a.png", "d.png"}, other);
+  ColmapOptions o;
+  o.min_inliers = 15;
+  o.split_inconsistent_tracks = true;
+  const ColmapSummary split = WriteColmapTables(db, o);
+  o.split_inconsistent_tracks = false;
+  const ColmapSummary whole = WriteColmapTables(db, o);
+  EXPECT_EQ(whole.verified_pairs, 5u);
+  EXPECT_EQ(whole.verified_matches, 201u);
+  EXPECT_EQ(whole.split_matches, 0u);
+  for (const ColmapSummary& s : {split, whole}) {
+    EXPECT_EQ(s.tracks.tracks, 80u);
+    EXPECT_EQ(s.tracks.inconsistent, 1u);
+    EXPECT_EQ(s.tracks.conflicted, 2u);
+  }
+  EXPECT_EQ(split.split_matches, 3u);
+  EXPECT_EQ(split.verified_matches, whole.verified_matches - 3);
+  EXPECT_EQ(split.verified_pairs, 5u);
+
+  // The split tables, read back: no track holds an image twice.
+  o.split_inconsistent_tracks = true;
+  WriteColmapTables(db, o);
+  SQLite::Database sql(dir + "/m.db");
+  std::vector<uint32_t> keypoints;
+  {
+    SQLite::Statement q(sql, "SELECT rows FROM keypoints ORDER BY image_id");
+    while (q.executeStep()) keypoints.push_back(static_cast<uint32_t>(q.getColumn(0).getInt()));
+  }
+  TrackGraph g(keypoints);
+  size_t matches = 0;
+  SQLite::Statement q(sql, "SELECT pair_id, rows, data FROM two_view_geometries");
+  while (q.executeStep()) {
+    const auto [id0, id1] = ColmapPairImages(q.getColumn(0).getInt64());
+    const auto* m = static_cast<const uint32_t*>(q.getColumn(2).getBlob());
+    for (int i = 0; i < q.getColumn(1).getInt(); ++i, ++matches)
+      g.Join(static_cast<size_t>(id0 - 1), m[2 * i], static_cast<size_t>(id1 - 1), m[2 * i + 1]);
+  }
+  EXPECT_EQ(matches, split.verified_matches);
+  EXPECT_EQ(g.Analyse().inconsistent, 0u);
+}
+
 // The keypoint budget keeps exactly the budget, spread over the image even when the best
 // scores crowd into one corner, the best of each cell first; kept ids follow the old order.
 TEST(SelectKeypoints, KeepsTheBudgetSpreadOverTheImageBestFirst) {

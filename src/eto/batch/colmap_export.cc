@@ -13,6 +13,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "eto/batch/colmap_schema.h"
+#include "eto/batch/track_graph.h"
 #include "eto/util/check.h"
 
 namespace eto::batch {
@@ -502,6 +503,72 @@ std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const Colmap
   return v;
 }
 
+// The tracks of two_view_geometries' matches (image ids 1 .. images, keypoint ids as in the
+// keypoints table).
+TrackGraph VerifiedTracks(SQLite::Database& sql, size_t images) {
+  std::vector<uint32_t> keypoints(images, 0);
+  SQLite::Statement counts(sql, "SELECT image_id, rows FROM keypoints");
+  while (counts.executeStep()) {
+    const int64_t id = counts.getColumn(0).getInt64();
+    ETO_CHECK(id >= 1 && static_cast<size_t>(id) <= images, "keypoints of image id {}", id);
+    keypoints[static_cast<size_t>(id - 1)] = static_cast<uint32_t>(counts.getColumn(1).getInt64());
+  }
+  TrackGraph graph(keypoints);
+  SQLite::Statement rows(sql, "SELECT pair_id, data FROM two_view_geometries");
+  while (rows.executeStep()) {
+    const auto [id0, id1] = ColmapPairImages(rows.getColumn(0).getInt64());
+    const std::vector<uint32_t> m = ReadIds(rows.getColumn(1));
+    for (size_t i = 0; i + 1 < m.size(); i += 2)
+      graph.Join(static_cast<size_t>(id0 - 1), m[i], static_cast<size_t>(id1 - 1), m[i + 1]);
+  }
+  return graph;
+}
+
+// Leaves out of two_view_geometries the matches on a conflicted keypoint of `graph` (after
+// Analyse), and the pairs left with none. Returns the matches left out.
+size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
+  std::vector<int64_t> pair_ids;
+  {
+    SQLite::Statement q(sql, "SELECT pair_id FROM two_view_geometries ORDER BY pair_id");
+    while (q.executeStep()) pair_ids.push_back(q.getColumn(0).getInt64());
+  }
+  SQLite::Statement read(sql, "SELECT data FROM two_view_geometries WHERE pair_id = ?");
+  SQLite::Statement update(sql,
+                           "UPDATE two_view_geometries SET rows = ?, data = ? WHERE pair_id = ?");
+  SQLite::Statement remove(sql, "DELETE FROM two_view_geometries WHERE pair_id = ?");
+  size_t left_out = 0;
+  for (const int64_t pair_id : pair_ids) {
+    const auto [id0, id1] = ColmapPairImages(pair_id);
+    read.bind(1, pair_id);
+    ETO_CHECK(read.executeStep(), "pair {} vanished", pair_id);
+    const std::vector<uint32_t> m = ReadIds(read.getColumn(0));
+    read.reset();
+    std::vector<uint32_t> kept;
+    kept.reserve(m.size());
+    for (size_t i = 0; i + 1 < m.size(); i += 2) {
+      if (graph.Conflicted(static_cast<size_t>(id0 - 1), m[i]) ||
+          graph.Conflicted(static_cast<size_t>(id1 - 1), m[i + 1]))
+        continue;
+      kept.push_back(m[i]);
+      kept.push_back(m[i + 1]);
+    }
+    if (kept.size() == m.size()) continue;
+    left_out += (m.size() - kept.size()) / 2;
+    if (kept.empty()) {
+      remove.bind(1, pair_id);
+      remove.exec();
+      remove.reset();
+      continue;
+    }
+    update.bind(1, static_cast<int64_t>(kept.size() / 2));
+    BindVector(update, 2, kept);
+    update.bind(3, pair_id);
+    update.exec();
+    update.reset();
+  }
+  return left_out;
+}
+
 }  // namespace
 
 ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
@@ -569,9 +636,16 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
     BindVector(geometry, 5, verified->F_column_major);
     geometry.exec();
     geometry.reset();
-    ++summary.verified_pairs;
   });
   sql.exec("DELETE FROM temp.eto_assign");
+
+  TrackGraph graph = VerifiedTracks(sql, images.size());
+  summary.tracks = graph.Analyse();
+  if (o.split_inconsistent_tracks) summary.split_matches = SplitInconsistentTracks(sql, graph);
+  summary.verified_pairs = static_cast<size_t>(
+      sql.execAndGet("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0").getInt64());
+  summary.verified_matches = static_cast<size_t>(
+      sql.execAndGet("SELECT COALESCE(SUM(rows), 0) FROM two_view_geometries").getInt64());
   t.commit();
   return summary;
 }

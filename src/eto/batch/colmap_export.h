@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "eto/batch/match_database.h"
+#include "eto/batch/track_graph.h"
 
 namespace eto::batch {
 
@@ -58,6 +59,12 @@ struct ColmapOptions {
   double ransac_confidence = 0.9999;
   int min_inliers = 0;
   double min_inlier_ratio = 0.15;
+  // Split the verified matches' inconsistent tracks (a track holding two keypoints of one
+  // image: TrackGraph): the matches of the keypoints of an image a track holds twice or more
+  // are left out of two_view_geometries (the matches table keeps them), the rest of the track
+  // stays. The mapper no longer spends its bundle adjustments undoing merged keypoints and
+  // wrong matches (docs/EXPERIMENTS.md).
+  bool split_inconsistent_tracks = false;
   void Check() const;
 };
 
@@ -120,6 +127,10 @@ std::vector<size_t> OneToOneIndices(const std::vector<float>& confidence,
 
 struct ColmapSummary {
   size_t images = 0, keypoints = 0, pairs = 0, verified_pairs = 0;
+  size_t verified_matches = 0;  // in two_view_geometries
+  // The verified matches' tracks before any split, and the matches a split left out.
+  TrackCounts tracks;
+  size_t split_matches = 0;
   int min_inliers = 0;  // what a verified pair needed
   double min_inlier_ratio = 0;
   int max_keypoints = 0;  // the budget applied (0: none)
@@ -128,7 +139,8 @@ struct ColmapSummary {
 // Rewrites COLMAP's tables of `db` from its eto tables, in one transaction (readers see the
 // old tables or the new ones). Image ids follow the sorted names (1, 2, ...); cameras are
 // SIMPLE_RADIAL with f = 1.2 max(w, h) and no focal prior (COLMAP's own default); keypoints
-// are in COLMAP's pixel convention (+0.5). Memory: the matches of one image at a time.
+// are in COLMAP's pixel convention (+0.5). Memory: the matches of one image at a time, and a few
+// bytes a keypoint for the tracks.
 ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& options);
 
 }  // namespace eto::batch

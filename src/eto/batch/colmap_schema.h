@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 
 namespace eto::batch {
 
@@ -39,6 +40,11 @@ inline constexpr double kColmapPixelOffset = 0.5;
 // COLMAP's pair id: image ids ordered, id1 * 2147483647 + id2.
 inline int64_t ColmapPairId(int64_t id1, int64_t id2) {
   return id1 < id2 ? id1 * 2147483647 + id2 : id2 * 2147483647 + id1;
+}
+
+// The two image ids of a pair id, the lower first.
+inline std::pair<int64_t, int64_t> ColmapPairImages(int64_t pair_id) {
+  return {pair_id / 2147483647, pair_id % 2147483647};
 }
 
 }  // namespace eto::batch

@@ -34,6 +34,7 @@ using namespace eto::batch;
 struct ColmapFlags {
   ColmapOptions options;
   std::string tracks = "merged";
+  std::string inconsistent = ColmapOptions().split_inconsistent_tracks ? "split" : "keep";
   bool skip = false;
 };
 
@@ -64,6 +65,12 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
   cmd->add_option("--min-inlier-ratio", f.options.min_inlier_ratio,
                   "COLMAP two_view_geometries: share of a pair's matches that must be inliers")
       ->capture_default_str();
+  cmd->add_option("--inconsistent-tracks", f.inconsistent,
+                  "COLMAP two_view_geometries: a track of verified matches that holds two "
+                  "keypoints of one image is split (those keypoints' matches left out, the "
+                  "rest of the track kept) or kept whole")
+      ->check(CLI::IsMember({"split", "keep"}))
+      ->capture_default_str();
   cmd->add_flag("--no-colmap", f.skip, "do not (re)write the COLMAP tables");
 }
 
@@ -71,14 +78,18 @@ void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
   ColmapOptions options = flags.options;
   options.tracks = ParseTracks(flags.tracks);
+  options.split_inconsistent_tracks = flags.inconsistent == "split";
   const ColmapSummary s = WriteColmapTables(db, options);
   fmt::print(
       "COLMAP tables: {} images, {} keypoints ({}; {} tracks, {:g} px), {} pairs, {} verified "
-      "(>= {} inliers, >= {:g} % of the matches)\n",
+      "(>= {} inliers, >= {:g} % of the matches) with {} matches; {} tracks, {} inconsistent "
+      "({})\n",
       s.images, s.keypoints,
       s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all",
       flags.tracks, options.MergeRadius(), s.pairs, s.verified_pairs, s.min_inliers,
-      100 * s.min_inlier_ratio);
+      100 * s.min_inlier_ratio, s.verified_matches, s.tracks.tracks, s.tracks.inconsistent,
+      options.split_inconsistent_tracks ? fmt::format("split: {} matches left out", s.split_matches)
+                                        : std::string("kept whole"));
 }
 
 // SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
