@@ -284,7 +284,7 @@ TEST(TrackGraph, MarksTheKeypointsOfAnImageATrackHoldsTwice) {
 // Four images under horizontal translations (every match an inlier). Pairs (a, b), (b, c),
 // (a, c), (c, d) follow 40 points through all four; (a, d) holds 40 other points and one match
 // from another keypoint of a to d's end of the first point's track, which then holds a twice.
-// Split, that track loses a's two keypoints' matches (3 of them) and every
+// Split (the default), that track loses a's two keypoints' matches (3 of them) and every
 // track left is consistent; kept whole, two_view_geometries holds every inlier.
 TEST(ColmapExport, SplitsTheTracksThatHoldAnImageTwice) {
   const std::string dir = testing::ScratchDir();
@@ -309,7 +309,7 @@ TEST(ColmapExport, SplitsTheTracksThatHoldAnImageTwice) {
   db.AddPair({"a.png", "d.png"}, other);
   ColmapOptions o;
   o.min_inliers = 15;
-  o.split_inconsistent_tracks = true;
+  ASSERT_TRUE(o.split_inconsistent_tracks);
   const ColmapSummary split = WriteColmapTables(db, o);
   o.split_inconsistent_tracks = false;
   const ColmapSummary whole = WriteColmapTables(db, o);
@@ -867,8 +867,10 @@ TEST_F(MatchPairsCli, ReconstructionBenchmarkPrintsBothPipelines) {
 // only such tracks, and all of their matches), or one with the inconsistent tracks split.
 TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   const std::string d = testing::ScratchDir();
-  const auto r = RunEto(fmt::format(
-      "--threads 2 match-pairs --images {} --exhaustive --out {}/database.db", Images(), d));
+  const auto r =
+      RunEto(fmt::format("--threads 2 match-pairs --images {} --exhaustive --out {}/database.db "
+                         "--inconsistent-tracks keep",
+                         Images(), d));
   ASSERT_EQ(r.status, 0) << r.output;
   const std::string script = fmt::format("{}/scripts/track-filter.py", ETO_SOURCE_DIR);
   const auto all = RunShell(fmt::format("{} {}/database.db 2>&1", script, d));
@@ -897,6 +899,18 @@ TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   const auto split_again = RunShell(fmt::format("{} {}/split.db 2>&1", script, d));
   EXPECT_NE(split_again.output.find("inconsistent tracks hold 0 of"), std::string::npos)
       << split_again.output;
+  // eto's own tables split them by default: the script finds none there either, and as many
+  // verified matches as its own split keeps.
+  const auto merged = RunEto(fmt::format("merge --out {0}/default.db {0}/database.db", d));
+  ASSERT_EQ(merged.status, 0) << merged.output;
+  const auto default_again = RunShell(fmt::format("{} {}/default.db 2>&1", script, d));
+  EXPECT_NE(default_again.output.find("inconsistent tracks hold 0 of"), std::string::npos)
+      << default_again.output;
+  ASSERT_TRUE(std::regex_search(split.output, m, std::regex(R"(kept (\d+) of)"))) << split.output;
+  EXPECT_EQ(SQLite::Database(d + "/default.db")
+                .execAndGet("SELECT SUM(rows) FROM two_view_geometries")
+                .getInt64(),
+            std::stol(m[1]));
   EXPECT_NE(RunShell(fmt::format("{0} {1}/database.db --out {1}/x.db --split-inconsistent "
                                  "--drop-inconsistent 2>&1",
                                  script, d))

@@ -62,9 +62,9 @@ struct ColmapOptions {
   // Split the verified matches' inconsistent tracks (a track holding two keypoints of one
   // image: TrackGraph): the matches of the keypoints of an image a track holds twice or more
   // are left out of two_view_geometries (the matches table keeps them), the rest of the track
-  // stays. The mapper no longer spends its bundle adjustments undoing merged keypoints and
-  // wrong matches (docs/EXPERIMENTS.md).
-  bool split_inconsistent_tracks = false;
+  // stays. On three scenes' video frames the mapper registered as many images or more, at a
+  // lower median time and reprojection error, than on whole tracks (docs/EXPERIMENTS.md).
+  bool split_inconsistent_tracks = true;
   void Check() const;
 };
 
