@@ -18,8 +18,10 @@ struct NetworkFeatures : ImageFeatures {
   BackboneFeatures features;
   size_t Bytes() const override {
     size_t n = ImageFeatures::Bytes() + padded.image.total() * padded.image.elemSize();
-    for (const auto* t : {&features.f2, &features.f4, &features.f8, &features.f16, &features.f32})
-      n += t->numel() * t->element_size();
+    const auto& d = features.decoder;
+    for (const auto* t : {&features.f2, &features.f4, &features.f8, &features.f16, &features.f32,
+                          &d.t16, &d.t8, &d.t4, &d.t2, &d.t2_anchors})
+      if (t->defined()) n += t->numel() * t->element_size();
     return n;
   }
 };
@@ -79,6 +81,12 @@ class EtoMatcher final : public Matcher {
     f0->features = std::move(both[0]);
     f1->features = std::move(both[1]);
     return {f0, f1};
+  }
+
+  void PrepareForReuse(ImageFeatures& features) override {
+    StageTimer timer("backbone");
+    torch::InferenceMode guard;
+    network_->AddDecoderTerms(dynamic_cast<NetworkFeatures&>(features).features);
   }
 
   Matches MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1) override {

@@ -82,6 +82,7 @@ std::shared_ptr<const ImageFeatures> Matcher::Extract(const cv::Mat& image) {
   ETO_REQUIRE(!image.empty(), "the image is empty");
   const Timer clock;
   auto features = ExtractResized(Resized(image));
+  PrepareForReuse(*features);
   features->original_size = image.size();
   features->extract_ms = clock.ElapsedMs();
   return features;

@@ -126,6 +126,9 @@ class Matcher {
   // extracts each alone.
   virtual std::array<std::shared_ptr<ImageFeatures>, 2> ExtractResizedPair(ResizedImage resized0,
                                                                            ResizedImage resized1);
+  // Extract's extra work on an image that several pairs will use (eto: the decoder's terms
+  // of the image alone, EtoNetworkImpl::AddDecoderTerms). The default does nothing.
+  virtual void PrepareForReuse(ImageFeatures& /*features*/) {}
   // Matches two extracts of this matcher; keypoints in the resized images' pixels. The
   // default runs MatchResized on the two images.
   virtual Matches MatchExtracted(const ImageFeatures& features0, const ImageFeatures& features1);

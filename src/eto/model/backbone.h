@@ -8,12 +8,24 @@
 
 namespace eto::model {
 
+// The decoder's terms of one image alone (DecoderImpl::ImageTerms): each decoder stage
+// convolves cat(Up2(x), tap), which is conv(Up2(x)) + conv(tap) + bias, and the second part
+// depends on the image alone. Computed once, they serve every pair the image is in.
+struct DecoderImageTerms {
+  torch::Tensor t16, t8, t4;  // the up16, up8, up4 stages' tap terms, bias included
+  torch::Tensor t2;           // up2's at every 1/2 cell, bias included (the image as image 1)
+  torch::Tensor t2_anchors;   // up2's at the unit anchors, without the bias (as image 0)
+  bool defined() const { return t16.defined(); }
+};
+
 struct BackboneFeatures {
   torch::Tensor f2;   // [B, widths[0], H/2, W/2], taken before the stem's ReLU
   torch::Tensor f4;   // [B, widths[1], H/4, W/4]
   torch::Tensor f8;   // [B, widths[2], H/8, W/8]
   torch::Tensor f16;  // [B, widths[3], H/16, W/16]
   torch::Tensor f32;  // [B, widths[4], H/32, W/32]
+  // Undefined unless EtoNetworkImpl::AddDecoderTerms computed them.
+  DecoderImageTerms decoder;
 };
 
 // ResNet basic block: two 3x3 ConvBn with a (1x1 ConvBn) shortcut when the shape changes.

@@ -40,13 +40,15 @@ std::vector<UpTap> UpTaps(int64_t in_size) {
 }
 
 // cat([Up2(x), skip], 1) without the upsampled map (fp32 CPU inference): x [N, C1, h, w] and
-// the skip maps stacked along the batch, [N, C2, 2h, 2w] in all; channels-last out. One pass
-// writes each output cell's upsampled channels, then copies its skip channels.
+// the skip maps stacked along the batch, [N, C2, 2h, 2w] in all (none: Up2(x) alone);
+// channels-last out. One pass writes each output cell's upsampled channels, then copies its
+// skip channels.
 torch::Tensor UpsampleConcat(const torch::Tensor& x, const std::vector<torch::Tensor>& skips) {
   const auto cl = torch::MemoryFormat::ChannelsLast;
   const auto xc = x.contiguous(cl);
   const int64_t N = x.size(0), C1 = x.size(1), h = x.size(2), w = x.size(3);
-  const int64_t H = 2 * h, W = 2 * w, C2 = skips.front().size(1), C = C1 + C2;
+  const int64_t H = 2 * h, W = 2 * w, C2 = skips.empty() ? 0 : skips.front().size(1);
+  const int64_t C = C1 + C2;
   std::vector<torch::Tensor> parts;
   std::vector<int64_t> first_image;  // the batch index each part starts at
   int64_t images = 0;
@@ -57,7 +59,8 @@ torch::Tensor UpsampleConcat(const torch::Tensor& x, const std::vector<torch::Te
     first_image.push_back(images);
     images += skip.size(0);
   }
-  ETO_CHECK(images == N, "UpsampleConcat: the skips hold {} images, x {}", images, N);
+  ETO_CHECK(skips.empty() || images == N, "UpsampleConcat: the skips hold {} images, x {}", images,
+            N);
   auto out = torch::empty({N, C, H, W}, x.options().memory_format(cl));
   const auto ty = UpTaps(h), tx = UpTaps(w);
   const float* xp = xc.data_ptr<float>();
@@ -67,7 +70,9 @@ torch::Tensor UpsampleConcat(const torch::Tensor& x, const std::vector<torch::Te
       const int64_t n = r / H, Y = r % H;
       size_t part = 0;
       while (part + 1 < parts.size() && n >= first_image[part + 1]) ++part;
-      const float* sp = parts[part].data_ptr<float>() + ((n - first_image[part]) * H + Y) * W * C2;
+      const float* sp =
+          C2 == 0 ? nullptr
+                  : parts[part].data_ptr<float>() + ((n - first_image[part]) * H + Y) * W * C2;
       const float* row0 = xp + (n * h + ty[Y].i0) * w * C1;
       const float* row1 = xp + (n * h + ty[Y].i1) * w * C1;
       float* o = op + r * W * C;
@@ -80,7 +85,7 @@ torch::Tensor UpsampleConcat(const torch::Tensor& x, const std::vector<torch::Te
 #pragma omp simd
         for (int64_t ch = 0; ch < C1; ++ch)
           o[ch] = w00 * a[ch] + w01 * b[ch] + w10 * c[ch] + w11 * d[ch];
-        std::memcpy(o + C1, sp + X * C2, C2 * sizeof(float));
+        if (C2 > 0) std::memcpy(o + C1, sp + X * C2, C2 * sizeof(float));
       }
     }
   });
@@ -150,6 +155,8 @@ DecoderImpl::DecoderImpl(const EtoConfig& c, int start_stride)
 
 DecodedFeatures DecoderImpl::forward(const torch::Tensor& coarse, const BackboneFeatures& s,
                                      M3Mode mode) {
+  if (s.decoder.defined() && TermsApply(s) && FusedCpuPathApplies({coarse}))
+    return ForwardWithTerms(coarse, s.decoder, mode);
   torch::Tensor x = coarse;
   if (start_stride_ == 32) x = up16_(UpCat(x, {s.f16}));
   // base32 arrives at 1/16 and is upsampled; base8 tokens are already at 1/8.
@@ -186,11 +193,27 @@ std::array<DecodedFeatures, 2> DecoderImpl::forward_pair(const torch::Tensor& co
   ETO_CHECK(PairApplies(coarse, s0, s1), "Decoder::forward_pair: PairApplies is false");
   const int64_t B = s0.f2.size(0);
   const auto half = [B](const torch::Tensor& t, int i) { return t.narrow(0, i * B, B); };
+  std::array<DecodedFeatures, 2> d;
+  if (s0.decoder.defined() && s1.decoder.defined() && TermsApply(s0) && TermsApply(s1)) {
+    const auto& t0 = s0.decoder;
+    const auto& t1 = s1.decoder;
+    const auto both = [](const torch::Tensor& a, const torch::Tensor& b) {
+      return torch::cat({a, b}, 0);
+    };
+    auto x = UpWithTerm(split16_, coarse, both(t0.t16, t1.t16));
+    x = UpWithTerm(split8_, x, both(t0.t8, t1.t8));
+    const auto m2 = Project(out2_, out2_dnnl_, x);
+    x = UpWithTerm(split4_, x, both(t0.t4, t1.t4));
+    d[0].m2 = half(m2, 0);
+    d[1].m2 = half(m2, 1);
+    d[0].m3 = Project(out3_, out3_dnnl_, AnchorM3(half(x, 0), s0.f2, t0.t2_anchors));
+    d[1].m3 = Project(out3_, out3_dnnl_, UpWithTerm(split2_, half(x, 1), t1.t2));
+    return d;
+  }
   auto x = up16_(UpCat(coarse, {s0.f16, s1.f16}));
   x = up8_(UpCat(x, {s0.f8, s1.f8}));
   const auto m2 = Project(out2_, out2_dnnl_, x);
   x = up4_(UpCat(x, {s0.f4, s1.f4}));
-  std::array<DecodedFeatures, 2> d;
   d[0].m2 = half(m2, 0);
   d[1].m2 = half(m2, 1);
   d[0].m3 = Project(out3_, out3_dnnl_, AnchorM3(half(x, 0), s0.f2));
@@ -206,15 +229,57 @@ torch::Tensor DecoderImpl::Project(torch::nn::Conv2d& conv, const std::shared_pt
   return y;
 }
 
-torch::Tensor DecoderImpl::AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2) {
-  if (!anchor_up_ || x4.numel() == 0 || !FusedCpuPathApplies({x4, f2}))
+torch::Tensor DecoderImpl::AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2,
+                                    const torch::Tensor& f2_term) {
+  if (!f2_term.defined() && (!anchor_up_ || x4.numel() == 0 || !FusedCpuPathApplies({x4, f2})))
     return AnchorConvThroughUp2(*up2_, x4, f2);
-  const auto from_f2 = anchor_f2_->Run(f2, 4, 0, /*relu=*/false);
+  const auto from_f2 = f2_term.defined() ? f2_term : anchor_f2_->Run(f2, 4, 0, /*relu=*/false);
   const auto padded = torch::nn::functional::pad(
       x4, torch::nn::functional::PadFuncOptions({0, 1, 0, 1}).mode(torch::kReplicate));
   auto y = anchor_up_->Run(padded, 2, 0, up2_->relu(), from_f2);
   FlopCount::Add(2.0 * y.numel() * up2_->fused_weight().size(1) * 9);
   return y;
+}
+
+torch::Tensor DecoderImpl::UpWithTerm(const SplitConv& conv, const torch::Tensor& x,
+                                      const torch::Tensor& term) {
+  auto y = conv.up->Run(UpsampleConcat(x, {}), 1, 1, /*relu=*/true, term);
+  FlopCount::Add(2.0 * y.numel() * x.size(1) * 9);
+  return y;
+}
+
+DecodedFeatures DecoderImpl::ForwardWithTerms(const torch::Tensor& coarse,
+                                              const DecoderImageTerms& t, M3Mode mode) {
+  auto x = UpWithTerm(split8_, UpWithTerm(split16_, coarse, t.t16), t.t8);
+  DecodedFeatures d;
+  d.m2 = Project(out2_, out2_dnnl_, x);
+  if (mode == M3Mode::kNone) return d;
+  x = UpWithTerm(split4_, x, t.t4);
+  d.m3 = Project(
+      out3_, out3_dnnl_,
+      mode == M3Mode::kAnchors ? AnchorM3(x, {}, t.t2_anchors) : UpWithTerm(split2_, x, t.t2));
+  return d;
+}
+
+bool DecoderImpl::TermsApply(const BackboneFeatures& s) const {
+  return start_stride_ == 32 && split16_.up && anchor_f2_ && s.f2.defined() && s.f2.numel() > 0 &&
+         FusedCpuPathApplies({s.f2, s.f4, s.f8, s.f16});
+}
+
+DecoderImageTerms DecoderImpl::ImageTerms(const BackboneFeatures& s) {
+  ETO_CHECK(TermsApply(s), "Decoder::ImageTerms: TermsApply is false");
+  const auto tap = [](const SplitConv& conv, const torch::Tensor& f) {
+    auto y = conv.tap->Run(f, 1, 1, /*relu=*/false);
+    FlopCount::Add(2.0 * y.numel() * f.size(1) * 9);
+    return y;
+  };
+  DecoderImageTerms t;
+  t.t16 = tap(split16_, s.f16);
+  t.t8 = tap(split8_, s.f8);
+  t.t4 = tap(split4_, s.f4);
+  t.t2 = tap(split2_, s.f2);
+  t.t2_anchors = anchor_f2_->Run(s.f2, 4, 0, /*relu=*/false);
+  return t;
 }
 
 void DecoderImpl::Fuse() {
@@ -230,6 +295,24 @@ void DecoderImpl::Fuse() {
   anchor_f2_ =
       std::make_shared<DnnlConv>(KernelShiftedByOne(w.narrow(1, m3_dim_, w.size(1) - m3_dim_)),
                                  torch::zeros({w.size(0)}, w.options()));
+  if (start_stride_ != 32) return;
+  // Each stage reads cat(Up2(x), tap): its first input channels are the stage before's
+  // outputs (up16 reads the coarse map, of up16's own width).
+  const auto split = [](const ConvBn& conv, int64_t up_channels) {
+    const auto& k = conv->fused_weight();
+    return SplitConv{
+        std::make_shared<DnnlConv>(k.narrow(1, 0, up_channels).contiguous(),
+                                   torch::zeros({k.size(0)}, k.options())),
+        std::make_shared<DnnlConv>(k.narrow(1, up_channels, k.size(1) - up_channels).contiguous(),
+                                   conv->fused_bias())};
+  };
+  for (const ConvBn* conv : {&up16_, &up8_, &up4_, &up2_})
+    if (!(*conv)->fused() || !(*conv)->relu()) return;
+  const auto width = [](const ConvBn& conv) { return conv->fused_weight().size(0); };
+  split16_ = split(up16_, width(up16_));
+  split8_ = split(up8_, width(up16_));
+  split4_ = split(up4_, width(up8_));
+  split2_ = split(up2_, width(up4_));
 }
 
 void DecoderImpl::Unfuse() {
@@ -237,6 +320,7 @@ void DecoderImpl::Unfuse() {
   out3_dnnl_.reset();
   anchor_up_.reset();
   anchor_f2_.reset();
+  split16_ = split8_ = split4_ = split2_ = SplitConv{};
 }
 
 }  // namespace eto::model

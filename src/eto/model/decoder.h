@@ -37,6 +37,12 @@ class DecoderImpl : public torch::nn::Module, public Fusable {
                                               const BackboneFeatures& skips1);
   bool PairApplies(const torch::Tensor& coarse, const BackboneFeatures& skips0,
                    const BackboneFeatures& skips1) const;
+  // The terms of one image's taps (DecoderImageTerms), where TermsApply: fused fp32 CPU
+  // inference of base32 through oneDNN. forward and forward_pair use them where the features
+  // hold them, convolving only the upsampled maps: the same outputs up to float rounding, in
+  // about 60 % of the decoder's arithmetic per pair.
+  bool TermsApply(const BackboneFeatures& skips) const;
+  DecoderImageTerms ImageTerms(const BackboneFeatures& skips);
   // The 1x1 output convs and the anchor-only up2 (its kernels folded through the upsampling
   // once, AnchorConvThroughUp2) as oneDNN kernels; reads up2's folded weights.
   void Fuse() override;
@@ -49,9 +55,22 @@ class DecoderImpl : public torch::nn::Module, public Fusable {
   torch::nn::Conv2d out2_{nullptr}, out3_{nullptr};
   std::shared_ptr<DnnlConv> out2_dnnl_, out3_dnnl_, anchor_up_, anchor_f2_;
 
+  // Each up stage's conv split at its input channels (after Fuse, with oneDNN): the part
+  // that reads the upsampled map (no bias), and the part that reads the tap (with the bias).
+  struct SplitConv {
+    std::shared_ptr<DnnlConv> up, tap;
+  };
+  SplitConv split16_, split8_, split4_, split2_;
+
   torch::Tensor Project(torch::nn::Conv2d& conv, const std::shared_ptr<DnnlConv>& dnnl,
                         const torch::Tensor& x);
-  torch::Tensor AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2);
+  torch::Tensor AnchorM3(const torch::Tensor& x4, const torch::Tensor& f2,
+                         const torch::Tensor& f2_term = {});
+  // relu(conv(Up2(x)) + term): an up stage whose tap term is computed.
+  static torch::Tensor UpWithTerm(const SplitConv& conv, const torch::Tensor& x,
+                                  const torch::Tensor& term);
+  DecodedFeatures ForwardWithTerms(const torch::Tensor& coarse, const DecoderImageTerms& t,
+                                   M3Mode m3);
 };
 TORCH_MODULE(Decoder);
 

@@ -56,8 +56,8 @@ class CpuBf16Scope {
 };
 
 BackboneFeatures ToFloat(const BackboneFeatures& f) {
-  return {f.f2.to(torch::kFloat), f.f4.to(torch::kFloat), f.f8.to(torch::kFloat),
-          f.f16.to(torch::kFloat), f.f32.to(torch::kFloat)};
+  return {f.f2.to(torch::kFloat),  f.f4.to(torch::kFloat),  f.f8.to(torch::kFloat),
+          f.f16.to(torch::kFloat), f.f32.to(torch::kFloat), {}};
 }
 
 // Tokens [B, h*w, d] of a feature map [B, d, h, w], and the map [B, d, h, w] of tokens, laid
@@ -121,9 +121,13 @@ std::array<BackboneFeatures, 2> EtoNetworkImpl::features_pair(const torch::Tenso
   const auto f = features(torch::cat({image0, image1}, 0));
   const auto split = [&f, B](int i) {
     const auto part = [B, i](const torch::Tensor& t) { return t.narrow(0, i * B, B); };
-    return BackboneFeatures{part(f.f2), part(f.f4), part(f.f8), part(f.f16), part(f.f32)};
+    return BackboneFeatures{part(f.f2), part(f.f4), part(f.f8), part(f.f16), part(f.f32), {}};
   };
   return {split(0), split(1)};
+}
+
+void EtoNetworkImpl::AddDecoderTerms(BackboneFeatures& f) {
+  if (decoder_ && !coarse_only_ && decoder_->TermsApply(f)) f.decoder = decoder_->ImageTerms(f);
 }
 
 NetworkOutput EtoNetworkImpl::forward(const torch::Tensor& image0, const torch::Tensor& image1,

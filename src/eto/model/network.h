@@ -66,6 +66,11 @@ class EtoNetworkImpl : public torch::nn::Module {
   // thread takes an image instead of both splitting every layer).
   std::array<BackboneFeatures, 2> features_pair(const torch::Tensor& image0,
                                                 const torch::Tensor& image1);
+  // Adds to `f` (features() of an image that several pairs will use: batch matching) the
+  // decoder's terms of that image alone (DecoderImageTerms), where the decoder can use them;
+  // forward_features then spends about 40 % less of the decoder's arithmetic on each pair, for
+  // the same outputs up to float rounding. Leaves f as it is elsewhere.
+  void AddDecoderTerms(BackboneFeatures& f);
   NetworkOutput forward_features(const BackboneFeatures& f0, const BackboneFeatures& f1,
                                  std::array<int64_t, 2> valid0, std::array<int64_t, 2> valid1,
                                  StageTimes* times = nullptr);

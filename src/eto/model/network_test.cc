@@ -259,6 +259,22 @@ TEST(Decoder, FusedAndPairPathsEqualTheTorchPath) {
   const auto pair = decoder->forward_pair(both, f0, f1);
   EXPECT_TRUE(close(pair[0].m2, ref0.m2) && close(pair[0].m3, ref0.m3));
   EXPECT_TRUE(close(pair[1].m2, ref1.m2) && close(pair[1].m3, ref1.m3));
+  // With each image's tap terms computed once, the decoder convolves only the upsampled maps,
+  // as a pair and alone.
+  ASSERT_EQ(decoder->TermsApply(f0), DnnlAvailable());
+  if (decoder->TermsApply(f0)) {
+    BackboneFeatures t0 = f0, t1 = f1;
+    t0.decoder = decoder->ImageTerms(f0);
+    t1.decoder = decoder->ImageTerms(f1);
+    const auto p = decoder->forward_pair(both, t0, t1);
+    EXPECT_TRUE(close(p[0].m2, ref0.m2) && close(p[0].m3, ref0.m3));
+    EXPECT_TRUE(close(p[1].m2, ref1.m2) && close(p[1].m3, ref1.m3));
+    const auto a0 = decoder(coarse0, t0, M3Mode::kAnchors), a1 = decoder(coarse1, t1);
+    EXPECT_TRUE(close(a0.m2, ref0.m2) && close(a0.m3, ref0.m3));
+    EXPECT_TRUE(close(a1.m2, ref1.m2) && close(a1.m3, ref1.m3));
+    const auto none = decoder(coarse0, t0, M3Mode::kNone);
+    EXPECT_TRUE(close(none.m2, ref0.m2) && !none.m3.defined());
+  }
   BackboneFeatures smaller = f1;
   smaller.f2 = f1.f2.narrow(2, 0, h / 4);
   EXPECT_FALSE(decoder->PairApplies(both, f0, smaller));
@@ -696,6 +712,26 @@ TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
   EXPECT_TRUE(torch::equal(one.keep, two.keep));
   EXPECT_TRUE(torch::allclose(one.P_t, two.P_t, 1e-4, 1e-4));
   EXPECT_TRUE(torch::allclose(one.coarse_conf, two.coarse_conf, 1e-5, 1e-5));
+
+  // Fused for inference, with the decoder's terms of each image added (batch matching): the
+  // same outputs, for a pair of one size (one batch) and of two sizes.
+  FuseForInference(*net);
+  const auto c2 =
+      ImageToTensor(eto::testing::MakeTexturedImage({128, 64}, 5), c.in_channels, torch::kCPU);
+  auto fa = net->features(a), fb = net->features(b), fc = net->features(c2);
+  for (auto* f : {&fa, &fb, &fc}) {
+    net->AddDecoderTerms(*f);
+    EXPECT_EQ(f->decoder.defined(), DnnlAvailable());
+  }
+  for (const auto& [other, features, valid] :
+       {std::tuple{b, fb, std::array<int64_t, 2>{60, 96}},
+        std::tuple{c2, fc, std::array<int64_t, 2>{64, 128}}}) {
+    const NetworkOutput ref = net->forward(a, other, {64, 90}, valid);
+    const NetworkOutput terms = net->forward_features(fa, features, {64, 90}, valid);
+    EXPECT_TRUE(torch::equal(ref.keep, terms.keep));
+    EXPECT_TRUE(torch::allclose(ref.P_t, terms.P_t, 1e-4, 1e-4));
+    EXPECT_TRUE(torch::allclose(ref.fine_conf, terms.fine_conf, 1e-4, 1e-4));
+  }
 }
 
 // Inference's fast paths (oneDNN convolutions in place of BLAS products) compute what the
