@@ -19,9 +19,10 @@ import math
 import os
 import random
 import sqlite3
-import struct
 import subprocess
 import sys
+
+import colmap_tables
 
 TRAINING = ("Herz-Jesu-P8,Herz-Jesu-P25,entry-P10,statue_of_liberty,mold_gold_cape,"
             "ethiopian_head,ngp_fox,gs_stitch,beer_can")
@@ -139,20 +140,13 @@ def MedianEpipolar(F, points):
 
 def VerifiedInliers(db):
     """{(name0, name1): [(x0, y0, x1, y1), ...]} of two_view_geometries, both name orders, in
-    eto's pixels (COLMAP's minus 0.5)."""
+    eto's pixels."""
     con = sqlite3.connect(db)
     names = dict(con.execute("SELECT image_id, name FROM images"))
-    points = {}
-    for image_id, rows, cols, data in con.execute("SELECT image_id, rows, cols, data FROM keypoints"):
-        f = struct.unpack(f"<{rows * cols}f", data)
-        points[image_id] = [(f[r * cols] - 0.5, f[r * cols + 1] - 0.5) for r in range(rows)]
+    points = colmap_tables.keypoints(con)
     out = {}
-    for pair_id, rows, data in con.execute("SELECT pair_id, rows, data FROM two_view_geometries"):
-        if rows <= 0:
-            continue
-        i, j = divmod(pair_id, 2147483647)
-        u = struct.unpack(f"<{2 * rows}I", data)
-        m = [points[i][u[2 * r]] + points[j][u[2 * r + 1]] for r in range(rows)]
+    for _, i, j, matches in colmap_tables.pair_rows(con):
+        m = [points[i][k0] + points[j][k1] for k0, k1 in matches]
         out[(names[i], names[j])] = m
         out[(names[j], names[i])] = [(x1, y1, x0, y0) for x0, y0, x1, y1 in m]
     con.close()

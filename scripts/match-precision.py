@@ -18,6 +18,8 @@ import sqlite3
 import struct
 import sys
 
+import colmap_tables
+
 
 def quaternion_matrix(qw, qx, qy, qz):
     return [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
@@ -100,25 +102,16 @@ def main():
                 errors += [sampson(F, *v[5 * i:5 * i + 4]) for i in range(rows)]
             print(summary("eto's matches", errors))
         names = {i: os.path.basename(n) for i, n in db.execute("SELECT image_id, name FROM images")}
-        keypoints = {}
-        for i, rows, cols, data in db.execute("SELECT image_id, rows, cols, data FROM keypoints"):
-            if not rows:
-                continue
-            v = struct.unpack(f"<{rows * cols}f", data)  # COLMAP's pixels: OpenCV's + 0.5
-            keypoints[i] = [(v[cols * k] - 0.5, v[cols * k + 1] - 0.5) for k in range(rows)]
+        keypoints = colmap_tables.keypoints(db)
         for table in ("matches", "two_view_geometries"):
             errors = []
-            for pair_id, rows, data in db.execute(f"SELECT pair_id, rows, data FROM {table}"):
-                if not rows:
-                    continue
-                id0, id1 = pair_id // 2147483647, pair_id % 2147483647  # id0 < id1
+            for _, id0, id1, matches in colmap_tables.pair_rows(db, table):
                 a, b = names[id0], names[id1]
                 if a not in poses or b not in poses:
                     continue
                 F = fundamental(poses[a], poses[b])
-                ids = struct.unpack(f"<{rows * 2}I", data)
-                for r in range(rows):
-                    (x0, y0), (x1, y1) = keypoints[id0][ids[2 * r]], keypoints[id1][ids[2 * r + 1]]
+                for k0, k1 in matches:
+                    (x0, y0), (x1, y1) = keypoints[id0][k0], keypoints[id1][k1]
                     errors.append(sampson(F, x0, y0, x1, y1))
             print(summary(f"COLMAP {table}", errors))
         db.close()

@@ -21,21 +21,7 @@ import sqlite3
 import struct
 import sys
 
-PAIR_BASE = 2147483647  # COLMAP's pair_id = id1 * PAIR_BASE + id2
-
-
-def verified_pairs(db):
-    """[(pair_id, image1, image2, [(keypoint1, keypoint2), ...])] of the verified pairs."""
-    out = []
-    rows = db.execute("SELECT pair_id, rows, cols, data FROM two_view_geometries WHERE rows > 0")
-    for pair_id, n, cols, data in rows:
-        if cols != 2:
-            sys.exit(f"pair {pair_id}: {cols} columns of matches, expected 2")
-        image2 = pair_id % PAIR_BASE
-        image1 = (pair_id - image2) // PAIR_BASE
-        flat = struct.unpack(f"<{2 * n}I", data)
-        out.append((pair_id, image1, image2, list(zip(flat[0::2], flat[1::2]))))
-    return out
+from colmap_tables import pair_rows
 
 
 class Tracks:
@@ -75,7 +61,7 @@ def main():
     if a.min_images < 2:
         sys.exit("--min-images must be at least 2")
     db = sqlite3.connect(a.db)
-    pairs = verified_pairs(db)
+    pairs = pair_rows(db)
     tracks = Tracks(pairs)
 
     spans, inconsistent = collections.Counter(), collections.Counter()
