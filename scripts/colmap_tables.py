@@ -31,7 +31,7 @@ def pair_rows(db, table="two_view_geometries"):
     its own order."""
     out = []
     for pair_id, rows, cols, data in db.execute(f"SELECT pair_id, rows, cols, data FROM {table}"):
-        if not rows or rows <= 0:
+        if rows <= 0:
             continue
         if cols != 2:
             sys.exit(f"{table}: pair {pair_id} has {cols} columns of matches, expected 2")

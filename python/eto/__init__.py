@@ -171,7 +171,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
             align.min_zncc=0.6 and align.keep_unaligned=false, as `eto match-pairs`); its
             view search does not apply here.
         force: write into an existing database eto did not make.
-        colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end.
+        colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end,
+            as `eto match-pairs` writes them (inconsistent tracks split).
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and
             ranked by their matches' confidence, as `--max-keypoints` (-1: the method's own,
             2000 for eto and all for keypoint methods; 0: all).

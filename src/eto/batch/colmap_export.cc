@@ -403,9 +403,9 @@ std::vector<uint32_t> SelectAnchored(const ImageKeypoints& k, cv::Size size, int
 // keypoints (MergedKeypoints or AnchoredKeypoints), at most max_keypoints of them kept
 // (SelectKeypoints or SelectAnchored); each pair side's keypoint ids (kDroppedKeypoint for a
 // keypoint left out) go to the temporary table eto_assign. Returns the number of keypoints
-// written.
-size_t WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
-                      const ImageIds& id_of, const ColmapOptions& o) {
+// written for each image, in the order of `images` (their ids).
+std::vector<uint32_t> WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
+                                     const ImageIds& id_of, const ColmapOptions& o) {
   auto& sql = db.sql();
   sql.exec(
       "CREATE TEMP TABLE IF NOT EXISTS eto_assign (name0 TEXT, name1 TEXT, side INTEGER, "
@@ -415,7 +415,8 @@ size_t WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
   const bool anchored = o.tracks == Tracks::kAnchored;
   const KeptAnchors kept_anchors =
       anchored ? SelectAnchors(db, images, o.max_keypoints) : KeptAnchors{};
-  size_t total = 0;
+  std::vector<uint32_t> written;
+  written.reserve(images.size());
   for (const auto& im : images) {
     const cv::Size size(im.width, im.height);
     ImageKeypoints k = anchored ? AnchoredKeypoints(db, im.name, o.MergeRadius(), kept_anchors)
@@ -445,9 +446,9 @@ size_t WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
     BindVector(keypoints, 3, xy);
     keypoints.exec();
     keypoints.reset();
-    total += static_cast<size_t>(count);
+    written.push_back(static_cast<uint32_t>(count));
   }
-  return total;
+  return written;
 }
 
 // A pair's matches as COLMAP keypoint-id rows, one-to-one (the most confident match of a
@@ -503,16 +504,8 @@ std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const Colmap
   return v;
 }
 
-// The tracks of two_view_geometries' matches (image ids 1 .. images, keypoint ids as in the
-// keypoints table).
-TrackGraph VerifiedTracks(SQLite::Database& sql, size_t images) {
-  std::vector<uint32_t> keypoints(images, 0);
-  SQLite::Statement counts(sql, "SELECT image_id, rows FROM keypoints");
-  while (counts.executeStep()) {
-    const int64_t id = counts.getColumn(0).getInt64();
-    ETO_CHECK(id >= 1 && static_cast<size_t>(id) <= images, "keypoints of image id {}", id);
-    keypoints[static_cast<size_t>(id - 1)] = static_cast<uint32_t>(counts.getColumn(1).getInt64());
-  }
+// The tracks of two_view_geometries' matches; keypoints[i]: the keypoints of image id i + 1.
+TrackGraph VerifiedTracks(SQLite::Database& sql, const std::vector<uint32_t>& keypoints) {
   TrackGraph graph(keypoints);
   SQLite::Statement rows(sql, "SELECT pair_id, data FROM two_view_geometries");
   while (rows.executeStep()) {
@@ -598,7 +591,8 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
       "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
   WriteCamerasAndImages(sql, images, o);
   summary.images = images.size();
-  summary.keypoints = WriteKeypoints(db, images, id_of, resolved);
+  const std::vector<uint32_t> keypoints = WriteKeypoints(db, images, id_of, resolved);
+  summary.keypoints = std::accumulate(keypoints.begin(), keypoints.end(), size_t{0});
 
   // Matches (one-to-one, the most confident first) and their verification.
   SQLite::Statement ids_of(sql,
@@ -639,7 +633,7 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   });
   sql.exec("DELETE FROM temp.eto_assign");
 
-  TrackGraph graph = VerifiedTracks(sql, images.size());
+  TrackGraph graph = VerifiedTracks(sql, keypoints);
   summary.tracks = graph.Analyse();
   if (o.split_inconsistent_tracks) summary.split_matches = SplitInconsistentTracks(sql, graph);
   summary.verified_pairs = static_cast<size_t>(
