@@ -41,6 +41,8 @@ void ColmapOptions::Check() const {
                   (max_keypoints >= 64 && max_keypoints <= 10000000),
               "max keypoints must be -1 (the method's own), 0 (all) or in [64, 10000000], got {}",
               max_keypoints);
+  ETO_REQUIRE(max_pair_matches == 0 || (max_pair_matches >= 16 && max_pair_matches <= 10000000),
+              "max pair matches must be 0 (all) or in [16, 10000000], got {}", max_pair_matches);
   ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
   ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
               "verification confidence must be in (0, 1), got {}", ransac_confidence);
@@ -402,10 +404,12 @@ std::vector<uint32_t> SelectAnchored(const ImageKeypoints& k, cv::Size size, int
 // The keypoints table, one image at a time: every pair's points of that image become its
 // keypoints (MergedKeypoints or AnchoredKeypoints), at most max_keypoints of them kept
 // (SelectKeypoints or SelectAnchored); each pair side's keypoint ids (kDroppedKeypoint for a
-// keypoint left out) go to the temporary table eto_assign. Returns the number of keypoints
-// written for each image, in the order of `images` (their ids).
-std::vector<uint32_t> WriteKeypoints(MatchDatabase& db, const std::vector<StoredImage>& images,
-                                     const ImageIds& id_of, const ColmapOptions& o) {
+// keypoint left out) go to the temporary table eto_assign. Returns the keypoints written for
+// each image (eto's pixels), in the order of `images` (their ids).
+std::vector<std::vector<cv::Point2f>> WriteKeypoints(MatchDatabase& db,
+                                                     const std::vector<StoredImage>& images,
+                                                     const ImageIds& id_of,
+                                                     const ColmapOptions& o) {
   auto& sql = db.sql();
   sql.exec(
       "CREATE TEMP TABLE IF NOT EXISTS eto_assign (name0 TEXT, name1 TEXT, side INTEGER, "
@@ -415,7 +419,7 @@ std::vector<uint32_t> WriteKeypoints(MatchDatabase& db, const std::vector<Stored
   const bool anchored = o.tracks == Tracks::kAnchored;
   const KeptAnchors kept_anchors =
       anchored ? SelectAnchors(db, images, o.max_keypoints) : KeptAnchors{};
-  std::vector<uint32_t> written;
+  std::vector<std::vector<cv::Point2f>> written;
   written.reserve(images.size());
   for (const auto& im : images) {
     const cv::Size size(im.width, im.height);
@@ -435,8 +439,10 @@ std::vector<uint32_t> WriteKeypoints(MatchDatabase& db, const std::vector<Stored
     }
     std::vector<float> xy;
     xy.reserve(k.points.size() * 2);
+    std::vector<cv::Point2f>& kept = written.emplace_back();
     for (size_t id = 0; id < k.points.size(); ++id) {
       if (new_id[id] == kDroppedKeypoint) continue;
+      kept.push_back(k.points[id]);
       xy.push_back(static_cast<float>(k.points[id].x + kColmapPixelOffset));
       xy.push_back(static_cast<float>(k.points[id].y + kColmapPixelOffset));
     }
@@ -446,7 +452,6 @@ std::vector<uint32_t> WriteKeypoints(MatchDatabase& db, const std::vector<Stored
     BindVector(keypoints, 3, xy);
     keypoints.exec();
     keypoints.reset();
-    written.push_back(static_cast<uint32_t>(count));
   }
   return written;
 }
@@ -517,9 +522,11 @@ TrackGraph VerifiedTracks(SQLite::Database& sql, const std::vector<uint32_t>& ke
   return graph;
 }
 
-// Leaves out of two_view_geometries the matches on a conflicted keypoint of `graph` (after
-// Analyse), and the pairs left with none. Returns the matches left out.
-size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
+// Rewrites each pair of two_view_geometries to the rows `keep` returns for it (id0, id1: its
+// COLMAP image ids; rows: id0's keypoint, id1's keypoint, ...), deleting the pairs left with
+// none. Returns the matches left out.
+template <typename Keep>
+size_t RewriteVerifiedPairs(SQLite::Database& sql, Keep keep) {
   std::vector<int64_t> pair_ids;
   {
     SQLite::Statement q(sql, "SELECT pair_id FROM two_view_geometries ORDER BY pair_id");
@@ -536,15 +543,7 @@ size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
     ETO_CHECK(read.executeStep(), "pair {} vanished", pair_id);
     const std::vector<uint32_t> m = ReadIds(read.getColumn(0));
     read.reset();
-    std::vector<uint32_t> kept;
-    kept.reserve(m.size());
-    for (size_t i = 0; i + 1 < m.size(); i += 2) {
-      if (graph.Conflicted(static_cast<size_t>(id0 - 1), m[i]) ||
-          graph.Conflicted(static_cast<size_t>(id1 - 1), m[i + 1]))
-        continue;
-      kept.push_back(m[i]);
-      kept.push_back(m[i + 1]);
-    }
+    const std::vector<uint32_t> kept = keep(id0, id1, m);
     if (kept.size() == m.size()) continue;
     left_out += (m.size() - kept.size()) / 2;
     if (kept.empty()) {
@@ -560,6 +559,51 @@ size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
     update.reset();
   }
   return left_out;
+}
+
+// Leaves out of two_view_geometries the matches on a conflicted keypoint of `graph` (after
+// Analyse), and the pairs left with none. Returns the matches left out.
+size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
+  return RewriteVerifiedPairs(sql, [&](int64_t id0, int64_t id1, const std::vector<uint32_t>& m) {
+    std::vector<uint32_t> kept;
+    kept.reserve(m.size());
+    for (size_t i = 0; i + 1 < m.size(); i += 2) {
+      if (graph.Conflicted(static_cast<size_t>(id0 - 1), m[i]) ||
+          graph.Conflicted(static_cast<size_t>(id1 - 1), m[i + 1]))
+        continue;
+      kept.push_back(m[i]);
+      kept.push_back(m[i + 1]);
+    }
+    return kept;
+  });
+}
+
+// Keeps at most `max_matches` of each verified pair's matches (SelectKeypoints over the first
+// image's keypoints, ranked by the length of their track in `graph`, after Analyse; ties: the
+// more confident, which the rows list first). Returns the matches left out.
+size_t CapVerifiedPairs(SQLite::Database& sql, const TrackGraph& graph,
+                        const std::vector<std::vector<cv::Point2f>>& keypoints,
+                        const std::vector<StoredImage>& images, int max_matches) {
+  return RewriteVerifiedPairs(sql, [&](int64_t id0, int64_t, const std::vector<uint32_t>& m) {
+    const size_t n = m.size() / 2, image = static_cast<size_t>(id0 - 1);
+    if (n <= static_cast<size_t>(max_matches)) return m;
+    std::vector<cv::Point2f> points(n);
+    std::vector<double> length(n);
+    for (size_t i = 0; i < n; ++i) {
+      points[i] = keypoints[image][m[2 * i]];
+      length[i] = graph.Length(image, m[2 * i]);
+    }
+    const std::vector<uint32_t> ids = SelectKeypoints(
+        points, length, cv::Size(images[image].width, images[image].height), max_matches);
+    std::vector<uint32_t> kept;
+    kept.reserve(2 * static_cast<size_t>(max_matches));
+    for (size_t i = 0; i < n; ++i) {
+      if (ids[i] == kDroppedKeypoint) continue;
+      kept.push_back(m[2 * i]);
+      kept.push_back(m[2 * i + 1]);
+    }
+    return kept;
+  });
 }
 
 }  // namespace
@@ -591,7 +635,9 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
       "DELETE FROM sqlite_sequence WHERE name IN ('cameras', 'images');");
   WriteCamerasAndImages(sql, images, o);
   summary.images = images.size();
-  const std::vector<uint32_t> keypoints = WriteKeypoints(db, images, id_of, resolved);
+  const std::vector<std::vector<cv::Point2f>> points = WriteKeypoints(db, images, id_of, resolved);
+  std::vector<uint32_t> keypoints;
+  for (const auto& p : points) keypoints.push_back(static_cast<uint32_t>(p.size()));
   summary.keypoints = std::accumulate(keypoints.begin(), keypoints.end(), size_t{0});
 
   // Matches (one-to-one, the most confident first) and their verification.
@@ -636,6 +682,12 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   TrackGraph graph = VerifiedTracks(sql, keypoints);
   summary.tracks = graph.Analyse();
   if (o.split_inconsistent_tracks) summary.split_matches = SplitInconsistentTracks(sql, graph);
+  summary.max_pair_matches = o.max_pair_matches;
+  if (o.max_pair_matches > 0) {
+    TrackGraph kept = o.split_inconsistent_tracks ? VerifiedTracks(sql, keypoints) : graph;
+    kept.Analyse();
+    summary.capped_matches = CapVerifiedPairs(sql, kept, points, images, o.max_pair_matches);
+  }
   summary.verified_pairs = static_cast<size_t>(
       sql.execAndGet("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0").getInt64());
   summary.verified_matches = static_cast<size_t>(

@@ -65,6 +65,11 @@ struct ColmapOptions {
   // stays. On three scenes' video frames the mapper registered as many images or more, at a
   // lower median time and reprojection error, than on whole tracks (docs/EXPERIMENTS.md).
   bool split_inconsistent_tracks = true;
+  // At most this many matches per pair in two_view_geometries (after the split), spread over
+  // the pair's first image (SelectKeypoints) and ranked by the length of their tracks, so that
+  // the long tracks stay whole; 0: all. COLMAP's mapper spends its time in bundle adjustments
+  // over every observation its tracks hold.
+  int max_pair_matches = 0;
   void Check() const;
 };
 
@@ -131,6 +136,9 @@ struct ColmapSummary {
   // The verified matches' tracks before any split, and the matches a split left out.
   TrackCounts tracks;
   size_t split_matches = 0;
+  // The per-pair budget applied (0: none) and the matches it left out.
+  int max_pair_matches = 0;
+  size_t capped_matches = 0;
   int min_inliers = 0;  // what a verified pair needed
   double min_inlier_ratio = 0;
   int max_keypoints = 0;  // the budget applied (0: none)

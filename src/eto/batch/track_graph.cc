@@ -23,6 +23,7 @@ TrackGraph::TrackGraph(const std::vector<uint32_t>& keypoints) {
   std::iota(parent_.begin(), parent_.end(), 0u);
   joined_.assign(total, 0);
   conflicted_.assign(total, 0);
+  length_.assign(total, 0);
 }
 
 uint32_t TrackGraph::Node(size_t image, uint32_t k) const {
@@ -60,6 +61,7 @@ TrackCounts TrackGraph::Analyse() {
     return a.root != b.root ? a.root < b.root : a.image < b.image;
   });
   std::fill(conflicted_.begin(), conflicted_.end(), 0);
+  std::fill(length_.begin(), length_.end(), 0);
   TrackCounts counts;
   counts.nodes = entries.size();
   for (size_t begin = 0; begin < entries.size();) {  // one track
@@ -77,6 +79,8 @@ TrackCounts TrackGraph::Analyse() {
       }
       end = same;
     }
+    for (size_t i = begin; i < end; ++i)
+      length_[entries[i].node] = static_cast<uint32_t>(end - begin);
     ++counts.tracks;
     if (inconsistent) ++counts.inconsistent;
     begin = end;

@@ -34,6 +34,9 @@ class TrackGraph {
   // Whether Analyse found this keypoint's image twice or more on its track.
   bool Conflicted(size_t image, uint32_t k) const { return conflicted_[Node(image, k)] != 0; }
 
+  // How many keypoints Analyse found on this keypoint's track (0: it holds no match).
+  uint32_t Length(size_t image, uint32_t k) const { return length_[Node(image, k)]; }
+
  private:
   uint32_t Node(size_t image, uint32_t k) const;
   uint32_t Root(uint32_t node);
@@ -41,6 +44,7 @@ class TrackGraph {
   std::vector<uint32_t> offset_;  // first node of each image, then the node count
   std::vector<uint32_t> parent_;
   std::vector<char> joined_, conflicted_;
+  std::vector<uint32_t> length_;
 };
 
 }  // namespace eto::batch

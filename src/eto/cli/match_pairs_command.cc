@@ -71,6 +71,10 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
                   "rest of the track kept) or kept whole")
       ->check(CLI::IsMember({"split", "keep"}))
       ->capture_default_str();
+  cmd->add_option("--max-pair-matches", f.options.max_pair_matches,
+                  "COLMAP two_view_geometries: at most this many matches per pair, spread over "
+                  "its first image and ranked by the length of their tracks (0: all)")
+      ->capture_default_str();
   cmd->add_flag("--no-colmap", f.skip, "do not (re)write the COLMAP tables");
 }
 
@@ -83,13 +87,16 @@ void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   fmt::print(
       "COLMAP tables: {} images, {} keypoints ({}; {} tracks, {:g} px), {} pairs, {} verified "
       "(>= {} inliers, >= {:g} % of the matches) with {} matches; {} tracks, {} inconsistent "
-      "({})\n",
+      "({}){}\n",
       s.images, s.keypoints,
       s.max_keypoints > 0 ? fmt::format("at most {} per image", s.max_keypoints) : "all",
       flags.tracks, options.MergeRadius(), s.pairs, s.verified_pairs, s.min_inliers,
       100 * s.min_inlier_ratio, s.verified_matches, s.tracks.tracks, s.tracks.inconsistent,
       options.split_inconsistent_tracks ? fmt::format("split: {} matches left out", s.split_matches)
-                                        : std::string("kept whole"));
+                                        : std::string("kept whole"),
+      s.max_pair_matches > 0 ? fmt::format("; at most {} matches per pair: {} left out",
+                                           s.max_pair_matches, s.capped_matches)
+                             : std::string());
 }
 
 // SQLite failures (disk full, locked file, ...) are the user's to fix, not internal errors.
