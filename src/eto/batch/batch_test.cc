@@ -225,6 +225,8 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   EXPECT_EQ(MinInliers(""), 15);
   EXPECT_EQ(MaxKeypoints("method=eto resize=max:1600 dtype=f32"), 2000);
   EXPECT_EQ(MaxKeypoints("method=sift resize=max:1600"), 0);
+  EXPECT_EQ(MaxPairMatches("method=eto resize=max:1600 dtype=f32"), 128);
+  EXPECT_EQ(MaxPairMatches("method=sift resize=max:1600"), 0);
   const std::string dir = testing::ScratchDir();
   MatchDatabase db(dir + "/m.db");
   db.AddImage({"a.png", 640, 480});
@@ -277,6 +279,10 @@ TEST(TrackGraph, MarksTheKeypointsOfAnImageATrackHoldsTwice) {
   EXPECT_TRUE(g.Conflicted(0, 2));
   for (auto [image, k] : {std::pair<size_t, uint32_t>{0, 1}, {1, 0}, {1, 1}, {2, 0}, {3, 0}})
     EXPECT_FALSE(g.Conflicted(image, k)) << image << " " << k;
+  EXPECT_EQ(g.Length(0, 0), 5u);
+  EXPECT_EQ(g.Length(3, 0), 5u);
+  EXPECT_EQ(g.Length(0, 1), 2u);
+  EXPECT_EQ(g.Length(2, 1), 0u);  // on no track
   EXPECT_THROW(g.Join(4, 0, 0, 0), InvalidInput);
   EXPECT_THROW(g.Join(0, 3, 1, 0), InvalidInput);
 }
@@ -345,6 +351,63 @@ TEST(ColmapExport, SplitsTheTracksThatHoldAnImageTwice) {
   }
   EXPECT_EQ(matches, split.verified_matches);
   EXPECT_EQ(g.Analyse().inconsistent, 0u);
+}
+
+// The per-pair budget keeps the long tracks whole: (a, b) holds 100 matches in 25 clusters of
+// four, and (b, c) carries the least confident point of each cluster on to c. With at most 50
+// matches a pair, (a, b) keeps 50, among them all 25 three-image tracks (each its cell's
+// longest; by confidence alone none would be kept first); (b, c), under the budget, stays whole.
+TEST(ColmapExport, PairBudgetKeepsTheLongTracks) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  for (const char* name : {"a.png", "b.png", "c.png"}) db.AddImage({name, 640, 480});
+  const cv::Point2f offsets[] = {{0, 0}, {3, 0}, {0, 3}, {3, 3}};  // the last: the long track
+  Matches ab, bc;
+  for (int i = 0; i < 5; ++i)
+    for (int j = 0; j < 5; ++j)
+      for (int k = 0; k < 4; ++k) {
+        const cv::Point2f p = cv::Point2f(60.f + 120 * i, 50.f + 90 * j) + offsets[k];
+        ab.Add(p, p + cv::Point2f(5, 0), k == 3 ? 0.3f : 0.5f + 0.1f * k);
+        if (k == 3) bc.Add(p + cv::Point2f(5, 0), p + cv::Point2f(10, 0), 0.8f);
+      }
+  db.AddPair({"a.png", "b.png"}, ab);
+  db.AddPair({"b.png", "c.png"}, bc);
+  ColmapOptions o;
+  o.min_inliers = 16;
+  o.max_pair_matches = 0;
+  const ColmapSummary all = WriteColmapTables(db, o);
+  EXPECT_EQ(all.verified_matches, 125u);
+  EXPECT_EQ(all.capped_matches, 0u);
+  o.max_pair_matches = 50;
+  const ColmapSummary capped = WriteColmapTables(db, o);
+  EXPECT_EQ(capped.max_pair_matches, 50);
+  EXPECT_EQ(capped.capped_matches, 50u);
+  EXPECT_EQ(capped.verified_matches, 75u);
+  EXPECT_EQ(capped.verified_pairs, 2u);
+
+  SQLite::Database sql(dir + "/m.db");
+  SQLite::Statement kp(sql, "SELECT data FROM keypoints WHERE image_id = 1");
+  ASSERT_TRUE(kp.executeStep());
+  const auto* xy = static_cast<const float*>(kp.getColumn(0).getBlob());
+  SQLite::Statement q(sql, "SELECT pair_id, rows, data FROM two_view_geometries");
+  while (q.executeStep()) {
+    const auto* m = static_cast<const uint32_t*>(q.getColumn(2).getBlob());
+    const int rows = q.getColumn(1).getInt();
+    if (q.getColumn(0).getInt64() != ColmapPairId(1, 2)) {
+      EXPECT_EQ(rows, 25);  // (b, c)
+      continue;
+    }
+    ASSERT_EQ(rows, 50);
+    int long_tracks = 0;
+    for (int r = 0; r < rows; ++r) {
+      const float x = xy[2 * m[2 * r]] - static_cast<float>(kColmapPixelOffset);
+      const float y = xy[2 * m[2 * r] + 1] - static_cast<float>(kColmapPixelOffset);
+      long_tracks += std::fmod(x - 60.f, 120.f) == 3.f && std::fmod(y - 50.f, 90.f) == 3.f;
+    }
+    EXPECT_EQ(long_tracks, 25);
+  }
+  o.max_pair_matches = 8;
+  EXPECT_THROW(o.Check(), InvalidInput);
 }
 
 // The keypoint budget keeps exactly the budget, spread over the image even when the best
@@ -869,7 +932,7 @@ TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   const std::string d = testing::ScratchDir();
   const auto r =
       RunEto(fmt::format("--threads 2 match-pairs --images {} --exhaustive --out {}/database.db "
-                         "--inconsistent-tracks keep",
+                         "--inconsistent-tracks keep --max-pair-matches 0",
                          Images(), d));
   ASSERT_EQ(r.status, 0) << r.output;
   const std::string script = fmt::format("{}/scripts/track-filter.py", ETO_SOURCE_DIR);
@@ -899,9 +962,10 @@ TEST_F(MatchPairsCli, TrackFilterKeepsTheLongConsistentTracks) {
   const auto split_again = RunShell(fmt::format("{} {}/split.db 2>&1", script, d));
   EXPECT_NE(split_again.output.find("inconsistent tracks hold 0 of"), std::string::npos)
       << split_again.output;
-  // eto's own tables split them by default: the script finds none there either, and as many
-  // verified matches as its own split keeps.
-  const auto merged = RunEto(fmt::format("merge --out {0}/default.db {0}/database.db", d));
+  // eto's own tables split them by default: the script finds none there either, and (without
+  // the per-pair budget) as many verified matches as its own split keeps.
+  const auto merged =
+      RunEto(fmt::format("merge --out {0}/default.db {0}/database.db --max-pair-matches 0", d));
   ASSERT_EQ(merged.status, 0) << merged.output;
   const auto default_again = RunShell(fmt::format("{} {}/default.db 2>&1", script, d));
   EXPECT_NE(default_again.output.find("inconsistent tracks hold 0 of"), std::string::npos)

@@ -41,8 +41,11 @@ void ColmapOptions::Check() const {
                   (max_keypoints >= 64 && max_keypoints <= 10000000),
               "max keypoints must be -1 (the method's own), 0 (all) or in [64, 10000000], got {}",
               max_keypoints);
-  ETO_REQUIRE(max_pair_matches == 0 || (max_pair_matches >= 16 && max_pair_matches <= 10000000),
-              "max pair matches must be 0 (all) or in [16, 10000000], got {}", max_pair_matches);
+  ETO_REQUIRE(max_pair_matches == -1 || max_pair_matches == 0 ||
+                  (max_pair_matches >= 16 && max_pair_matches <= 10000000),
+              "max pair matches must be -1 (the method's own), 0 (all) or in [16, 10000000], got "
+              "{}",
+              max_pair_matches);
   ETO_REQUIRE(ransac_px > 0, "verification threshold must be > 0 px, got {}", ransac_px);
   ETO_REQUIRE(ransac_confidence > 0 && ransac_confidence < 1,
               "verification confidence must be in (0, 1), got {}", ransac_confidence);
@@ -75,6 +78,10 @@ int MinInliers(const std::string& matcher_signature) { return IsEto(matcher_sign
 
 int MaxKeypoints(const std::string& matcher_signature) {
   return IsEto(matcher_signature) ? 2000 : 0;
+}
+
+int MaxPairMatches(const std::string& matcher_signature) {
+  return IsEto(matcher_signature) ? 128 : 0;
 }
 
 KeypointMerger::KeypointMerger(double radius) : radius_(radius) {}
@@ -682,11 +689,12 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   TrackGraph graph = VerifiedTracks(sql, keypoints);
   summary.tracks = graph.Analyse();
   if (o.split_inconsistent_tracks) summary.split_matches = SplitInconsistentTracks(sql, graph);
-  summary.max_pair_matches = o.max_pair_matches;
-  if (o.max_pair_matches > 0) {
+  summary.max_pair_matches =
+      o.max_pair_matches >= 0 ? o.max_pair_matches : MaxPairMatches(db.Matcher());
+  if (summary.max_pair_matches > 0) {
     TrackGraph kept = o.split_inconsistent_tracks ? VerifiedTracks(sql, keypoints) : graph;
     kept.Analyse();
-    summary.capped_matches = CapVerifiedPairs(sql, kept, points, images, o.max_pair_matches);
+    summary.capped_matches = CapVerifiedPairs(sql, kept, points, images, summary.max_pair_matches);
   }
   summary.verified_pairs = static_cast<size_t>(
       sql.execAndGet("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0").getInt64());

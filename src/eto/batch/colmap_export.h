@@ -67,9 +67,10 @@ struct ColmapOptions {
   bool split_inconsistent_tracks = true;
   // At most this many matches per pair in two_view_geometries (after the split), spread over
   // the pair's first image (SelectKeypoints) and ranked by the length of their tracks, so that
-  // the long tracks stay whole; 0: all. COLMAP's mapper spends its time in bundle adjustments
-  // over every observation its tracks hold.
-  int max_pair_matches = 0;
+  // the long tracks stay whole; 0: all; -1: the matching method's own (MaxPairMatches).
+  // COLMAP's mapper spends its time in bundle adjustments over every observation its tracks
+  // hold.
+  int max_pair_matches = -1;
   void Check() const;
 };
 
@@ -86,6 +87,12 @@ int MinInliers(const std::string& matcher_signature);
 // video frames with as many images registered as COLMAP's own pipeline (docs/EXPERIMENTS.md);
 // keypoint methods: all (their detector already bounds them).
 int MaxKeypoints(const std::string& matcher_signature);
+
+// The verified matches per pair a matching method's COLMAP tables keep by default (0: all).
+// eto: 128, against 256 and all on three scenes' video frames: the mapper 2-2.5x faster with as
+// many images registered in every run, at 0.65-0.69 px against 0.58-0.63 (docs/EXPERIMENTS.md);
+// keypoint methods: all.
+int MaxPairMatches(const std::string& matcher_signature);
 
 // Assigns points to keypoints: a point within `radius` of an existing keypoint joins the
 // nearest one, otherwise it becomes a new keypoint (at its own position). Deterministic for

@@ -73,8 +73,8 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
       ->capture_default_str();
   cmd->add_option("--max-pair-matches", f.options.max_pair_matches,
                   "COLMAP two_view_geometries: at most this many matches per pair, spread over "
-                  "its first image and ranked by the length of their tracks (0: all)")
-      ->capture_default_str();
+                  "its first image and ranked by the length of their tracks (default: 128 for "
+                  "eto, all for keypoint methods; 0: all)");
   cmd->add_flag("--no-colmap", f.skip, "do not (re)write the COLMAP tables");
 }
 
