@@ -33,6 +33,7 @@
 #include "eto/testing/cli_run.h"
 #include "eto/testing/mutate.h"
 #include "eto/testing/scene.h"
+#include "eto/util/runtime.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
@@ -260,6 +261,49 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   o.min_inlier_ratio = 1.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
+// Verification runs on all threads a batch of pairs at a time: 66 pairs of noisy matches (a
+// third of them outliers) give the same two_view_geometries on one thread and on two.
+TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
+  const std::string dir = testing::ScratchDir();
+  MatchDatabase db(dir + "/m.db");
+  std::vector<std::string> names;
+  for (int i = 0; i < 12; ++i) {
+    names.push_back(fmt::format("{:02d}.png", i));
+    db.AddImage({names.back(), 640, 480});
+  }
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> x(0, 600), y(0, 440), noise(-0.7f, 0.7f);
+  for (int i = 0; i < 12; ++i)
+    for (int j = i + 1; j < 12; ++j) {
+      Matches m;
+      for (int k = 0; k < 150; ++k) {
+        const cv::Point2f p(x(rng), y(rng));
+        const cv::Point2f q = k % 3 == 0 ? cv::Point2f(x(rng), y(rng))
+                                         : p + cv::Point2f(3.f * (j - i) + noise(rng), noise(rng));
+        m.Add(p, q, 0.2f + 0.005f * k);
+      }
+      db.AddPair({names[i], names[j]}, m);
+    }
+  const auto tables = [&](int threads) {
+    SetNumThreads(threads);
+    const ColmapSummary s = WriteColmapTables(db, ColmapOptions());
+    EXPECT_EQ(s.pairs, 66u);
+    std::vector<std::string> rows;
+    SQLite::Database sql(dir + "/m.db");
+    SQLite::Statement q(sql, "SELECT pair_id, data, F FROM two_view_geometries ORDER BY pair_id");
+    while (q.executeStep())
+      rows.push_back(q.getColumn(0).getString() + ":" + q.getColumn(1).getString() + ":" +
+                     q.getColumn(2).getString());
+    return rows;
+  };
+  const int threads = NumThreads();
+  const auto one = tables(1);
+  const auto two = tables(2);
+  SetNumThreads(threads);
+  EXPECT_GT(one.size(), 60u);
+  EXPECT_EQ(one, two);
+}
+
 // Tracks: a chain a-b-c-d of one track holds one keypoint of each image; a match that brings a
 // second keypoint of a into it makes it inconsistent, and only that image's keypoints are
 // conflicted.

@@ -15,6 +15,7 @@
 #include "eto/batch/colmap_schema.h"
 #include "eto/batch/track_graph.h"
 #include "eto/util/check.h"
+#include "eto/util/runtime.h"
 
 namespace eto::batch {
 
@@ -655,6 +656,38 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   SQLite::Statement geometry(sql,
                              "INSERT INTO two_view_geometries (pair_id, rows, cols, data, config, "
                              "F) VALUES (?, ?, 2, ?, ?, ?)");
+  // Pairs are verified a batch at a time on all threads (RANSAC is most of the tables' time),
+  // then written in their order.
+  struct Pending {
+    int64_t pair_id;
+    bool swap;
+    OneToOne one;
+    std::optional<Verified> verified;
+  };
+  std::vector<Pending> batch;
+  const auto flush = [&] {
+    ParallelChunks(static_cast<int64_t>(batch.size()), 1, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i)
+        batch[i].verified = VerifyPair(batch[i].one, batch[i].swap, o, summary.min_inliers);
+    });
+    for (const Pending& p : batch) {
+      match.bind(1, p.pair_id);
+      match.bind(2, static_cast<int64_t>(p.one.rows.size() / 2));
+      BindVector(match, 3, p.one.rows);
+      match.exec();
+      match.reset();
+      ++summary.pairs;
+      if (!p.verified) continue;
+      geometry.bind(1, p.pair_id);
+      geometry.bind(2, static_cast<int64_t>(p.verified->inliers.size() / 2));
+      BindVector(geometry, 3, p.verified->inliers);
+      geometry.bind(4, kColmapUncalibrated);
+      BindVector(geometry, 5, p.verified->F_column_major);
+      geometry.exec();
+      geometry.reset();
+    }
+    batch.clear();
+  };
   db.ForEachPair([&](const ImagePair& pair, const Matches& m) {
     ids_of.bind(1, pair.name0);
     ids_of.bind(2, pair.name1);
@@ -665,25 +698,10 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
               "keypoint ids missing for pair {} {}", pair.name0, pair.name1);
     const int64_t id0 = id_of.at(pair.name0), id1 = id_of.at(pair.name1);
     const bool swap = id0 > id1;
-    const OneToOne one = OneToOneMatches(m, ids, swap);
-    const int64_t pair_id = ColmapPairId(id0, id1);
-    match.bind(1, pair_id);
-    match.bind(2, static_cast<int64_t>(one.rows.size() / 2));
-    BindVector(match, 3, one.rows);
-    match.exec();
-    match.reset();
-    ++summary.pairs;
-
-    const auto verified = VerifyPair(one, swap, o, summary.min_inliers);
-    if (!verified) return;
-    geometry.bind(1, pair_id);
-    geometry.bind(2, static_cast<int64_t>(verified->inliers.size() / 2));
-    BindVector(geometry, 3, verified->inliers);
-    geometry.bind(4, kColmapUncalibrated);
-    BindVector(geometry, 5, verified->F_column_major);
-    geometry.exec();
-    geometry.reset();
+    batch.push_back({ColmapPairId(id0, id1), swap, OneToOneMatches(m, ids, swap), std::nullopt});
+    if (batch.size() == 64) flush();
   });
+  flush();
   sql.exec("DELETE FROM temp.eto_assign");
 
   TrackGraph graph = VerifiedTracks(sql, keypoints);
