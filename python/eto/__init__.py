@@ -172,7 +172,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
             view search does not apply here.
         force: write into an existing database eto did not make.
         colmap: write COLMAP's tables (keypoints, matches, two-view geometries) at the end,
-            as `eto match-pairs` writes them (inconsistent tracks split).
+            as `eto match-pairs` writes them (inconsistent tracks split; for eto, at most
+            128 verified matches a pair).
         max_keypoints: at most this many COLMAP keypoints per image, spread over it and
             ranked by their matches' confidence, as `--max-keypoints` (-1: the method's own,
             2000 for eto and all for keypoint methods; 0: all).
@@ -180,7 +181,11 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
             (for one-pass eto matches: image 0's grid points are the keypoints tracks run
             through; a match joins one within 1 px), as `--tracks` (docs/MATCH_PAIRS.md).
     Returns:
-        {"requested", "matched", "skipped", "matches", "seconds"}.
+        {"requested", "matched", "skipped", "matches", "seconds"}, and with colmap a
+        "colmap" dict of what the tables hold: "images", "keypoints", "pairs",
+        "verified_pairs", "verified_matches", "tracks", "inconsistent_tracks" (before the
+        split), "split_matches" (left out by it), "max_pair_matches" (the budget applied, 0:
+        none) and "capped_matches" (left out by it).
     """
     matcher = matcher or Matcher(preset="fast",
                                  **dict(s.split("=", 1) for s in _eto.batch_settings()))

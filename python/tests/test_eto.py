@@ -215,6 +215,10 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     sift = eto.Matcher(method="sift")
     summary = eto.match_pairs(images, "exhaustive", tmp_path / "db.db", matcher=sift)
     assert summary["requested"] == 3 and summary["matched"] == 3
+    tables = summary["colmap"]
+    assert tables["images"] == 3 and tables["pairs"] == 3
+    assert 1 <= tables["verified_pairs"] <= 3 and tables["verified_matches"] > 0
+    assert tables["max_pair_matches"] == 0 and tables["capped_matches"] == 0  # SIFT: all
     again = eto.match_pairs(images, "exhaustive", tmp_path / "db.db", matcher=sift)
     assert again["skipped"] == 3 and again["matched"] == 0
     eto.match_pairs(images, "exhaustive", tmp_path / "budget.db", matcher=sift, max_keypoints=100)
@@ -239,7 +243,9 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     # The default matcher is match-pairs': the fast preset with its batch settings on top.
     default = eto.match_pairs(images, [("graf1.png", "graf3.png")], tmp_path / "eto.db",
                               colmap=False)
-    assert default["matched"] == 1
+    assert default["matched"] == 1 and "colmap" not in default
+    resumed = eto.match_pairs(images, [("graf1.png", "graf3.png")], tmp_path / "eto.db")
+    assert resumed["skipped"] == 1 and resumed["colmap"]["max_pair_matches"] == 128
     con = sqlite3.connect(tmp_path / "eto.db")
     (record,), = con.execute("SELECT value FROM eto_meta WHERE key = 'matcher'")
     con.close()

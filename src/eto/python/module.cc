@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -167,6 +168,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
     }
   }
   batch::MatchPairsSummary s;
+  std::optional<batch::ColmapSummary> tables;
   {
     py::gil_scoped_release release;
     SetNumThreads(g_threads);
@@ -176,7 +178,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
     run.images_dir = images_dir;
     run.progress = progress;
     s = batch::MatchPairs(matcher.matcher(), list, db, run);
-    if (colmap) batch::WriteColmapTables(db, export_options);
+    if (colmap) tables = batch::WriteColmapTables(db, export_options);
   }
   py::dict d;
   d["requested"] = s.requested;
@@ -184,6 +186,20 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
   d["skipped"] = s.skipped;
   d["matches"] = s.matches;
   d["seconds"] = s.seconds;
+  if (tables) {
+    py::dict t;
+    t["images"] = tables->images;
+    t["keypoints"] = tables->keypoints;
+    t["pairs"] = tables->pairs;
+    t["verified_pairs"] = tables->verified_pairs;
+    t["verified_matches"] = tables->verified_matches;
+    t["tracks"] = tables->tracks.tracks;
+    t["inconsistent_tracks"] = tables->tracks.inconsistent;
+    t["split_matches"] = tables->split_matches;
+    t["max_pair_matches"] = tables->max_pair_matches;
+    t["capped_matches"] = tables->capped_matches;
+    d["colmap"] = t;
+  }
   return d;
 }
 
