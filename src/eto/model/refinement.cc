@@ -172,19 +172,22 @@ Attended FusedWindowAttention(const torch::Tensor& map, const torch::Tensor& cel
   if (message) out.message = torch::zeros({M, C}, q.options());
   float *wp = out.weights.data_ptr<float>(), *sp = out.shift.data_ptr<float>();
   float* op = message ? out.message.data_ptr<float>() : nullptr;
-  // The logits [M, H, K]: the window embedding's part q_h . e_kh as one product per head
-  // (BLAS: the match count M changes with every pair, and oneDNN would compile a kernel for
-  // each), then each match's q_h . g_kh added from its window's rows; then torch's vectorised
-  // softmax over the window.
-  const auto q_heads = qc.view({M, H, D}).transpose(0, 1);     // [H, M, D]
-  const auto e_heads = ec.view({K, H, D}).permute({1, 2, 0});  // [H, D, K]
-  auto logits = (torch::matmul(q_heads, e_heads) * scale).transpose(0, 1).contiguous();
+  // The logits [M, H, K]: each match's window embedding part q_h . e_kh, then its q_h . g_kh
+  // from its window's rows, both by the same kernel (a batched BLAS product for the first,
+  // with a few thousand matches of 8-wide heads, took longer than both together); then
+  // torch's vectorised softmax over the window.
+  auto logits = torch::empty({M, H, K}, q.options());
   float* lp = logits.data_ptr<float>();
+  std::vector<const float*> e_rows(K);
+  for (int64_t k = 0; k < K; ++k) e_rows[k] = ep + k * C;
   at::parallel_for(0, M, 16, [&](int64_t begin, int64_t end) {
     std::vector<const float*> window_rows(K);
     for (int64_t m = begin; m < end; ++m) {
+      float* lm = lp + m * H * K;
+      std::fill(lm, lm + H * K, 0.0f);
+      AddWindowLogits(qp + m * C, e_rows.data(), K, H, D, scale, lm);
       rows.Rows(m, window_rows.data());
-      AddWindowLogits(qp + m * C, window_rows.data(), K, H, D, scale, lp + m * H * K);
+      AddWindowLogits(qp + m * C, window_rows.data(), K, H, D, scale, lm);
     }
   });
   const auto attn_all = torch::softmax(logits, -1);
