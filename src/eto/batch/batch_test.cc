@@ -33,10 +33,10 @@
 #include "eto/testing/cli_run.h"
 #include "eto/testing/mutate.h"
 #include "eto/testing/scene.h"
-#include "eto/util/runtime.h"
 #include "eto/testing/scratch.h"
 #include "eto/util/check.h"
 #include "eto/util/fs.h"
+#include "eto/util/runtime.h"
 
 namespace eto::batch {
 namespace {

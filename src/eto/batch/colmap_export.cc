@@ -569,20 +569,27 @@ size_t RewriteVerifiedPairs(SQLite::Database& sql, Keep keep) {
   return left_out;
 }
 
+// The rows (id0's keypoint, id1's keypoint, ...) of the matches i of `rows` for which keep(i).
+template <typename Keep>
+std::vector<uint32_t> KeptRows(const std::vector<uint32_t>& rows, Keep keep) {
+  std::vector<uint32_t> kept;
+  kept.reserve(rows.size());
+  for (size_t i = 0; 2 * i + 1 < rows.size(); ++i) {
+    if (!keep(i)) continue;
+    kept.push_back(rows[2 * i]);
+    kept.push_back(rows[2 * i + 1]);
+  }
+  return kept;
+}
+
 // Leaves out of two_view_geometries the matches on a conflicted keypoint of `graph` (after
 // Analyse), and the pairs left with none. Returns the matches left out.
 size_t SplitInconsistentTracks(SQLite::Database& sql, const TrackGraph& graph) {
   return RewriteVerifiedPairs(sql, [&](int64_t id0, int64_t id1, const std::vector<uint32_t>& m) {
-    std::vector<uint32_t> kept;
-    kept.reserve(m.size());
-    for (size_t i = 0; i + 1 < m.size(); i += 2) {
-      if (graph.Conflicted(static_cast<size_t>(id0 - 1), m[i]) ||
-          graph.Conflicted(static_cast<size_t>(id1 - 1), m[i + 1]))
-        continue;
-      kept.push_back(m[i]);
-      kept.push_back(m[i + 1]);
-    }
-    return kept;
+    return KeptRows(m, [&](size_t i) {
+      return !graph.Conflicted(static_cast<size_t>(id0 - 1), m[2 * i]) &&
+             !graph.Conflicted(static_cast<size_t>(id1 - 1), m[2 * i + 1]);
+    });
   });
 }
 
@@ -603,14 +610,7 @@ size_t CapVerifiedPairs(SQLite::Database& sql, const TrackGraph& graph,
     }
     const std::vector<uint32_t> ids = SelectKeypoints(
         points, length, cv::Size(images[image].width, images[image].height), max_matches);
-    std::vector<uint32_t> kept;
-    kept.reserve(2 * static_cast<size_t>(max_matches));
-    for (size_t i = 0; i < n; ++i) {
-      if (ids[i] == kDroppedKeypoint) continue;
-      kept.push_back(m[2 * i]);
-      kept.push_back(m[2 * i + 1]);
-    }
-    return kept;
+    return KeptRows(m, [&](size_t i) { return ids[i] != kDroppedKeypoint; });
   });
 }
 
@@ -710,9 +710,11 @@ ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& o) {
   summary.max_pair_matches =
       o.max_pair_matches >= 0 ? o.max_pair_matches : MaxPairMatches(db.Matcher());
   if (summary.max_pair_matches > 0) {
-    TrackGraph kept = o.split_inconsistent_tracks ? VerifiedTracks(sql, keypoints) : graph;
-    kept.Analyse();
-    summary.capped_matches = CapVerifiedPairs(sql, kept, points, images, summary.max_pair_matches);
+    if (o.split_inconsistent_tracks) {  // the tracks the split left
+      graph = VerifiedTracks(sql, keypoints);
+      graph.Analyse();
+    }
+    summary.capped_matches = CapVerifiedPairs(sql, graph, points, images, summary.max_pair_matches);
   }
   summary.verified_pairs = static_cast<size_t>(
       sql.execAndGet("SELECT COUNT(*) FROM two_view_geometries WHERE rows > 0").getInt64());

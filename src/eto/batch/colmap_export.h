@@ -154,8 +154,9 @@ struct ColmapSummary {
 // Rewrites COLMAP's tables of `db` from its eto tables, in one transaction (readers see the
 // old tables or the new ones). Image ids follow the sorted names (1, 2, ...); cameras are
 // SIMPLE_RADIAL with f = 1.2 max(w, h) and no focal prior (COLMAP's own default); keypoints
-// are in COLMAP's pixel convention (+0.5). Memory: the matches of one image at a time, and a few
-// bytes a keypoint for the tracks.
+// are in COLMAP's pixel convention (+0.5). Memory: the matches of one image at a time (and of
+// a batch of pairs being verified), and about 20 bytes a keypoint for the tracks and the
+// keypoints' positions.
 ColmapSummary WriteColmapTables(MatchDatabase& db, const ColmapOptions& options);
 
 }  // namespace eto::batch

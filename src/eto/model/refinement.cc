@@ -44,8 +44,8 @@ torch::Tensor GatherWindows(const torch::Tensor& f, const Lattice& lattice,
 
 // The window attention without autograd (inference on the CPU, fp32), read straight from
 // the projected target map: no window copy and no index tensor. Two passes over each match's
-// window rows around torch's vectorised softmax: the logits (their window embedding part as
-// one product per head), then the head-mean weights, their soft-argmax (WindowSoftArgmax) and
+// window rows around torch's vectorised softmax: the logits (their window embedding part by
+// the same per-match kernel), then the head-mean weights, their soft-argmax (WindowSoftArgmax) and
 // the attended message; the same arithmetic as the batched path of UniRefinementImpl::forward.
 //   map [B, h, w, C] contiguous: the projected target map W f (channels last)
 //   cells [B, N, 2] (x, y): the lattice cell each window is centred on
