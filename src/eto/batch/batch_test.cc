@@ -258,11 +258,14 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   many.min_inliers = 64;
   many.min_inlier_ratio = 0;
   EXPECT_EQ(verified(many), (std::set<int64_t>{ColmapPairId(1, 3)}));
+  EXPECT_EQ(ParseVerifier("lo-ransac"), Verifier::kLoRansac);
+  EXPECT_THROW(ParseVerifier("magsac"), InvalidInput);
   o.min_inlier_ratio = 1.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
 // Verification runs on all threads a batch of pairs at a time: 66 pairs of noisy matches (a
-// third of them outliers) give the same two_view_geometries on one thread and on two.
+// third of them outliers) give the same two_view_geometries on one thread and on two, with
+// either verifier, and each verifier keeps the true matches and leaves out the outliers.
 TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
   const std::string dir = testing::ScratchDir();
   MatchDatabase db(dir + "/m.db");
@@ -284,24 +287,36 @@ TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
       }
       db.AddPair({names[i], names[j]}, m);
     }
-  const auto tables = [&](int threads) {
+  const auto tables = [&](int threads, Verifier verifier) {
     SetNumThreads(threads);
-    const ColmapSummary s = WriteColmapTables(db, ColmapOptions());
+    ColmapOptions o;
+    o.verifier = verifier;
+    const ColmapSummary s = WriteColmapTables(db, o);
     EXPECT_EQ(s.pairs, 66u);
+    EXPECT_EQ(s.verified_pairs, 66u);
     std::vector<std::string> rows;
     SQLite::Database sql(dir + "/m.db");
-    SQLite::Statement q(sql, "SELECT pair_id, data, F FROM two_view_geometries ORDER BY pair_id");
-    while (q.executeStep())
+    SQLite::Statement q(sql,
+                        "SELECT pair_id, data, F, rows FROM two_view_geometries ORDER BY pair_id");
+    while (q.executeStep()) {
+      // 100 true matches of 150 (a few lost to keypoints merged within 2 px), and of the 50
+      // outliers the few within 4 px of the epipolar line of an F that the planar motion
+      // leaves free to turn.
+      EXPECT_GE(q.getColumn(3).getInt(), 90);
+      EXPECT_LE(q.getColumn(3).getInt(), 110);
       rows.push_back(q.getColumn(0).getString() + ":" + q.getColumn(1).getString() + ":" +
                      q.getColumn(2).getString());
+    }
     return rows;
   };
   const int threads = NumThreads();
-  const auto one = tables(1);
-  const auto two = tables(2);
+  for (const Verifier verifier : {Verifier::kRansac, Verifier::kLoRansac}) {
+    SCOPED_TRACE(VerifierName(verifier));
+    const auto one = tables(1, verifier);
+    const auto two = tables(2, verifier);
+    EXPECT_EQ(one, two);
+  }
   SetNumThreads(threads);
-  EXPECT_GT(one.size(), 60u);
-  EXPECT_EQ(one, two);
 }
 
 // Tracks: a chain a-b-c-d of one track holds one keypoint of each image; a match that brings a
