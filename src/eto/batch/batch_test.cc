@@ -258,14 +258,12 @@ TEST(ColmapExport, VerificationRefusesChanceGeometry) {
   many.min_inliers = 64;
   many.min_inlier_ratio = 0;
   EXPECT_EQ(verified(many), (std::set<int64_t>{ColmapPairId(1, 3)}));
-  EXPECT_EQ(ParseVerifier("lo-ransac"), Verifier::kLoRansac);
-  EXPECT_THROW(ParseVerifier("magsac"), InvalidInput);
   o.min_inlier_ratio = 1.5;
   EXPECT_THROW(o.Check(), InvalidInput);
 }
 // Verification runs on all threads a batch of pairs at a time: 66 pairs of noisy matches (a
-// third of them outliers) give the same two_view_geometries on one thread and on two, with
-// either verifier, and each verifier keeps the true matches and leaves out the outliers.
+// third of them outliers) give the same two_view_geometries on one thread and on two, which
+// keep the true matches and leave out the outliers.
 TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
   const std::string dir = testing::ScratchDir();
   MatchDatabase db(dir + "/m.db");
@@ -287,11 +285,9 @@ TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
       }
       db.AddPair({names[i], names[j]}, m);
     }
-  const auto tables = [&](int threads, Verifier verifier) {
+  const auto tables = [&](int threads) {
     SetNumThreads(threads);
-    ColmapOptions o;
-    o.verifier = verifier;
-    const ColmapSummary s = WriteColmapTables(db, o);
+    const ColmapSummary s = WriteColmapTables(db, ColmapOptions());
     EXPECT_EQ(s.pairs, 66u);
     EXPECT_EQ(s.verified_pairs, 66u);
     std::vector<std::string> rows;
@@ -310,13 +306,10 @@ TEST(ColmapExport, VerificationOnThreadsEqualsOneThread) {
     return rows;
   };
   const int threads = NumThreads();
-  for (const Verifier verifier : {Verifier::kRansac, Verifier::kLoRansac}) {
-    SCOPED_TRACE(VerifierName(verifier));
-    const auto one = tables(1, verifier);
-    const auto two = tables(2, verifier);
-    EXPECT_EQ(one, two);
-  }
+  const auto one = tables(1);
+  const auto two = tables(2);
   SetNumThreads(threads);
+  EXPECT_EQ(one, two);
 }
 
 // Tracks: a chain a-b-c-d of one track holds one keypoint of each image; a match that brings a

@@ -62,16 +62,6 @@ Tracks ParseTracks(const std::string& name) {
   throw InvalidInput(fmt::format("tracks must be merged or anchored, got '{}'", name));
 }
 
-Verifier ParseVerifier(const std::string& name) {
-  if (name == "ransac") return Verifier::kRansac;
-  if (name == "lo-ransac") return Verifier::kLoRansac;
-  throw InvalidInput(fmt::format("verifier must be ransac or lo-ransac, got '{}'", name));
-}
-
-const char* VerifierName(Verifier verifier) {
-  return verifier == Verifier::kLoRansac ? "lo-ransac" : "ransac";
-}
-
 double ColmapOptions::MergeRadius() const {
   if (merge_radius_px >= 0) return merge_radius_px;
   return tracks == Tracks::kAnchored ? 1.0 : 2.0;
@@ -495,9 +485,6 @@ OneToOne OneToOneMatches(const Matches& m, const std::vector<uint32_t> (&ids)[2]
 
 // The two-view geometry COLMAP's mapper starts from: the inlier rows of a RANSAC fundamental
 // matrix and F in COLMAP's pixels, or nothing when the pair does not verify.
-// OpenCV's default for both estimators.
-constexpr int kMaxVerifyIterations = 1000;
-
 struct Verified {
   std::vector<uint32_t> inliers;
   std::vector<double> F_column_major;
@@ -507,11 +494,8 @@ std::optional<Verified> VerifyPair(const OneToOne& pair, bool swap, const Colmap
                                    int min_inliers) {
   if (static_cast<int>(pair.p0.size()) < min_inliers) return std::nullopt;
   cv::Mat mask;
-  // Both estimators draw from a fixed seed: the same matches give the same tables.
-  const int method = o.verifier == Verifier::kLoRansac ? static_cast<int>(cv::USAC_DEFAULT)
-                                                       : static_cast<int>(cv::FM_RANSAC);
-  cv::Mat F = cv::findFundamentalMat(swap ? pair.p1 : pair.p0, swap ? pair.p0 : pair.p1, method,
-                                     o.ransac_px, o.ransac_confidence, kMaxVerifyIterations, mask);
+  cv::Mat F = cv::findFundamentalMat(swap ? pair.p1 : pair.p0, swap ? pair.p0 : pair.p1,
+                                     cv::FM_RANSAC, o.ransac_px, o.ransac_confidence, mask);
   if (F.rows != 3 || F.cols != 3) return std::nullopt;  // degenerate, or several solutions
   Verified v;
   for (int i = 0; i < mask.rows; ++i) {

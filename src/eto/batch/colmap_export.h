@@ -33,17 +33,6 @@ enum class Tracks {
 // "merged" or "anchored" (the CLI's and Python's names); throws InvalidInput otherwise.
 Tracks ParseTracks(const std::string& name);
 
-// The robust estimator of the fundamental matrix that verifies a pair.
-enum class Verifier {
-  kRansac,    // OpenCV's FM_RANSAC: 7-point samples, inliers counted
-  kLoRansac,  // OpenCV's USAC_DEFAULT: 7-point samples, local optimisation of each best model
-              // (COLMAP's own verifier is a LO-RANSAC of the same kind)
-};
-
-// "ransac" or "lo-ransac" (the CLI's names); throws InvalidInput otherwise.
-Verifier ParseVerifier(const std::string& name);
-const char* VerifierName(Verifier verifier);
-
 struct ColmapOptions {
   // Merged by default: anchored tracks registered as many of 50 phone-video frames at 0.47 px
   // against 0.83, but 46 of a held-apart scene's 64 frames against 61 (docs/EXPERIMENTS.md).
@@ -68,7 +57,6 @@ struct ColmapOptions {
   // matching method's own (MinInliers).
   double ransac_px = 4.0;
   double ransac_confidence = 0.9999;
-  Verifier verifier = Verifier::kRansac;
   int min_inliers = 0;
   double min_inlier_ratio = 0.15;
   // Split the verified matches' inconsistent tracks (a track holding two keypoints of one

@@ -34,7 +34,6 @@ using namespace eto::batch;
 struct ColmapFlags {
   ColmapOptions options;
   std::string tracks = "merged";
-  std::string verifier = VerifierName(ColmapOptions().verifier);
   std::string inconsistent = ColmapOptions().split_inconsistent_tracks ? "split" : "keep";
   bool skip = false;
 };
@@ -60,12 +59,6 @@ void AddColmapFlags(CLI::App* cmd, ColmapFlags& f) {
   cmd->add_option("--verify-px", f.options.ransac_px,
                   "COLMAP two_view_geometries: fundamental-matrix RANSAC threshold (px)")
       ->capture_default_str();
-  cmd->add_option("--verifier", f.verifier,
-                  "COLMAP two_view_geometries: the fundamental matrix's robust estimator: "
-                  "ransac (OpenCV's FM_RANSAC) or lo-ransac (OpenCV's USAC, with local "
-                  "optimisation, as COLMAP's own)")
-      ->check(CLI::IsMember({"ransac", "lo-ransac"}))
-      ->capture_default_str();
   cmd->add_option("--min-inliers", f.options.min_inliers,
                   "COLMAP two_view_geometries: inliers a verified pair needs (default: 64 for "
                   "eto, 15 for keypoint methods)");
@@ -89,7 +82,6 @@ void WriteColmap(MatchDatabase& db, const ColmapFlags& flags) {
   if (flags.skip) return;
   ColmapOptions options = flags.options;
   options.tracks = ParseTracks(flags.tracks);
-  options.verifier = ParseVerifier(flags.verifier);
   options.split_inconsistent_tracks = flags.inconsistent == "split";
   const ColmapSummary s = WriteColmapTables(db, options);
   fmt::print(
