@@ -694,6 +694,12 @@ TEST(FeatureCache, EvictsLeastRecentlyUsedWithinItsBudget) {
   cache.Insert("big", make(100));  // larger than the budget: kept alone
   EXPECT_EQ(cache.size(), 1u);
   EXPECT_NE(cache.Find("big"), nullptr);
+  EXPECT_EQ(cache.peak_size(), 2u);
+  cache.Release("big");  // no pair needs it any more
+  cache.Release("none");
+  EXPECT_EQ(cache.size(), 0u);
+  EXPECT_EQ(cache.bytes(), 0u);
+  EXPECT_EQ(cache.Find("big"), nullptr);
 }
 
 // The eto_pairs rows of a database, for comparisons.
@@ -824,6 +830,10 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   // Where the time went, per pair: the method's stages, writing, the pictures.
   for (const char* stage : {"ms a pair by stage:", "detect", "database", "pictures"})
     EXPECT_NE(all.output.find(stage), std::string::npos) << stage << "\n" << all.output;
+  // Each image is read once and dropped after its last pair: (0 1) (0 2) (1 2) (1 3) ... hold
+  // three images at most, whatever the cache's budget.
+  EXPECT_NE(all.output.find("12 hits / 6 misses, at most 3 images held"), std::string::npos)
+      << all.output;
   EXPECT_GT(LoadImage(d + "/viz/view_00.png__view_01.png.png").cols,
             480);  // both images side by side
   std::string inputs;

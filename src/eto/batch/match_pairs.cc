@@ -40,6 +40,15 @@ void FeatureCache::Insert(const std::string& name, std::shared_ptr<const ImageFe
     index_.erase(entries_.back().first);
     entries_.pop_back();
   }
+  peak_size_ = std::max(peak_size_, entries_.size());
+}
+
+void FeatureCache::Release(const std::string& name) {
+  const auto it = index_.find(name);
+  if (it == index_.end()) return;
+  bytes_ -= it->second->second->Bytes();
+  entries_.erase(it->second);
+  index_.erase(it);
 }
 
 namespace {
@@ -167,11 +176,17 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     return f;
   };
 
+  // The last pair that reads each image.
+  std::unordered_map<std::string, size_t> last_use;
+  for (size_t i = 0; i < todo.size(); ++i) last_use[todo[i].name0] = last_use[todo[i].name1] = i;
+
   std::unique_ptr<ProgressBar> bar;
   if (options.progress) bar = std::make_unique<ProgressBar>(todo.size(), "match-pairs");
   for (size_t i = 0; i < todo.size(); ++i) {
     const auto f0 = features_of(todo[i].name0);
     const auto f1 = features_of(todo[i].name1);
+    for (const std::string* name : {&todo[i].name0, &todo[i].name1})
+      if (last_use.at(*name) == i) cache.Release(*name);
     const Matches m = matcher.MatchFeatures(*f0, *f1);
     StageTimer write("database");
     db.AddPair(todo[i], m);
@@ -187,6 +202,7 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
   if (bar) bar->Finish();
   summary.cache_hits = cache.hits();
   summary.cache_misses = cache.misses();
+  summary.cache_peak_images = cache.peak_size();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   summary.stage_ms = profile.ms;
   return summary;

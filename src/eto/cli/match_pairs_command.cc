@@ -144,10 +144,11 @@ void RunMatchPairs(const MatchPairsArgs& a) {
     const MatchPairsSummary s = MatchPairs(*matcher, pairs, db, run);
     fmt::print(
         "{} pairs{} ({} images): {} matched now ({} matches, {:.1f} s, {:.1f} ms/pair), "
-        "{} already stored; feature cache {} hits / {} misses; database {}\n",
+        "{} already stored; feature cache {} hits / {} misses, at most {} images held; database "
+        "{}\n",
         s.requested, shard.IsWhole() ? "" : fmt::format(" in shard {}", a.shard), names.size(),
         s.matched, s.matches, s.seconds, s.matched ? 1000 * s.seconds / s.matched : 0.0, s.skipped,
-        s.cache_hits, s.cache_misses, a.out);
+        s.cache_hits, s.cache_misses, s.cache_peak_images, a.out);
     if (s.matched) {
       std::vector<std::string> stages;
       for (const auto& [stage, ms] : s.stage_ms)
