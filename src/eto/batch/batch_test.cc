@@ -873,6 +873,59 @@ TEST_F(MatchPairsCli, ShardsMergeIntoTheSingleRunAndExport) {
   EXPECT_EQ(RunEto(fmt::format("{} --exhaustive --out {}/y.db", common, d)).status, 2);
 }
 
+// Two workers on one thread each match pairs at once, and write the database of a one-thread
+// run: the same images and pairs in the same order, the same bytes.
+TEST_F(MatchPairsCli, WorkersWriteTheOneThreadDatabase) {
+  const std::string d = testing::ScratchDir();
+  const auto rows = [](const std::string& path) {
+    SQLite::Database db(path);
+    std::vector<std::string> out;
+    for (const char* sql : {"SELECT name, width, height FROM eto_images ORDER BY rowid",
+                            "SELECT name0, name1, rows, data FROM eto_pairs ORDER BY rowid"}) {
+      SQLite::Statement q(db, sql);
+      while (q.executeStep()) {
+        std::string row;
+        for (int c = 0; c < q.getColumnCount(); ++c) {
+          const auto column = q.getColumn(c);
+          row += std::string(static_cast<const char*>(column.getBlob()), column.getBytes()) + "|";
+        }
+        out.push_back(row);
+      }
+    }
+    return out;
+  };
+  const std::string common =
+      fmt::format("match-pairs --images {} --sequential 3 --no-colmap", Images());
+  const auto one = RunEto(fmt::format("--threads 1 {} --out {}/one.db", common, d));
+  ASSERT_EQ(one.status, 0) << one.output;
+  const auto two = RunEto(fmt::format("--threads 2 {} --workers 2 --out {}/two.db", common, d));
+  ASSERT_EQ(two.status, 0) << two.output;
+  // 6 views, 3 successors each: 12 pairs; every image extracted once.
+  EXPECT_NE(two.output.find("12 matched now"), std::string::npos) << two.output;
+  EXPECT_NE(two.output.find("18 hits / 6 misses"), std::string::npos) << two.output;
+  const auto a = rows(d + "/one.db"), b = rows(d + "/two.db");
+  EXPECT_EQ(a.size(), 6u + 12u);
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(RunEto(fmt::format("{} --workers 0 --out {}/zero.db", common, d)).status, 2);
+  // An image that cannot be read stops every worker with a message naming it; the pairs
+  // before it stay stored, and the run resumes once it is fixed.
+  const std::string broken = d + "/broken";
+  fs::create_directories(broken);
+  for (const auto& e : fs::directory_iterator(Images())) fs::copy(e.path(), broken);
+  const std::string last = ListImages(broken).back();
+  { std::ofstream(broken + "/" + last, std::ios::trunc) << "not an image"; }
+  const std::string resume = fmt::format(
+      "--threads 2 match-pairs --images {} --sequential 3 --no-colmap --workers 2 --out {}/b.db",
+      broken, d);
+  const auto failed = RunEto(resume);
+  EXPECT_EQ(failed.status, 2) << failed.output;
+  EXPECT_NE(failed.output.find(last), std::string::npos) << failed.output;
+  fs::copy(Images() + "/" + last, broken + "/" + last, fs::copy_options::overwrite_existing);
+  const auto resumed = RunEto(resume);
+  ASSERT_EQ(resumed.status, 0) << resumed.output;
+  EXPECT_EQ(PairRows(d + "/b.db"), PairRows(d + "/two.db"));
+}
+
 // match-pairs applies its batch settings (BatchSettings) on top of its preset, and the
 // user's --config and --set after them; the database's matcher record says which applied.
 TEST_F(MatchPairsCli, BatchSettingsGoOnTopOfThePresetBeforeTheUsersOwn) {

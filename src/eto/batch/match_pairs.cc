@@ -1,9 +1,15 @@
 #include "eto/batch/match_pairs.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
+#include <exception>
 #include <filesystem>
+#include <future>
+#include <mutex>
+#include <optional>
 #include <set>
+#include <thread>
 
 #include "eto/io/image_io.h"
 #include "eto/util/profile.h"
@@ -12,16 +18,13 @@
 #include "eto/io/visualize.h"
 #include "eto/util/check.h"
 #include "eto/util/progress.h"
+#include "eto/util/runtime.h"
 
 namespace eto::batch {
 
 std::shared_ptr<const ImageFeatures> FeatureCache::Find(const std::string& name) {
   const auto it = index_.find(name);
-  if (it == index_.end()) {
-    ++misses_;
-    return nullptr;
-  }
-  ++hits_;
+  if (it == index_.end()) return nullptr;
   entries_.splice(entries_.begin(), entries_, it->second);
   return it->second->second;
 }
@@ -135,9 +138,155 @@ void CheckBatchOptions(const MatcherOptions& options) {
               "`eto match`");
 }
 
+namespace {
+
+// The shared state of one MatchPairs run: the features of the images in use (each extracted
+// once however many workers ask for it at once), the pairs' results, written to the database
+// in list order whatever order they finish in, and the first error.
+class BatchRun {
+ public:
+  BatchRun(Matcher& matcher, const std::vector<ImagePair>& todo, MatchDatabase& db,
+           const MatchPairsOptions& options)
+      : matcher_(matcher),
+        todo_(todo),
+        db_(db),
+        options_(options),
+        cache_(options.cache_bytes),
+        results_(todo.size()) {
+    for (const auto& im : db.Images()) recorded_.insert(im.name);
+    for (const auto& p : todo) ++uses_[p.name0], ++uses_[p.name1];
+    if (options.progress) bar_ = std::make_unique<ProgressBar>(todo.size(), "match-pairs");
+  }
+
+  // Matches pairs until none is left or a worker has failed. worker: 0, 1, ...; a worker
+  // other than the first waits while the cores other processes leave cannot hold it.
+  void Work(int worker, int threads_per_worker) {
+    while (!failed_) {
+      if (worker > 0 && (worker + 1) * threads_per_worker > CoresBesideLoad()) {
+        if (next_ >= todo_.size()) return;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        continue;
+      }
+      const size_t i = next_.fetch_add(1);
+      if (i >= todo_.size()) return;
+      try {
+        MatchOne(i);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(mutex_);
+        if (!error_) error_ = std::current_exception();
+        failed_ = true;
+      }
+    }
+  }
+
+  void Finish(MatchPairsSummary& summary) {
+    if (error_) std::rethrow_exception(error_);
+    if (bar_) bar_->Finish();
+    summary.cache_hits = lookups_ - extracted_;  // from the cache or another worker
+    summary.cache_misses = extracted_;
+    summary.cache_peak_images = cache_.peak_size();
+    summary.matched = written_;
+    summary.matches = matches_;
+  }
+
+ private:
+  using Features = std::shared_ptr<const ImageFeatures>;
+
+  void MatchOne(size_t i) {
+    const ImagePair& pair = todo_[i];
+    const Features f0 = FeaturesOf(pair.name0), f1 = FeaturesOf(pair.name1);
+    Matches m = matcher_.MatchFeatures(*f0, *f1);
+    if (!options_.viz_dir.empty()) {
+      StageTimer draw("pictures");
+      DrawPair(options_.viz_dir, pair, *f0, *f1, m);
+    }
+    const std::lock_guard<std::mutex> lock(mutex_);
+    for (const std::string* name : {&pair.name0, &pair.name1})
+      if (--uses_.at(*name) == 0) cache_.Release(*name);  // no pair to come reads it
+    results_[i] = std::move(m);
+    // The finished pairs at the front of the list go to the database in order, so that a
+    // run's database is the same whatever order its pairs finish in.
+    for (; written_ < todo_.size() && results_[written_]; ++written_) {
+      StageTimer write("database");
+      for (const std::string* name : {&todo_[written_].name0, &todo_[written_].name1})
+        if (recorded_.insert(*name).second) {
+          const auto [width, height] = sizes_.at(*name);
+          db_.AddImage({*name, width, height});
+        }
+      db_.AddPair(todo_[written_], *results_[written_]);
+      write.Stop();
+      matches_ += results_[written_]->size();
+      if (bar_) bar_->Update(written_ + 1, fmt::format("{} matches", results_[written_]->size()));
+      results_[written_].reset();
+    }
+  }
+
+  // The image's features: from the cache, from the worker already extracting them, or
+  // extracted here.
+  Features FeaturesOf(const std::string& name) {
+    std::promise<Features> promise;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      ++lookups_;
+      if (Features f = cache_.Find(name)) return f;
+      if (const auto it = pending_.find(name); it != pending_.end()) {
+        const std::shared_future<Features> other = it->second;
+        lock.unlock();
+        return other.get();
+      }
+      pending_.emplace(name, promise.get_future().share());
+    }
+    try {
+      const std::string path = (std::filesystem::path(options_.images_dir) / name).string();
+      StageTimer decode("decode");
+      const cv::Mat image = LoadImage(path);
+      decode.Stop();
+      Features f = matcher_.Extract(image);
+      const std::lock_guard<std::mutex> lock(mutex_);
+      ++extracted_;
+      sizes_[name] = {image.cols, image.rows};
+      cache_.Insert(name, f);
+      pending_.erase(name);
+      promise.set_value(f);
+      return f;
+    } catch (...) {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      pending_.erase(name);
+      promise.set_exception(std::current_exception());
+      throw;
+    }
+  }
+
+  Matcher& matcher_;
+  const std::vector<ImagePair>& todo_;
+  MatchDatabase& db_;
+  const MatchPairsOptions& options_;
+  std::mutex mutex_;  // guards everything below, and the database
+  FeatureCache cache_;
+  std::unordered_map<std::string, std::shared_future<Features>> pending_;
+  std::unordered_map<std::string, size_t> uses_;                // pairs still to finish, per image
+  std::set<std::string> recorded_;                              // in the database
+  std::unordered_map<std::string, std::pair<int, int>> sizes_;  // width, height
+  size_t lookups_ = 0, extracted_ = 0;
+  std::vector<std::optional<Matches>> results_;
+  size_t written_ = 0, matches_ = 0;
+  std::unique_ptr<ProgressBar> bar_;
+  std::atomic<size_t> next_{0};
+  std::atomic<bool> failed_{false};
+  std::exception_ptr error_;
+};
+
+void AddStages(const Profile& from, StageTimes& to) {
+  for (const auto& [stage, ms] : from.ms) to[stage] += ms;
+}
+
+}  // namespace
+
 MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
                              MatchDatabase& db, const MatchPairsOptions& options) {
   CheckBatchOptions(matcher.options());
+  ETO_REQUIRE(options.workers >= 1, "match-pairs needs at least one worker, got {}",
+              options.workers);
   const auto start = std::chrono::steady_clock::now();
   MatchPairsSummary summary;
   summary.requested = pairs.size();
@@ -156,55 +305,31 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     ETO_REQUIRE(std::filesystem::is_directory(options.viz_dir),
                 "cannot create the picture folder '{}'", options.viz_dir);
   }
-  FeatureCache cache(options.cache_bytes);
-  std::set<std::string> recorded;
-  for (const auto& im : db.Images()) recorded.insert(im.name);
-  Profile profile;
-  ProfileScope scope(profile);
-  const auto features_of = [&](const std::string& name) {
-    if (auto f = cache.Find(name)) return f;
-    const std::string path = (std::filesystem::path(options.images_dir) / name).string();
-    StageTimer decode("decode");
-    const cv::Mat image = LoadImage(path);
-    decode.Stop();
-    auto f = matcher.Extract(image);
-    if (!recorded.count(name)) {
-      db.AddImage({name, image.cols, image.rows});
-      recorded.insert(name);
-    }
-    cache.Insert(name, f);
-    return f;
-  };
-
-  // The last pair that reads each image.
-  std::unordered_map<std::string, size_t> last_use;
-  for (size_t i = 0; i < todo.size(); ++i) last_use[todo[i].name0] = last_use[todo[i].name1] = i;
-
-  std::unique_ptr<ProgressBar> bar;
-  if (options.progress) bar = std::make_unique<ProgressBar>(todo.size(), "match-pairs");
-  for (size_t i = 0; i < todo.size(); ++i) {
-    const auto f0 = features_of(todo[i].name0);
-    const auto f1 = features_of(todo[i].name1);
-    for (const std::string* name : {&todo[i].name0, &todo[i].name1})
-      if (last_use.at(*name) == i) cache.Release(*name);
-    const Matches m = matcher.MatchFeatures(*f0, *f1);
-    StageTimer write("database");
-    db.AddPair(todo[i], m);
-    write.Stop();
-    if (!options.viz_dir.empty()) {
-      StageTimer draw("pictures");
-      DrawPair(options.viz_dir, todo[i], *f0, *f1, m);
-    }
-    ++summary.matched;
-    summary.matches += m.size();
-    if (bar) bar->Update(i + 1, fmt::format("{} matches", m.size()));
+  BatchRun run(matcher, todo, db, options);
+  // At most one worker a thread, and a pair each.
+  const int workers = static_cast<int>(std::min<size_t>(
+      {static_cast<size_t>(options.workers), static_cast<size_t>(std::max(1, NumThreads())),
+       std::max<size_t>(todo.size(), 1)}));
+  std::vector<Profile> profiles(workers);
+  if (workers == 1) {
+    // On the calling thread, at its thread count (adapted to the load pair by pair).
+    ProfileScope scope(profiles[0]);
+    run.Work(0, NumThreads());
+  } else {
+    // Each worker a share of the threads, pinned for the run.
+    const int threads = std::max(1, NumThreads() / workers);
+    std::vector<std::thread> threads_of_workers;
+    for (int w = 0; w < workers; ++w)
+      threads_of_workers.emplace_back([&, w] {
+        PinThreadsOfThisThread(threads);
+        ProfileScope scope(profiles[w]);
+        run.Work(w, threads);
+      });
+    for (auto& t : threads_of_workers) t.join();
   }
-  if (bar) bar->Finish();
-  summary.cache_hits = cache.hits();
-  summary.cache_misses = cache.misses();
-  summary.cache_peak_images = cache.peak_size();
+  run.Finish(summary);
+  for (const Profile& p : profiles) AddStages(p, summary.stage_ms);
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  summary.stage_ms = profile.ms;
   return summary;
 }
 

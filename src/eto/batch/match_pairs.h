@@ -27,13 +27,11 @@ class FeatureCache {
   void Release(const std::string& name);
   size_t bytes() const { return bytes_; }
   size_t size() const { return entries_.size(); }
-  size_t hits() const { return hits_; }
-  size_t misses() const { return misses_; }
   size_t peak_size() const { return peak_size_; }  // the most images held at once
 
  private:
   using Entry = std::pair<std::string, std::shared_ptr<const ImageFeatures>>;
-  size_t max_bytes_, bytes_ = 0, hits_ = 0, misses_ = 0, peak_size_ = 0;
+  size_t max_bytes_, bytes_ = 0, peak_size_ = 0;
   std::list<Entry> entries_;  // most recent first
   std::unordered_map<std::string, std::list<Entry>::iterator> index_;
 };
@@ -42,6 +40,12 @@ struct MatchPairsOptions {
   std::string images_dir;
   // Bytes of per-image features kept between pairs.
   size_t cache_bytes = size_t{1} << 30;
+  // Pairs matched at once (at most one a thread), each worker on an equal share of the
+  // calling thread's threads, so that small pairs' serial parts and their parallel regions'
+  // waits overlap. A worker past the first waits while other processes keep its cores busy.
+  // The database is written in list order, so it does not depend on the order pairs finish
+  // in; at one thread a worker it equals a one-thread run's, byte for byte.
+  int workers = 1;
   bool progress = true;
   // When set, a picture of each pair's matches (on the images as the matcher saw them) is
   // written there as NAME0__NAME1.png ('/' in names becomes '_'), e.g. a.jpg__b.jpg.png.

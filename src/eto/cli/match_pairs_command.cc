@@ -114,6 +114,7 @@ struct MatchPairsArgs {
   bool exhaustive = false, force = false;
   int sequential = 0;
   double cache_mb = 1024;
+  int workers = MatchPairsOptions().workers;
   MatcherFlags matcher;
   ColmapFlags colmap;
 };
@@ -122,6 +123,7 @@ void RunMatchPairs(const MatchPairsArgs& a) {
   const int sources = !a.pairs.empty() + a.exhaustive + (a.sequential > 0);
   ETO_REQUIRE(sources == 1, "give exactly one of --pairs FILE, --exhaustive, --sequential K");
   ETO_REQUIRE(a.cache_mb >= 0, "--cache-mb must be >= 0");
+  ETO_REQUIRE(a.workers >= 1, "--workers must be >= 1, got {}", a.workers);
   // Everything is checked before the database is created: a refused run leaves nothing.
   const MatcherOptions options = MatcherFromFlags(a.matcher);
   CheckBatchOptions(options);
@@ -141,6 +143,7 @@ void RunMatchPairs(const MatchPairsArgs& a) {
     run.images_dir = a.images;
     run.cache_bytes = static_cast<size_t>(a.cache_mb * 1024 * 1024);
     run.viz_dir = a.viz;
+    run.workers = a.workers;
     const MatchPairsSummary s = MatchPairs(*matcher, pairs, db, run);
     fmt::print(
         "{} pairs{} ({} images): {} matched now ({} matches, {:.1f} s, {:.1f} ms/pair), "
@@ -264,6 +267,11 @@ void AddMatchPairsCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--viz", args->viz, "write a picture of each pair's matches into this folder");
   cmd->add_option("--cache-mb", args->cache_mb, "memory for per-image features kept between pairs")
+      ->capture_default_str();
+  cmd->add_option("--workers", args->workers,
+                  "pairs matched at once (at most --threads), each on an equal share of the "
+                  "threads; the database is written in list order, the same whatever order the "
+                  "pairs finish in")
       ->capture_default_str();
   args->matcher.resize = MatcherOptions{}.resize.ToString();
   // One pass a pair: for video and SfM the rewarp's second pass costs more time than the

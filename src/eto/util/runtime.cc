@@ -2,6 +2,7 @@
 
 #include <ATen/Parallel.h>
 #include <malloc.h>
+#include <omp.h>
 #include <sched.h>
 
 #include <unistd.h>
@@ -57,8 +58,10 @@ namespace {
 std::atomic<int> requested_threads{0};  // SetNumThreads' count
 std::atomic<int> load_cap{1 << 20};     // AdaptThreadsToLoad's last decision
 std::atomic<bool> adapt_to_load{true};
+thread_local bool pinned_thread = false;  // PinThreadsOfThisThread
 
 void ApplyThreads(int threads) {
+  if (pinned_thread) return;
   // torch's OpenMP threads (which OpenBLAS's OpenMP build shares): a count OpenMP keeps per
   // calling thread. Only when it changes: setting it also empties oneDNN's cache of compiled
   // kernels, which every later pass would then rebuild.
@@ -156,22 +159,43 @@ double OthersBusyCores() {
   return others;
 }
 
-void AdaptThreadsToLoad() {
-  if (!adapt_to_load) return;
+namespace {
+
+// Re-decides load_cap from the load of the last half second or more; false when no new
+// decision was made.
+bool DecideLoadCap() {
   static std::mutex mutex;
   static double last_decision = -1;
   double others = -1;
   {
     const std::lock_guard<std::mutex> lock(mutex);
     const double now = NowSeconds();
-    if (last_decision >= 0 && now - last_decision < 0.5) return;
+    if (last_decision >= 0 && now - last_decision < 0.5) return false;
     others = OthersBusyCores();
-    if (others < 0) return;  // no reading yet, or too short an interval: a later call decides
+    if (others < 0) return false;  // no reading yet, or too short an interval
     last_decision = now;
   }
-  const int threads = ThreadsBesideLoad(RequestedThreads(), AvailableCores(), others);
-  load_cap = threads;
-  ApplyThreads(threads);
+  load_cap = ThreadsBesideLoad(RequestedThreads(), AvailableCores(), others);
+  return true;
+}
+
+}  // namespace
+
+void AdaptThreadsToLoad() {
+  if (!adapt_to_load || pinned_thread) return;
+  if (DecideLoadCap()) ApplyThreads(load_cap);
+}
+
+int CoresBesideLoad() {
+  if (!adapt_to_load) return RequestedThreads();
+  DecideLoadCap();
+  return std::min(RequestedThreads(), load_cap.load());
+}
+
+void PinThreadsOfThisThread(int threads) {
+  at::get_num_threads();  // torch's first call on a thread sets the process's count there
+  omp_set_num_threads(std::max(1, threads));
+  pinned_thread = true;
 }
 
 void SetThreadAdaptation(bool on) {

@@ -46,6 +46,17 @@ void AdaptThreadsToLoad();
 // Turns the adaptation on (the default) or off (SetNumThreads' count always).
 void SetThreadAdaptation(bool on);
 
+// The cores eto may use now: SetNumThreads' count, less those other processes keep busy when
+// the adaptation is on (re-decided as AdaptThreadsToLoad does), without changing any pool.
+// For work that spreads over threads of its own (batch matching's workers).
+int CoresBesideLoad();
+
+// Gives the calling thread `threads` OpenMP threads of its own for torch's work, and leaves
+// its count alone from then on (AdaptThreadsToLoad and SetNumThreads called on it change
+// nothing): for worker threads that each run a share of the cores. The other threads' counts
+// and the process's default stay.
+void PinThreadsOfThisThread(int threads);
+
 // Runs fn(begin, end) over [0, n) in chunks of `chunk` that torch's threads take in turn, so
 // that uneven work (matches whose iterations stop early) spreads over the threads. For CPU work
 // right after the network: on torch's own pool, no second pool's threads share the cores with

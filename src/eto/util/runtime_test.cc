@@ -53,6 +53,38 @@ TEST(OthersBusyCores, NeedsAnIntervalOfAFifthOfASecond) {
   EXPECT_GE(OthersBusyCores(), 0.0);  // 0.24 s since the reading the first call took
 }
 
+// A pinned worker thread runs its own count, which the load adaptation and SetNumThreads on
+// it leave alone, while the other threads keep theirs.
+TEST(PinThreadsOfThisThread, GivesTheThreadItsOwnCount) {
+  const int before = NumThreads();
+  SetThreadAdaptation(false);
+  SetNumThreads(2);
+  int pinned = 0, after_calls = 0;
+  std::set<std::thread::id> ran_on;
+  std::thread worker([&] {
+    PinThreadsOfThisThread(1);
+    pinned = NumThreads();
+    SetThreadAdaptation(true);
+    AdaptThreadsToLoad();
+    SetNumThreads(2);
+    after_calls = NumThreads();
+    std::mutex m;
+    ParallelChunks(64, 1, [&](int64_t, int64_t) {
+      std::lock_guard<std::mutex> lock(m);
+      ran_on.insert(std::this_thread::get_id());
+    });
+  });
+  worker.join();
+  EXPECT_EQ(pinned, 1);
+  EXPECT_EQ(after_calls, 1);
+  EXPECT_EQ(ran_on.size(), 1u);  // its parallel work on itself alone
+  EXPECT_EQ(NumThreads(), 2);    // the calling thread's count stays
+  SetThreadAdaptation(false);
+  EXPECT_EQ(CoresBesideLoad(), 2);  // no adaptation: the requested count
+  SetNumThreads(before);
+  SetThreadAdaptation(true);
+}
+
 }  // namespace
 
 TEST(ParallelChunks, CoversTheRangeOnceOnEveryThread) {
@@ -79,5 +111,4 @@ TEST(ParallelChunks, CoversTheRangeOnceOnEveryThread) {
   SetNumThreads(before);
   SetThreadAdaptation(true);
 }
-
 }  // namespace eto
