@@ -158,7 +158,7 @@ def default_model_path():
 
 
 def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=True,
-                progress=False, max_keypoints=-1, tracks="merged"):
+                progress=False, max_keypoints=-1, tracks="merged", workers=0):
     """Matches many pairs of a folder into a database that is also a COLMAP database, as
     `eto match-pairs` does (resumable; per-image work cached).
 
@@ -180,6 +180,9 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
         tracks: "merged" (an image's points within 2 px share one keypoint) or "anchored"
             (for one-pass eto matches: image 0's grid points are the keypoints tracks run
             through; a match joins one within 1 px), as `--tracks` (docs/MATCH_PAIRS.md).
+        workers: pairs matched at once, each on an equal share of eto's threads, as
+            `--workers` (0: match-pairs' own default); the database is the same whatever
+            order the pairs finish in.
     Returns:
         {"requested", "matched", "skipped", "matches", "seconds"}, and with colmap a
         "colmap" dict of what the tables hold: "images", "keypoints", "pairs",
@@ -194,7 +197,8 @@ def match_pairs(images_dir, pairs, out_db, matcher=None, force=False, colmap=Tru
     elif isinstance(pairs, os.PathLike):
         pairs = os.fspath(pairs)
     return dict(_eto.match_pairs(matcher._m, os.fspath(images_dir), pairs, os.fspath(out_db),
-                                 force, colmap, progress, int(max_keypoints), str(tracks)))
+                                 force, colmap, progress, int(max_keypoints), str(tracks),
+                                 int(workers)))
 
 
 def read_database(path):

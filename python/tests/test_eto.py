@@ -233,6 +233,15 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
     anchored = eto.match_pairs(images, "exhaustive", tmp_path / "anchored.db", matcher=sift,
                                tracks="anchored")
     assert anchored["matched"] == 3
+    # Two pairs at once: the same pairs, written in list order.
+    workers = eto.match_pairs(images, "exhaustive", tmp_path / "workers.db", matcher=sift,
+                              workers=2, colmap=False)
+    assert workers["matched"] == 3
+    import sqlite3
+    def pairs(path):
+        with sqlite3.connect(path) as con:
+            return list(con.execute("SELECT name0, name1 FROM eto_pairs ORDER BY rowid"))
+    assert pairs(tmp_path / "workers.db") == pairs(tmp_path / "db.db")
     with pytest.raises(ValueError, match="not made by eto"):
         import sqlite3
         con = sqlite3.connect(tmp_path / "other.db")

@@ -148,7 +148,7 @@ class PyMatcher {
 
 py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py::object& pairs,
                     const std::string& out_db, bool force, bool colmap, bool progress,
-                    int max_keypoints, const std::string& tracks) {
+                    int max_keypoints, const std::string& tracks, int workers) {
   batch::CheckBatchOptions(matcher.matcher().options());
   batch::ColmapOptions export_options;
   export_options.max_keypoints = max_keypoints;
@@ -177,6 +177,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
     batch::MatchPairsOptions run;
     run.images_dir = images_dir;
     run.progress = progress;
+    if (workers > 0) run.workers = workers;
     s = batch::MatchPairs(matcher.matcher(), list, db, run);
     if (colmap) tables = batch::WriteColmapTables(db, export_options);
   }
