@@ -31,6 +31,9 @@ class HypothesisHeadImpl : public torch::nn::Module {
                      const torch::Tensor& valid1);
 
  private:
+  torch::Tensor WindowCorrelationOfTensors(const torch::Tensor& m1_0, const torch::Tensor& m1_1,
+                                           const torch::Tensor& best, std::array<int64_t, 2> grid1);
+
   int groups_, window_;
   bool homography_;
   torch::Tensor offset_embed_;  // [K, d] learned encoding of the window offsets
@@ -38,6 +41,15 @@ class HypothesisHeadImpl : public torch::nn::Module {
   Mlp shape_mlp_{nullptr};      // d -> hidden -> 6
 };
 TORCH_MODULE(HypothesisHead);
+
+// The hypothesis head's group-wise correlation of each source cell m1_0 [B, N0, d] with the
+// window x window target cells around its best cell best [B, N0] (m1_1 [B, N1, d] on grid1,
+// the offset embedding [window^2, d] added, a cell outside the grid its embedding alone):
+// [B, N0, groups * window^2], as GroupwiseCorrelation of the gathered window computes it, in
+// one pass without the window's copy. For FusedCpuPathApplies inputs.
+torch::Tensor WindowCorrelation(const torch::Tensor& m1_0, const torch::Tensor& m1_1,
+                                const torch::Tensor& best, const torch::Tensor& offset_embed,
+                                std::array<int64_t, 2> grid1, int window, int groups);
 
 // Pixel centres of all cells of an h x w grid with `stride`, row-major: [h * w, 2] (x, y).
 torch::Tensor GridCentres(int64_t h, int64_t w, int stride, const torch::TensorOptions& options);

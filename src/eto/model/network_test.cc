@@ -75,6 +75,43 @@ TEST(EtoNetwork, EveryVariantRunsOnDifferentImageSizes) {
   }
 }
 
+// The hypothesis head's one-pass window correlation (inference) gives the tensor path's
+// hypotheses (training), windows cut by the grid's edges included.
+TEST(HypothesisHead, FusedCorrelationEqualsTheTensorPath) {
+  EtoConfig c = Tiny("full");
+  HypothesisHead head(c);
+  torch::manual_seed(3);
+  const std::array<int64_t, 2> grid0{3, 4}, grid1{4, 5};
+  const auto m1_0 = torch::randn({2, 12, c.d_model}), m1_1 = torch::randn({2, 20, c.d_model});
+  auto valid1 = torch::ones({2, 20}, torch::kBool);
+  valid1.narrow(1, 15, 5).fill_(false);  // the last row of image 1 is padding
+  const Hypotheses reference = head(m1_0, m1_1, grid0, grid1, valid1);
+  torch::NoGradGuard no_grad;
+  const Hypotheses fused = head(m1_0, m1_1, grid0, grid1, valid1);
+  EXPECT_TRUE(torch::equal(fused.best, reference.best));
+  EXPECT_TRUE(torch::allclose(fused.p_t, reference.p_t, 1e-5, 1e-4));
+  EXPECT_TRUE(torch::allclose(fused.conf, reference.conf, 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(fused.H, reference.H, 1e-4, 1e-4));
+  // Directly: the correlation itself, against GroupwiseCorrelation of the gathered window.
+  const auto best = fused.best;
+  const auto embed = torch::randn({c.corr_window * c.corr_window, c.d_model});
+  const auto out = WindowCorrelation(m1_0, m1_1, best, embed, grid1, c.corr_window, c.corr_groups);
+  const int64_t K = c.corr_window * c.corr_window, r = c.corr_window / 2;
+  auto window = torch::zeros({2, 12, K, c.d_model});
+  for (int64_t b = 0; b < 2; ++b)
+    for (int64_t n = 0; n < 12; ++n)
+      for (int64_t k = 0; k < K; ++k) {
+        const int64_t cell = best[b][n].item<int64_t>();
+        const int64_t y = cell / grid1[1] + k / c.corr_window - r;
+        const int64_t x = cell % grid1[1] + k % c.corr_window - r;
+        window[b][n][k] = embed[k];
+        if (y >= 0 && y < grid1[0] && x >= 0 && x < grid1[1])
+          window[b][n][k] += m1_1[b][y * grid1[1] + x];
+      }
+  const auto expected = GroupwiseCorrelation(m1_0, window, c.corr_groups).flatten(2);
+  EXPECT_TRUE(torch::allclose(out, expected, 1e-5, 1e-5));
+}
+
 TEST(Segmentation, PicksThePlantedHypothesis) {
   EtoConfig c = Tiny("full");  // m2_dim 16, d_model 32, seg_dim 16
   Segmentation seg(c);
