@@ -49,6 +49,8 @@ class EtoMatcher final : public Matcher {
     FuseForInference(*network_);
     network_->to(device_);
     bf16_ = options.dtype == "bf16";
+    // Once: batch matching's workers run the network from several threads at once.
+    network_->SetBf16(bf16_);
   }
 
   std::string Name() const override { return "eto"; }
@@ -66,7 +68,6 @@ class EtoMatcher final : public Matcher {
     StageTimer timer("backbone");
     auto f = Padded(std::move(resized));
     torch::InferenceMode guard;
-    network_->SetBf16(bf16_);
     f->features = network_->features(Tensor(*f));
     return f;
   }
@@ -76,7 +77,6 @@ class EtoMatcher final : public Matcher {
     StageTimer timer("backbone");
     auto f0 = Padded(std::move(resized0)), f1 = Padded(std::move(resized1));
     torch::InferenceMode guard;
-    network_->SetBf16(bf16_);
     const int channels = network_->config().in_channels;
     auto both = f0->padded.image.size() == f1->padded.image.size()
                     ? network_->features_stacked(
@@ -148,7 +148,7 @@ Matches MatchWithNetwork(EtoNetwork& network, const cv::Mat& image0, const cv::M
   const torch::Tensor t0 = ImageToTensor(p0.image, channels, device);
   const torch::Tensor t1 = ImageToTensor(p1.image, channels, device);
   inputs.Stop();
-  network->SetBf16(bf16);
+  if (network->Bf16() != bf16) network->SetBf16(bf16);  // no write when it holds: shared reads
   const NetworkOutput out = network->forward(t0, t1, ValidSize(p0), ValidSize(p1), times);
   return FinalMatches(out, 0, image0, image1, alignment);
 }

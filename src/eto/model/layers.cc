@@ -1,5 +1,7 @@
 #include "eto/model/layers.h"
 
+#include <ATen/autocast_mode.h>
+
 #include "eto/util/check.h"
 
 namespace eto::model {
@@ -206,7 +208,9 @@ torch::Tensor LinearAttention(const torch::Tensor& q, const torch::Tensor& k,
 }
 
 bool FusedCpuPathApplies(std::initializer_list<torch::Tensor> inputs) {
-  if (torch::GradMode::is_enabled()) return false;
+  // Under CPU autocast torch's own operators run in bf16 (the backbone with --dtype bf16); an
+  // fp32 kernel would silently run it in fp32.
+  if (torch::GradMode::is_enabled() || at::autocast::is_cpu_enabled()) return false;
   for (const auto& t : inputs)
     if (!t.device().is_cpu() || t.scalar_type() != torch::kFloat) return false;
   return true;

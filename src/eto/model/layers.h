@@ -146,7 +146,8 @@ torch::Tensor SplitHeads(const torch::Tensor& x, int heads);
 torch::Tensor MergeHeads(const torch::Tensor& x);
 
 // Whether a hand-written CPU loop may stand in for a tensor expression: inference (no
-// autograd) on fp32 CPU tensors (the fused window attention, segmentation's verified scores).
+// autograd, no CPU autocast) on fp32 CPU tensors (the fused window attention, segmentation's
+// verified scores, the oneDNN convolutions).
 bool FusedCpuPathApplies(std::initializer_list<torch::Tensor> inputs);
 
 // Samples feature maps f [B, C, h, w] of a level with `stride` at pixel positions

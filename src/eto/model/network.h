@@ -80,6 +80,7 @@ class EtoNetworkImpl : public torch::nn::Module {
   const EtoConfig& config() const { return config_; }
   // Runs the backbone in bf16 (CPU autocast); everything after it stays in f32.
   void SetBf16(bool on) { bf16_ = on; }
+  bool Bf16() const { return bf16_; }
   // Inference: refine every candidate inside the image, whatever its coarse score (the worst
   // case, used by `eto bench` so that every variant does the same work with random weights).
   void SetRefineAll(bool on) { refine_all_ = on; }

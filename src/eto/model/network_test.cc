@@ -4,6 +4,7 @@
 #include "eto/model/network.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/autocast_mode.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
@@ -762,6 +763,27 @@ TEST(ImageToTensor, OnePassEqualsTheComposedOps) {
 
 // Batch matching caches each image's backbone features: matching from them must equal the
 // one-call forward (which runs both images through the backbone as one batch).
+// With SetBf16 the fused network's backbone runs in bf16 (torch's autocast; the fp32 kernels
+// stand aside), and its features come back in fp32, rounded like bf16's 8 bits: not the fp32
+// features, but near them.
+TEST(EtoNetwork, Bf16RunsTheFusedBackboneInBf16) {
+  EtoNetwork net = KeepAllNetwork(9);
+  FuseForInference(*net);
+  torch::InferenceMode guard;
+  const auto image = ImageToTensor(eto::testing::MakeTexturedImage({96, 64}, 3),
+                                   net->config().in_channels, torch::kCPU);
+  const BackboneFeatures f32 = net->features(image);
+  net->SetBf16(true);
+  const BackboneFeatures bf16 = net->features(image);
+  net->SetBf16(false);
+  EXPECT_FALSE(at::autocast::is_cpu_enabled());  // the scope ends with the backbone
+  EXPECT_EQ(bf16.f8.scalar_type(), torch::kFloat);
+  EXPECT_FALSE(torch::allclose(bf16.f8, f32.f8, 1e-5, 1e-5));
+  const double relative = ((bf16.f8 - f32.f8).norm() / f32.f8.norm()).item<double>();
+  EXPECT_LT(relative, 0.1);
+  EXPECT_TRUE(torch::equal(net->features(image).f8, f32.f8));  // fp32 again
+}
+
 TEST(EtoNetwork, ForwardFromCachedFeaturesEqualsForward) {
   EtoNetwork net = KeepAllNetwork(9);
   const EtoConfig& c = net->config();
