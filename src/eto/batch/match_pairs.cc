@@ -276,10 +276,6 @@ class BatchRun {
   std::exception_ptr error_;
 };
 
-void AddStages(const Profile& from, StageTimes& to) {
-  for (const auto& [stage, ms] : from.ms) to[stage] += ms;
-}
-
 }  // namespace
 
 MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pairs,
@@ -328,7 +324,9 @@ MatchPairsSummary MatchPairs(Matcher& matcher, const std::vector<ImagePair>& pai
     for (auto& t : threads_of_workers) t.join();
   }
   run.Finish(summary);
-  for (const Profile& p : profiles) AddStages(p, summary.stage_ms);
+  Profile all;
+  for (const Profile& p : profiles) all.Add(p);
+  summary.stage_ms = all.ms;
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

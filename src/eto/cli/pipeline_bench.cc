@@ -62,8 +62,7 @@ Row Run(const MatcherOptions& options, const std::string& preset,
     Timer timer;
     row.match_ms.push_back(one(pair, profile));
     row.total_ms.push_back(timer.ElapsedMs());
-    for (const auto& [stage, ms] : profile.ms) row.profile.ms[stage] += ms;
-    for (const auto& [name, n] : profile.counts) row.profile.counts[name] += n;
+    row.profile.Add(profile);
   }
   return row;
 }

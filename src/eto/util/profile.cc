@@ -6,6 +6,11 @@ namespace {
 thread_local Profile* active = nullptr;
 }  // namespace
 
+void Profile::Add(const Profile& other) {
+  for (const auto& [stage, t] : other.ms) ms[stage] += t;
+  for (const auto& [name, n] : other.counts) counts[name] += n;
+}
+
 ProfileScope::ProfileScope(Profile& sink) : previous_(active) { active = &sink; }
 ProfileScope::~ProfileScope() { active = previous_; }
 

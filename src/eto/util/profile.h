@@ -20,6 +20,8 @@ using StageTimes = std::map<std::string, double>;
 struct Profile {
   StageTimes ms;
   std::map<std::string, int64_t> counts;  // events per name (e.g. network passes)
+  // Adds another profile's times and counts (of other pairs, or of other threads).
+  void Add(const Profile& other);
 };
 
 // Collects the calling thread's stage times into `sink` while alive.

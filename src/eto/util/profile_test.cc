@@ -48,6 +48,14 @@ TEST(Profile, CollectsStagesOfTheInnermostScopeOnItsThreadOnly) {
   EXPECT_EQ(inner.counts.at("passes"), 2);
   EXPECT_EQ(other.ms.at("c"), 7.0);
   EXPECT_EQ(other.ms.count("thread"), 0u);
+  // Profiles of other threads add up stage by stage and count by count.
+  Profile all;
+  all.Add(inner);
+  all.Add(other);
+  all.Add(other);
+  EXPECT_EQ(all.ms.at("b"), inner.ms.at("b"));
+  EXPECT_EQ(all.ms.at("c"), 14.0);
+  EXPECT_EQ(all.counts.at("passes"), 2);
 }
 
 }  // namespace
