@@ -242,6 +242,8 @@ def test_match_pairs_database_and_hloc_export(tmp_path):
         with sqlite3.connect(path) as con:
             return list(con.execute("SELECT name0, name1 FROM eto_pairs ORDER BY rowid"))
     assert pairs(tmp_path / "workers.db") == pairs(tmp_path / "db.db")
+    with pytest.raises(ValueError, match="workers"):
+        eto.match_pairs(images, "exhaustive", tmp_path / "bad.db", matcher=sift, workers=-1)
     with pytest.raises(ValueError, match="not made by eto"):
         import sqlite3
         con = sqlite3.connect(tmp_path / "other.db")

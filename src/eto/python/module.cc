@@ -150,6 +150,7 @@ py::dict MatchPairs(PyMatcher& matcher, const std::string& images_dir, const py:
                     const std::string& out_db, bool force, bool colmap, bool progress,
                     int max_keypoints, const std::string& tracks, int workers) {
   batch::CheckBatchOptions(matcher.matcher().options());
+  ETO_REQUIRE(workers >= 0, "workers must be >= 0 (0: match-pairs' own), got {}", workers);
   batch::ColmapOptions export_options;
   export_options.max_keypoints = max_keypoints;
   export_options.tracks = batch::ParseTracks(tracks);
