@@ -2,6 +2,8 @@
 // round once where OpenCV's build rounds twice, and the bytes would differ.
 #include "eto/image/area_resize.h"
 
+#include <opencv2/imgproc.hpp>
+
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
@@ -208,6 +210,10 @@ bool ShrinkByArea(const cv::Mat& image, cv::Size size, cv::Mat& out) {
       std::max(1, cv::getNumThreads()));
   out = result;
   return true;
+}
+
+void ResizeByArea(const cv::Mat& image, cv::Size size, cv::Mat& out) {
+  if (!ShrinkByArea(image, size, out)) cv::resize(image, out, size, 0, 0, cv::INTER_AREA);
 }
 
 }  // namespace eto

@@ -13,7 +13,10 @@ namespace eto {
 // blended eight cells at a time where the CPU has AVX2 (a 1296x968 colour image to 640x478:
 // 2.7 -> 1.2 ms on two threads). Returns false, leaving `out` alone, where that
 // is not the case (not 8-bit, not 1, 3 or 4 channels, an axis grows, both factors whole): call
-// cv::resize there.
+// cv::resize there (ResizeByArea does).
 bool ShrinkByArea(const cv::Mat& image, cv::Size size, cv::Mat& out);
+
+// cv::resize(image, out, size, 0, 0, cv::INTER_AREA), through ShrinkByArea where it applies.
+void ResizeByArea(const cv::Mat& image, cv::Size size, cv::Mat& out);
 
 }  // namespace eto

@@ -195,9 +195,10 @@ ResizedImage ResizeImage(const cv::Mat& image, const ResizeOptions& options) {
   if (target == image.size()) {
     out.image = image;
   } else {
-    const bool shrink = target.area() < image.size().area();
-    if (!shrink || !ShrinkByArea(image, target, out.image))
-      cv::resize(image, out.image, target, 0, 0, shrink ? cv::INTER_AREA : cv::INTER_LINEAR);
+    if (target.area() < image.size().area())
+      ResizeByArea(image, target, out.image);
+    else
+      cv::resize(image, out.image, target, 0, 0, cv::INTER_LINEAR);
   }
   out.valid_size = target;
   const int m = options.pad_multiple;

@@ -120,7 +120,7 @@ ImageView MakeView(const cv::Mat& image, double scale, int rotation, double narr
   if (scale < 1 || narrow_x < 1 || narrow_y < 1) {
     const cv::Size size(std::max(1, static_cast<int>(std::lround(image.cols * scale * narrow_x))),
                         std::max(1, static_cast<int>(std::lround(image.rows * scale * narrow_y))));
-    if (!ShrinkByArea(image, size, v.image)) cv::resize(image, v.image, size, 0, 0, cv::INTER_AREA);
+    ResizeByArea(image, size, v.image);
     v.from_image = ImageTransform{static_cast<double>(size.width) / image.cols,
                                   static_cast<double>(size.height) / image.rows}
                        .Matrix();
